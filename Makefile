@@ -1,0 +1,55 @@
+# Two commands do all the set-up on a fresh Debian machine:
+#   make run   [PORT=8000]  -> venv, install, start the console at http://127.0.0.1:$(PORT)
+#   make test               -> venv, test extras, Debian chromium, the test suite
+PYTHON ?= python3
+PORT ?= 8000
+HOST ?= 127.0.0.1
+VENV := .venv
+PY := $(VENV)/bin/python
+PIP := $(VENV)/bin/pip
+
+.PHONY: run test install install-test web chromium experiments bench clean
+
+$(VENV)/.installed: pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PIP) install -q --upgrade pip
+	$(PIP) install -q -e .
+	touch $@
+
+$(VENV)/.installed-test: $(VENV)/.installed pyproject.toml
+	$(PIP) install -q -e '.[test]'
+	touch $@
+
+install: $(VENV)/.installed web
+
+install-test: $(VENV)/.installed-test web chromium
+
+# Third-party browser code comes from npm, pinned by web/package-lock.json, served locally.
+web:
+	@if [ -f web/package.json ]; then \
+	  if [ ! -d web/node_modules ] || [ web/package-lock.json -nt web/node_modules/.package-lock.json ]; then \
+	    cd web && npm ci --no-audit --no-fund --loglevel=error; \
+	  fi; \
+	fi
+
+chromium:
+	@command -v chromium >/dev/null 2>&1 || { \
+	  echo "installing Debian chromium for the browser tests"; \
+	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; }
+
+run: install
+	$(PY) -m server --host $(HOST) --port $(PORT)
+
+test: install-test
+	$(PY) -m pytest
+
+experiments: install
+	$(PY) -m sim.experiments.rudder_step --alpha-max 0 10 20 32 --json out/rudder_step.json --plot docs/img/rudder_step.png
+	$(PY) -m sim.experiments.accel_feedback --seeds 1 2 3 --json out/accel_feedback.json --plot docs/img/accel_feedback.png
+
+bench: install-test
+	$(PY) bench/step.py
+	@for b in bench/allocation.py bench/sessions.py; do [ -f $$b ] && $(PY) $$b || true; done
+
+clean:
+	rm -rf $(VENV) web/node_modules

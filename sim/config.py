@@ -1,0 +1,359 @@
+"""Typed configuration: vessel and scenario models loaded from TOML under config/.
+
+Every numeric field carries its allowed range; a bad file fails at load with
+ConfigError naming the file, the field and that range.
+"""
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Any, Literal
+
+import annotated_types
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
+VESSEL_DIR = CONFIG_DIR / "vessels"
+SCENARIO_DIR = CONFIG_DIR / "scenarios"
+
+
+class ConfigError(ValueError):
+    """A configuration file or object is malformed or out of range."""
+
+
+class Strict(BaseModel):
+    # Unknown keys are typos; non-finite numbers never enter the simulation.
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=False)
+
+
+Vec2 = tuple[float, float]
+Vec3 = tuple[float, float, float]
+
+
+def F(default: Any, lo: float | None = None, hi: float | None = None, unit: str = "", desc: str = "") -> Any:
+    """A field with a range, a unit and a description (used by the API and the gain pages)."""
+    extra = {"unit": unit} if unit else {}
+    return Field(default, ge=lo, le=hi, description=desc, json_schema_extra=extra or None)
+
+
+# --------------------------------------------------------------------------- vessel
+
+class Hull(Strict):
+    length: float = F(1.255, 0.1, 500, "m", "length over all L_OA (Table E.1)")
+    beam: float = F(0.29, 0.01, 100, "m", "beam [A]")
+    draft: float = F(0.11, 0.005, 30, "m", "draft [A]")
+
+
+class RigidBody(Strict):
+    mass: float = F(23.8, 1e-3, 1e9, "kg", "m (Table E.1)")
+    iz: float = F(1.76, 1e-6, 1e12, "kg m^2", "I_z (Table E.1)")
+    xg: float = F(0.0, -100, 100, "m", "x_G (Table E.1)")
+
+
+class AddedMass(Strict):
+    x_udot: float = F(-2.0, -1e9, 0, "kg", "X_u̇ (Table E.1)")
+    y_vdot: float = F(-10.0, -1e9, 0, "kg", "Y_v̇ (Table E.1)")
+    y_rdot: float = F(0.0, -1e10, 1e10, "kg m", "Y_ṙ (Table E.1)")
+    n_vdot: float = F(0.0, -1e10, 1e10, "kg m", "N_v̇ (Table E.1)")
+    n_rdot: float = F(-1.0, -1e12, 0, "kg m^2", "N_ṙ (Table E.1)")
+
+
+class Damping(Strict):
+    x_u: float = F(-2.0, -1e9, 0, "kg/s", "X_u (Table E.1)")
+    y_v: float = F(-7.0, -1e9, 0, "kg/s", "Y_v (Table E.1)")
+    y_r: float = F(-0.1, -1e10, 1e10, "kg m/s", "Y_r (Table E.1)")
+    n_v: float = F(-0.1, -1e10, 1e10, "kg m/s", "N_v (Table E.1)")
+    n_r: float = F(-0.5, -1e12, 0, "kg m^2/s", "N_r (Table E.1)")
+    # Quadratic terms [A]: the thesis names D_N(ν_r) (2.28) but gives no values.
+    x_uu: float = F(0.0, -1e9, 0, "kg/m", "X_|u|u [A]")
+    y_vv: float = F(0.0, -1e9, 0, "kg/m", "Y_|v|v [A]")
+    n_rr: float = F(0.0, -1e12, 0, "kg m^2", "N_|r|r [A]")
+
+
+class Hydrostatics(Strict):
+    """Decoupled heave/roll/pitch for the 3D view only (vessel-environment.md §4) [A]."""
+    awp: float = F(0.29, 1e-4, 1e5, "m^2", "waterplane area A_wp ≈ 0.8 L B")
+    gm_t: float = F(0.03, 1e-4, 100, "m", "transverse metacentric height GM_T")
+    gm_l: float = F(1.4, 1e-3, 1e4, "m", "longitudinal metacentric height GM_L")
+    ix: float = F(0.29, 1e-6, 1e12, "kg m^2", "roll inertia incl. added mass")
+    iy: float = F(3.5, 1e-6, 1e12, "kg m^2", "pitch inertia incl. added mass")
+    a33: float = F(23.8, 0, 1e9, "kg", "heave added mass (A33 ≈ m)")
+    zeta: float = F(0.1, 0.0, 2.0, "-", "damping ratio of the heave/roll/pitch modes")
+    z_thrust: float = F(0.08, -10, 100, "m", "thruster depth z_bt below the origin (2.59-2.60)")
+    wave_roll_gain: float = F(0.4, 0, 10, "rad/(rad)", "roll response per unit wave slope [A]")
+    wave_pitch_gain: float = F(0.4, 0, 10, "rad/(rad)", "pitch response per unit wave slope [A]")
+
+
+class Propeller(Strict):
+    k_tp: float = F(3.74e-3, 1e-9, 1e9, "N s^2", "k_Tp, ω ≥ 0 (E.5, Table E.2)")
+    k_tn: float = F(5.05e-3, 1e-9, 1e9, "N s^2", "k_Tn, ω < 0 (E.5, Table E.2)")
+    omega_max: float = F(30.0, 0.1, 1e4, "rev/s", "shaft-speed limit [A]")
+    time_constant: float = F(0.1, 0.0, 100, "s", "first-order shaft-speed lag [A]; 0 = ideal")
+    diameter: float = F(0.06, 1e-3, 20, "m", "propeller diameter d (D.55)")
+    k_q: float = F(0.03, 0.0, 1.0, "-", "torque coefficient K_Q at zero advance [A]; P = 2π K_Q ρ d⁵ |n|³")
+
+
+class Rudder(Strict):
+    k_lw: float = F(2.10e-2, 0, 10, "s", "k_Lω (Table E.3)")
+    k_ld1: float = F(0.927, 0, 10, "1/rad", "k_Lδ1 (Table E.3)")
+    k_ld2: float = F(-0.557, -10, 10, "1/rad^2", "k_Lδ2 (Table E.3)")
+    k_dw: float = F(9.64e-3, 0, 10, "s", "k_Dω (Table E.3)")
+    k_dd1: float = F(0.079, 0, 10, "1/rad", "k_Dδ1 (Table E.3)")
+    k_dd2: float = F(0.615, 0, 10, "1/rad^2", "k_Dδ2 (Table E.3)")
+    delta_max_deg: float = F(45.0, 0.0, 60.0, "deg", "rudder-angle limit δ_max [A] (allocation.md §1.5)")
+    rate_max_deg: float = F(0.0, 0.0, 1000.0, "deg/s", "rudder rate limit [A]; 0 = none")
+
+
+class Actuators(Strict):
+    main: Propeller = Propeller()
+    bow: Propeller = Propeller(k_tp=1.84e-4, k_tn=1.88e-4, omega_max=60.0, time_constant=0.1, diameter=0.03, k_q=0.025)
+    rudder: Rudder = Rudder()
+    port_xy: Vec2 = (-0.54, -0.075)       # r_t1 (E.9) [m]
+    starboard_xy: Vec2 = (-0.54, 0.075)   # r_t2 (E.10) [m]
+    bow_x: float = F(0.466, -100, 100, "m", "bow tunnel x; 0.466 m, not the printed 1.14 (docs/decisions.md)")
+
+
+class Sensors(Strict):
+    """Sensor mounting that belongs to the vessel (rates and noise live in the scenario)."""
+    imu_xyz: Vec3 = (0.0, 0.0, 0.0)   # lever arm p_bI of the IMU in b [m] (3.11)
+
+
+class Vessel(Strict):
+    name: str = "Cybership II"
+    scale: float = F(70.0, 1.0, 1000.0, "-", "Froude scale factor λ of the model")
+    rho: float = F(1000.0, 900, 1100, "kg/m^3", "water density (fresh water in the basin)")
+    g: float = F(9.81, 9.7, 9.9, "m/s^2", "gravity")
+    hull: Hull = Hull()
+    rigid_body: RigidBody = RigidBody()
+    added_mass: AddedMass = AddedMass()
+    damping: Damping = Damping()
+    hydrostatics: Hydrostatics = Hydrostatics()
+    actuators: Actuators = Actuators()
+    sensors: Sensors = Sensors()
+
+
+# --------------------------------------------------------------------------- scenario
+
+class SimulationSettings(Strict):
+    dt: float = F(0.02, 1e-4, 0.1, "s", "fixed physics step (RK4)")
+    control_period: float = F(0.04, 1e-4, 1.0, "s", "observer/controller/allocation period, a multiple of dt")
+    duration: float = F(60.0, 0.0, 1e6, "s", "default length of a headless run")
+    coriolis: bool = True        # C(ν) of (2.67); the thesis' CS2 model (E.2.2) leaves it out
+    nonlinear_damping: bool = False  # D_N(ν_r) of (2.28)
+    ideal_actuators: bool = False    # no shaft lag, no rudder rate limit
+
+
+class Current(Strict):
+    speed: float = F(0.0, 0.0, 5.0, "m/s", "mean current speed V_c")
+    direction_deg: float = F(0.0, -360, 360, "deg", "direction the current flows toward, from North (β_c)")
+    variation_speed: float = F(0.0, 0.0, 2.0, "m/s", "std of the slowly varying part (1st-order Markov)")
+    variation_direction_deg: float = F(0.0, 0.0, 90.0, "deg", "std of the slowly varying direction")
+    variation_time: float = F(120.0, 1.0, 1e5, "s", "time constant of the slow variation")
+    model: Literal["linear", "thesis"] = "linear"  # D_L ν_r, or current through D_N only (2.72)
+
+
+class Wind(Strict):
+    speed: float = F(0.0, 0.0, 30.0, "m/s", "mean wind speed V_w")
+    direction_deg: float = F(0.0, -360, 360, "deg", "direction the wind blows toward ψ_w")
+    gust_std: float = F(0.0, 0.0, 10.0, "m/s", "gust std (1st-order Markov on the speed)")
+    gust_time: float = F(5.0, 0.1, 1000, "s", "gust time constant")
+    rho_air: float = F(1.226, 1.0, 1.5, "kg/m^3", "air density")
+    area_frontal: float = F(0.03, 0.0, 1e4, "m^2", "A_T [A]")
+    area_lateral: float = F(0.10, 0.0, 1e5, "m^2", "A_L [A]")
+    cx: float = F(0.6, 0.0, 3.0, "-", "C_u peak [A]: C_u(γ) = cx cos γ")
+    cy: float = F(0.8, 0.0, 3.0, "-", "C_v peak [A]: C_v(γ) = cy sin γ")
+    cn: float = F(0.1, 0.0, 1.0, "-", "C_r peak [A]: C_r(γ) = cn sin 2γ")
+
+
+class Waves(Strict):
+    hs: float = F(0.0, 0.0, 0.5, "m", "significant wave height H_1/3 (model scale)")
+    tp: float = F(0.75, 0.2, 30.0, "s", "peak period T_p (the thesis' T_s)")
+    gamma: float = F(3.3, 1.0, 10.0, "-", "JONSWAP peakedness γ")
+    direction_deg: float = F(180.0, -360, 360, "deg", "direction the waves travel toward; 180 = head seas at ψ = 0")
+    n_components: int = F(100, 1, 2000, "-", "number of spectral components N")
+    omega_min_factor: float = F(0.5, 0.1, 1.0, "-", "lowest frequency / ω_p")
+    omega_max_factor: float = F(3.0, 1.0, 10.0, "-", "highest frequency / ω_p")
+    wf_motion: bool = True
+    drift: bool = True
+    rao_surge: float = F(0.5, 0.0, 5.0, "m/m", "WF surge motion per wave amplitude [A]")
+    rao_sway: float = F(0.5, 0.0, 5.0, "m/m", "WF sway motion per wave amplitude [A]")
+    rao_yaw: float = F(0.02, 0.0, 5.0, "rad/m", "WF yaw per wave amplitude [A]")
+    drift_coefficient: float = F(2.0, 0.0, 1e6, "N/m^2", "H_W: mean drift force per squared wave amplitude [A]")
+
+
+class Environment(Strict):
+    current: Current = Current()
+    wind: Wind = Wind()
+    waves: Waves = Waves()
+
+
+class FaultSettings(Strict):
+    """Initial fault state of one sensor (later changed live)."""
+    mode: Literal["none", "dropout", "freeze", "jump", "drift", "noisy"] = "none"
+    magnitude: float = F(0.0, -1e3, 1e3, "", "jump offset / drift rate / noise factor")
+
+
+class PositionSensor(Strict):
+    rate: float = F(10.0, 0.1, 200.0, "Hz", "update rate (camera ≈10 Hz)")
+    noise: float = F(0.01, 0.0, 10.0, "m", "white-noise std per axis")
+    delay: float = F(0.0, 0.0, 2.0, "s", "transport delay")
+    fault: FaultSettings = FaultSettings()
+
+
+class HeadingSensor(Strict):
+    rate: float = F(10.0, 0.1, 200.0, "Hz", "update rate")
+    noise_deg: float = F(0.2, 0.0, 10.0, "deg", "white-noise std")
+    fault: FaultSettings = FaultSettings()
+
+
+class ImuSensor(Strict):
+    rate: float = F(50.0, 1.0, 1000.0, "Hz", "output rate (≤ physics rate; the LN-200 runs 400 Hz raw)")
+    accel_noise: float = F(1.18e-3, 0.0, 1.0, "m/s^2", "accelerometer noise std (120 µg)")
+    accel_bias: Vec3 = (0.0, 0.0, 0.0)   # constant accelerometer bias [m/s^2]
+    gyro_noise: float = F(1e-4, 0.0, 1.0, "rad/s", "rate-gyro noise std")
+    gyro_bias: float = F(0.0, -1.0, 1.0, "rad/s", "rate-gyro bias")
+    lowpass_hz: float = F(2.0, 0.0, 100.0, "Hz", "IMU output low-pass cut-off (FIR f_c = 2 Hz, E.12); 0 = none")
+    gravity_leak: bool = True    # tilt (roll/pitch) leaks g into the horizontal accelerometers
+    fault: FaultSettings = FaultSettings()
+
+
+class SensorSettings(Strict):
+    position: PositionSensor = PositionSensor()
+    heading: HeadingSensor = HeadingSensor()
+    imu: ImuSensor = ImuSensor()
+
+
+class InitialState(Strict):
+    eta: Vec3 = (0.0, 0.0, 0.0)   # x N [m], y E [m], ψ [rad]
+    nu: Vec3 = (0.0, 0.0, 0.0)    # u, v [m/s], r [rad/s]
+
+
+Mode = Literal["standby", "joystick", "joystick_heading", "auto_heading", "auto_position"]
+AllocationMethod = Literal["pinv", "qp", "rudder"]
+
+
+class ControlSettings(Strict):
+    """What the DP system starts with (issues 3/4 read these)."""
+    mode: Mode = "standby"
+    setpoint: Vec3 = (0.0, 0.0, 0.0)          # η_sp: N [m], E [m], ψ [rad]
+    controller_preset: str = "default"
+    observer: Literal["b", "position_only", "none"] = "b"
+    reference_model: bool = True
+    allocation: AllocationMethod = "rudder"
+    alpha_max_deg: float = F(32.0, 0.0, 45.0, "deg", "rudder force-direction sector α_max (7.55)")
+
+
+class TimedEvent(Strict):
+    """A scripted command at time t (e.g. the Ch. 7 sway step at t = 2 s)."""
+    t: float = F(0.0, 0.0, 1e6, "s", "simulation time of the event")
+    type: Literal["setpoint", "mode", "tau", "actuators"]
+    value: dict[str, Any] = {}
+
+
+class Scenario(Strict):
+    name: str
+    description: str = ""
+    vessel: str = "cybership2"
+    simulation: SimulationSettings = SimulationSettings()
+    initial: InitialState = InitialState()
+    environment: Environment = Environment()
+    sensors: SensorSettings = SensorSettings()
+    control: ControlSettings = ControlSettings()
+    events: list[TimedEvent] = []
+
+
+# --------------------------------------------------------------------------- loading
+
+def _field_range(model: type[BaseModel], loc: tuple) -> str:
+    """The allowed range of the field at loc, from its ge/le metadata."""
+    cur: Any = model
+    info = None
+    for part in loc:
+        if isinstance(part, int) or not (isinstance(cur, type) and issubclass(cur, BaseModel)):
+            continue
+        info = cur.model_fields.get(part)
+        if info is None:
+            return ""
+        ann = info.annotation
+        cur = ann if isinstance(ann, type) and issubclass(ann, BaseModel) else None
+        if cur is None:
+            args = getattr(ann, "__args__", ())
+            cur = next((a for a in args if isinstance(a, type) and issubclass(a, BaseModel)), None)
+    if info is None:
+        return ""
+    lo = hi = None
+    for m in info.metadata:
+        if isinstance(m, annotated_types.Ge):
+            lo = m.ge
+        elif isinstance(m, annotated_types.Le):
+            hi = m.le
+    if lo is None and hi is None:
+        return ""
+    unit = (info.json_schema_extra or {}).get("unit", "") if isinstance(info.json_schema_extra, dict) else ""
+    lo_s = "-inf" if lo is None else f"{lo:g}"
+    hi_s = "inf" if hi is None else f"{hi:g}"
+    return f" (allowed range [{lo_s}, {hi_s}]{' ' + unit if unit else ''})"
+
+
+def format_validation_error(err: ValidationError, model: type[BaseModel], source: str = "") -> str:
+    lines = []
+    for e in err.errors():
+        loc = tuple(e["loc"])
+        where = ".".join(str(p) for p in loc) or "(root)"
+        lines.append(f"{where}: {e['msg']}{_field_range(model, loc)}")
+    head = f"{source}: " if source else ""
+    return head + "; ".join(lines)
+
+
+def validate(model: type[BaseModel], data: dict, source: str = "") -> Any:
+    try:
+        return model.model_validate(data)
+    except ValidationError as err:
+        raise ConfigError(format_validation_error(err, model, source)) from None
+
+
+def _read_toml(path: Path) -> dict:
+    try:
+        with path.open("rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such file") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{path}: malformed TOML: {err}") from None
+
+
+def load_vessel(name_or_path: str | Path = "cybership2") -> Vessel:
+    path = Path(name_or_path)
+    if path.suffix != ".toml":
+        path = VESSEL_DIR / f"{name_or_path}.toml"
+    return validate(Vessel, _read_toml(path), str(path))
+
+
+def scenario_names() -> list[str]:
+    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    path = Path(name_or_path)
+    if path.suffix != ".toml":
+        path = SCENARIO_DIR / f"{name_or_path}.toml"
+    data = _read_toml(path)
+    data.setdefault("name", path.stem)
+    scen = validate(Scenario, data, str(path))
+    check_scenario(scen, str(path))
+    return scen
+
+
+def check_scenario(scen: Scenario, source: str = "") -> None:
+    """Cross-field checks pydantic's per-field ranges cannot express."""
+    s = scen.simulation
+    ratio = s.control_period / s.dt
+    if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+        raise ConfigError(f"{source}: simulation.control_period: must be a whole multiple of simulation.dt "
+                          f"({s.dt:g} s), got {s.control_period:g} s")
+    if scen.sensors.imu.rate > 1.0 / s.dt + 1e-9:
+        raise ConfigError(f"{source}: sensors.imu.rate: must not exceed the physics rate 1/dt = {1/s.dt:g} Hz "
+                          f"(allowed range [1, {1/s.dt:g}] Hz)")
+    if not (VESSEL_DIR / f"{scen.vessel}.toml").exists():
+        raise ConfigError(f"{source}: vessel: unknown vessel '{scen.vessel}' "
+                          f"(allowed: {', '.join(sorted(p.stem for p in VESSEL_DIR.glob('*.toml')))})")
