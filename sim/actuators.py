@@ -16,16 +16,22 @@ NAMES = ("port", "starboard", "bow")
 
 
 def thrust(omega, k_tp: float, k_tn: float):
-    """Nominal thrust (E.5): k_Tp ω² ahead, k_Tn |ω| ω astern."""
+    """Nominal thrust (E.5): k_Tp ω² ahead, k_Tn |ω| ω astern. Scalars or arrays."""
+    if isinstance(omega, float | int):
+        return (k_tp if omega >= 0.0 else k_tn) * abs(omega) * omega
     omega = np.asarray(omega, dtype=float)
     return np.where(omega >= 0.0, k_tp, k_tn) * np.abs(omega) * omega
 
 
-def rudder_lift_drag(t, omega, delta, r) -> tuple[np.ndarray, np.ndarray]:
-    """Rudder lift and drag (E.6)-(E.7); zero when the propeller runs astern."""
-    t = np.asarray(t, dtype=float)
-    omega = np.asarray(omega, dtype=float)
-    delta = np.asarray(delta, dtype=float)
+def rudder_lift_drag(t, omega, delta, r):
+    """Rudder lift and drag (E.6)-(E.7); zero when the propeller runs astern. Scalars or arrays."""
+    if isinstance(omega, float | int):
+        if omega < 0.0:
+            return 0.0, 0.0
+        ad = abs(delta)
+        return (t * (1.0 + r.k_lw * omega) * (r.k_ld1 + r.k_ld2 * ad) * delta,
+                t * (1.0 + r.k_dw * omega) * (r.k_dd1 * ad + r.k_dd2 * delta * delta))
+    t, omega, delta = (np.asarray(a, dtype=float) for a in (t, omega, delta))
     ahead = omega >= 0.0
     lift = t * (1.0 + r.k_lw * omega) * (r.k_ld1 + r.k_ld2 * np.abs(delta)) * delta
     drag = t * (1.0 + r.k_dw * omega) * (r.k_dd1 * np.abs(delta) + r.k_dd2 * delta * delta)
@@ -45,20 +51,26 @@ class Geometry:
 
 def unit_forces(vessel: Vessel, omega, delta) -> np.ndarray:
     """Body force (F_x, F_y) of each actuator, shape (3, 2) (E.8), (D.52)."""
-    a = vessel.actuators
-    omega = np.asarray(omega, dtype=float)
-    delta = np.asarray(delta, dtype=float)
-    t_main = thrust(omega[:2], a.main.k_tp, a.main.k_tn)
-    lift, drag = rudder_lift_drag(t_main, omega[:2], delta, a.rudder)
-    t_bow = float(thrust(omega[2], a.bow.k_tp, a.bow.k_tn))
-    return np.array([[t_main[0] - drag[0], lift[0]],
-                     [t_main[1] - drag[1], lift[1]],
-                     [0.0, t_bow]])
+    return np.array(_unit_forces(vessel.actuators, *map(float, omega), *map(float, delta)))
 
 
-def forces_to_tau(xy: np.ndarray, f: np.ndarray) -> np.ndarray:
+def _unit_forces(a, w1: float, w2: float, w3: float, d1: float, d2: float) -> tuple:
+    # Scalar arithmetic: this runs every physics step and is ~10× faster than numpy for 3 actuators.
+    m, r = a.main, a.rudder
+    t1, t2 = thrust(w1, m.k_tp, m.k_tn), thrust(w2, m.k_tp, m.k_tn)
+    l1, dr1 = rudder_lift_drag(t1, w1, d1, r)
+    l2, dr2 = rudder_lift_drag(t2, w2, d2, r)
+    return ((t1 - dr1, l1), (t2 - dr2, l2), (0.0, thrust(w3, a.bow.k_tp, a.bow.k_tn)))
+
+
+def forces_to_tau(xy, f) -> np.ndarray:
     """τ = Σ [F_x, F_y, l_x F_y − l_y F_x] (7.5)."""
-    return np.array([f[:, 0].sum(), f[:, 1].sum(), float(np.sum(xy[:, 0] * f[:, 1] - xy[:, 1] * f[:, 0]))])
+    return np.array(_forces_to_tau(xy, f))
+
+
+def _forces_to_tau(xy, f) -> tuple[float, float, float]:
+    return (f[0][0] + f[1][0] + f[2][0], f[0][1] + f[1][1] + f[2][1],
+            sum(xy[i][0] * f[i][1] - xy[i][1] * f[i][0] for i in range(3)))
 
 
 def actuator_forces(vessel: Vessel, omega, delta) -> np.ndarray:
@@ -66,12 +78,16 @@ def actuator_forces(vessel: Vessel, omega, delta) -> np.ndarray:
     return forces_to_tau(Geometry.of(vessel).xy, unit_forces(vessel, omega, delta))
 
 
-def shaft_power(vessel: Vessel, omega) -> np.ndarray:
-    """Absolute shaft power [W] per actuator, P = 2π K_Q ρ d⁵ |n|³ (∝ ω³, L2835) [A: K_Q]."""
+def power_coefficients(vessel: Vessel) -> tuple[float, float, float]:
+    """c_i in P_i = c_i |n_i|³ [W], c = 2π K_Q ρ d⁵ [A: K_Q]."""
     a = vessel.actuators
-    omega = np.abs(np.asarray(omega, dtype=float))
-    c = np.array([a.main.k_q * a.main.diameter ** 5] * 2 + [a.bow.k_q * a.bow.diameter ** 5])
-    return 2.0 * math.pi * vessel.rho * c * omega ** 3
+    cm = 2.0 * math.pi * vessel.rho * a.main.k_q * a.main.diameter ** 5
+    return cm, cm, 2.0 * math.pi * vessel.rho * a.bow.k_q * a.bow.diameter ** 5
+
+
+def shaft_power(vessel: Vessel, omega) -> np.ndarray:
+    """Absolute shaft power [W] per actuator, ∝ |ω|³ (L2835)."""
+    return np.asarray(power_coefficients(vessel)) * np.abs(np.asarray(omega, dtype=float)) ** 3
 
 
 def omega_limits(vessel: Vessel) -> np.ndarray:
@@ -103,6 +119,8 @@ class ActuatorDynamics:
         a = vessel.actuators
         self.vessel = vessel
         self.xy = Geometry.of(vessel).xy
+        self._xy = self.xy.tolist()
+        self._pc = np.asarray(power_coefficients(vessel))
         self.omega_max = omega_limits(vessel)
         self.delta_max = delta_limit(vessel)
         tc = np.array([a.main.time_constant, a.main.time_constant, a.bow.time_constant])
@@ -128,5 +146,9 @@ class ActuatorDynamics:
     def forces(self) -> np.ndarray:
         return unit_forces(self.vessel, self.state.omega, self.state.delta)
 
-    def tau(self) -> np.ndarray:
-        return forces_to_tau(self.xy, self.forces())
+    def tau(self) -> tuple[float, float, float]:
+        w, d = self.state.omega.tolist(), self.state.delta.tolist()
+        return _forces_to_tau(self._xy, _unit_forces(self.vessel.actuators, *w, *d))
+
+    def power(self) -> np.ndarray:
+        return self._pc * np.abs(self.state.omega) ** 3

@@ -1,0 +1,1 @@
+"""Environment: current, wind and waves (vessel-environment.md §2)."""

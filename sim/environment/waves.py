@@ -1,0 +1,103 @@
+"""Irregular long-crested waves: a seeded sum of JONSWAP components.
+
+- Elevation ζ(t) = Σ a_k cos(θ_k), θ_k = ω_k t + ε_k, at the Earth-frame origin (2.80). Evaluating
+  at a fixed point keeps twin sessions comparable and costs one sin/cos pair per component.
+- First-order (WF) motion is superposed on the LF states (3.37-3.38, 4.25-4.27): along the
+  propagation direction a body displacement a_k·RAO·sin θ_k, so WF velocity and acceleration are
+  its exact time derivatives. Surge/sway/yaw RAO gains are [A] (the thesis models WF motion, not
+  forces, and gives no RAO).
+- Slowly varying drift (2.82) in the form the spec recommends, f = H_W |Σ a_k e^{jθ_k}|²
+  with a constant H_W [A]: mean H_W Σ a_k², difference-frequency content only.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sim.config import Waves as WavesConfig
+
+
+def jonswap(omega: np.ndarray, hs: float, tp: float, gamma: float) -> np.ndarray:
+    """JONSWAP S(ω) [m² s] scaled so that m0 = Hs²/16 over all ω (DNV form, A_γ = 1 − 0.287 ln γ)."""
+    wp = 2.0 * math.pi / tp
+    omega = np.asarray(omega, dtype=float)
+    sigma = np.where(omega <= wp, 0.07, 0.09)
+    peak = gamma ** np.exp(-((omega - wp) ** 2) / (2.0 * sigma ** 2 * wp ** 2))
+    a_gamma = 1.0 - 0.287 * math.log(gamma)
+    return a_gamma * (5.0 / 16.0) * hs ** 2 * wp ** 4 * omega ** -5.0 * np.exp(-1.25 * (wp / omega) ** 4) * peak
+
+
+def components(cfg: WavesConfig, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Frequencies (jittered inside equal bins, so the record does not repeat), amplitudes and phases.
+
+    Amplitudes a_k = √(2 S(ω_k) Δω), rescaled so Σ a_k²/2 = Hs²/16 exactly: 4·std(ζ) → Hs.
+    """
+    n = cfg.n_components
+    wp = 2.0 * math.pi / cfg.tp
+    lo, hi = cfg.omega_min_factor * wp, cfg.omega_max_factor * wp
+    dw = (hi - lo) / n
+    omega = lo + dw * (np.arange(n) + rng.uniform(0.0, 1.0, n))
+    phase = rng.uniform(0.0, 2.0 * math.pi, n)
+    amp = np.sqrt(2.0 * jonswap(omega, max(cfg.hs, 1e-12), cfg.tp, cfg.gamma) * dw)
+    total = float(np.sum(amp ** 2))
+    amp = amp * (math.sqrt(cfg.hs ** 2 / 8.0 / total) if cfg.hs > 0 and total > 0 else 0.0)
+    return omega, amp, phase
+
+
+class Waves:
+    """Wave state at time t: elevation, WF motion (body axes) and drift force (Earth axes)."""
+
+    def __init__(self, cfg: WavesConfig, rng: np.random.Generator):
+        self.rng = rng
+        self.configure(cfg)
+
+    def configure(self, cfg: WavesConfig) -> None:
+        self.cfg = cfg
+        # The draws happen on every (re)configuration, in a fixed order: deterministic per seed and command log.
+        self.omega, self.amp, self.phase = components(cfg, self.rng)
+        self.direction = math.radians(cfg.direction_deg)
+        g = 9.81
+        k = self.omega ** 2 / g  # deep-water wave number
+        a, w = self.amp, self.omega
+        # Rows evaluated against sin θ and cos θ: [ζ, displacement, velocity, acceleration, slope].
+        self._ws = np.vstack([np.zeros_like(a), a, np.zeros_like(a), -a * w ** 2, a * k])
+        self._wc = np.vstack([a, np.zeros_like(a), a * w, np.zeros_like(a), np.zeros_like(a)])
+        self.active = cfg.hs > 0.0
+        self.zero()
+
+    def zero(self) -> None:
+        self.elevation = 0.0
+        self.disp = self.vel = self.acc = self.slope = 0.0
+        self.drift = 0.0
+
+    def update(self, t: float) -> None:
+        """Evaluate all components at time t (one sin/cos pair each)."""
+        if not self.active:
+            return
+        th = self.omega * t + self.phase
+        s, c = np.sin(th), np.cos(th)
+        out = self._ws @ s + self._wc @ c
+        self.elevation, self.disp, self.vel, self.acc, self.slope = (float(x) for x in out)
+        # |Σ a_k e^{jθ_k}|² = (Σ a cos θ)² + (Σ a sin θ)²; the first is the elevation itself.
+        self.drift = self.cfg.drift_coefficient * (self.elevation ** 2 + self.disp ** 2) if self.cfg.drift else 0.0
+
+    def wf_motion(self, psi: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """WF position (Earth: N, E, ψ), velocity and acceleration (body: u, v, r) at heading ψ."""
+        if not (self.active and self.cfg.wf_motion):
+            z = np.zeros(3)
+            return z, z, z
+        rel = self.direction - psi           # propagation direction seen from the hull
+        gx = self.cfg.rao_surge * math.cos(rel)
+        gy = self.cfg.rao_sway * math.sin(rel)
+        gr = self.cfg.rao_yaw * math.sin(2.0 * rel)
+        c, s = math.cos(psi), math.sin(psi)
+        d = self.disp
+        pos = np.array([c * gx * d - s * gy * d, s * gx * d + c * gy * d, gr * d])
+        vel = np.array([gx, gy, gr]) * self.vel
+        acc = np.array([gx, gy, gr]) * self.acc
+        return pos, vel, acc
+
+    def drift_force_n(self) -> tuple[float, float]:
+        """Slowly varying drift force in the Earth frame, along the propagation direction."""
+        return self.drift * math.cos(self.direction), self.drift * math.sin(self.direction)

@@ -1,0 +1,205 @@
+"""Sensors: position reference, heading and IMU, each with fault hooks (vessel-environment.md §3, §6).
+
+Each sensor samples on its own grid of physics steps (rate rounded to a whole number of steps),
+draws its noise from its own seeded stream, and holds its latest sample in between.
+Faults (the L235 signal-quality list): dropout, freeze, jump, drift, noisy.
+  - position: jump/drift magnitude in m (m/s) added to North
+  - heading: jump/drift magnitude in deg (deg/s)
+  - imu: jump/drift magnitude in m/s² (m/s³) added to the surge accelerometer bias
+  - noisy: noise std multiplied by (1 + magnitude)
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim.config import SensorSettings
+from sim.interfaces import Measurements
+
+FAULT_MODES = ("none", "dropout", "freeze", "jump", "drift", "noisy")
+
+
+@dataclass
+class Fault:
+    mode: str = "none"
+    magnitude: float = 0.0
+    since: float = 0.0
+
+    def offset(self, t: float) -> float:
+        if self.mode == "jump":
+            return self.magnitude
+        if self.mode == "drift":
+            return self.magnitude * (t - self.since)
+        return 0.0
+
+    def noise_factor(self) -> float:
+        return 1.0 + abs(self.magnitude) if self.mode == "noisy" else 1.0
+
+
+def steps_per_sample(rate: float, dt: float) -> int:
+    return max(1, int(round(1.0 / (rate * dt))))
+
+
+def gravity_body(g: float, roll: float, pitch: float) -> np.ndarray:
+    """g^b = g [−sin θ, sin φ cos θ, cos φ cos θ] (3.17)."""
+    return np.array(_gravity(g, roll, pitch))
+
+
+class _Sampled:
+    """Common sample-and-hold and fault logic."""
+
+    def __init__(self, every: int, rng: np.random.Generator, fault_mode: str, fault_mag: float):
+        self.every = every
+        self.rng = rng
+        self.fault = Fault(fault_mode, fault_mag, 0.0)
+        self.valid = True
+        self.new = False
+        self.t_sample = -math.inf
+
+    def set_fault(self, mode: str, magnitude: float, t: float) -> None:
+        if mode not in FAULT_MODES:
+            raise ValueError(f"fault mode: must be one of {', '.join(FAULT_MODES)}, got {mode!r}")
+        self.fault = Fault(mode, float(magnitude), t)
+
+    def due(self, step: int) -> bool:
+        return step % self.every == 0
+
+
+class PositionReference(_Sampled):
+    def __init__(self, cfg, dt: float, rng: np.random.Generator):
+        super().__init__(steps_per_sample(cfg.rate, dt), rng, cfg.fault.mode, cfg.fault.magnitude)
+        self.noise = cfg.noise
+        self.delay_steps = int(round(cfg.delay / dt))
+        self.buffer: deque = deque(maxlen=self.delay_steps + 1)
+        self.value = np.zeros(2)
+
+    def sample(self, step: int, t: float, true_ne) -> None:
+        self.buffer.append(true_ne)
+        if not self.due(step):
+            return
+        noise = self.rng.standard_normal(2) * self.noise * self.fault.noise_factor()
+        f = self.fault
+        if f.mode == "dropout":
+            self.valid = False
+            return
+        self.valid = True
+        if f.mode == "freeze":
+            self.new = True
+            return
+        self.value = np.asarray(self.buffer[0], dtype=float) + noise + np.array([f.offset(t), 0.0])
+        self.t_sample = t
+        self.new = True
+
+
+class HeadingSensor(_Sampled):
+    def __init__(self, cfg, dt: float, rng: np.random.Generator):
+        super().__init__(steps_per_sample(cfg.rate, dt), rng, cfg.fault.mode, cfg.fault.magnitude)
+        self.noise = math.radians(cfg.noise_deg)
+        self.value = 0.0
+
+    def sample(self, step: int, t: float, true_psi: float) -> None:
+        if not self.due(step):
+            return
+        noise = float(self.rng.standard_normal()) * self.noise * self.fault.noise_factor()
+        f = self.fault
+        if f.mode == "dropout":
+            self.valid = False
+            return
+        self.valid = True
+        if f.mode == "freeze":
+            self.new = True
+            return
+        psi = true_psi + noise + math.radians(f.offset(t))
+        self.value = math.atan2(math.sin(psi), math.cos(psi))
+        self.t_sample = t
+        self.new = True
+
+
+class Imu(_Sampled):
+    """Accelerometers (specific force, 3.16-3.18) and rate gyros, with noise, bias and lever arm."""
+
+    def __init__(self, cfg, dt: float, rng: np.random.Generator, g: float, lever_arm):
+        super().__init__(steps_per_sample(cfg.rate, dt), rng, cfg.fault.mode, cfg.fault.magnitude)
+        self.cfg = cfg
+        self.g = g
+        self.lever = tuple(float(v) for v in lever_arm)
+        self.bias = tuple(float(v) for v in cfg.accel_bias)
+        self.accel = -gravity_body(g, 0.0, 0.0)
+        self.accel_comp = np.zeros(3)
+        self.gyro = np.zeros(3)
+        lp = cfg.lowpass_hz
+        self.alpha = 1.0 - math.exp(-2.0 * math.pi * lp * dt * self.every) if lp > 0 else 1.0
+
+    def sample(self, step: int, t: float, acc_b, gyro_true, r_dot: float, tilt, tilt_comp) -> None:
+        """acc_b: true acceleration of the body origin in b (3); tilt: (roll, pitch) true; tilt_comp: what the VRU knows."""
+        if not self.due(step):
+            return
+        cfg = self.cfg
+        n = self.rng.standard_normal(6).tolist()
+        f = self.fault
+        if f.mode == "dropout":
+            self.valid = False
+            return
+        self.valid = True
+        if f.mode == "freeze":
+            self.new = True
+            return
+        r = gyro_true[2]
+        x, y, _ = self.lever
+        g, gc = _gravity(self.g, *tilt), _gravity(self.g, *tilt_comp)
+        na, ng = cfg.accel_noise * f.noise_factor(), cfg.gyro_noise * f.noise_factor()
+        bx = self.bias[0] + f.offset(t)
+        # Lever arm (3.13) in the plane: a_I = a + (S²(ω) + S(ω̇)) p_bI; specific force f = a − g^b (3.16).
+        spec = (acc_b[0] - r * r * x - r_dot * y - g[0] + bx + n[0] * na,
+                acc_b[1] - r * r * y + r_dot * x - g[1] + self.bias[1] + n[1] * na,
+                acc_b[2] - g[2] + self.bias[2] + n[2] * na)
+        gyro = [gyro_true[i] + (cfg.gyro_bias if i == 2 else 0.0) + n[3 + i] * ng for i in range(3)]
+        a = self.alpha
+        acc = [p + a * (q - p) for p, q in zip(self.accel, spec)]
+        self.accel = np.array(acc)
+        self.gyro = np.array([p + a * (q - p) for p, q in zip(self.gyro, gyro)])
+        # Static g-compensation (3.29): â = y_acc + R̂ g^p with the VRU's roll/pitch.
+        self.accel_comp = np.array([acc[0] + gc[0], acc[1] + gc[1], acc[2] + gc[2]])
+        self.t_sample = t
+        self.new = True
+
+
+def _gravity(g: float, roll: float, pitch: float) -> tuple[float, float, float]:
+    cp = math.cos(pitch)
+    return -g * math.sin(pitch), g * math.sin(roll) * cp, g * math.cos(roll) * cp
+
+
+class Sensors:
+    def __init__(self, cfg: SensorSettings, dt: float, rngs: list[np.random.Generator], g: float, lever_arm):
+        self.position = PositionReference(cfg.position, dt, rngs[0])
+        self.heading = HeadingSensor(cfg.heading, dt, rngs[1])
+        self.imu = Imu(cfg.imu, dt, rngs[2], g, lever_arm)
+
+    def by_name(self, name: str) -> _Sampled:
+        try:
+            return {"position": self.position, "heading": self.heading, "imu": self.imu}[name]
+        except KeyError:
+            raise ValueError(f"sensor: must be one of position, heading, imu, got {name!r}") from None
+
+    def measurements(self, t: float) -> Measurements:
+        """The GNC's view at a control instant; clears the 'new sample' flags."""
+        p, h, i = self.position, self.heading, self.imu
+        m = Measurements(t=t, position=p.value.copy(), position_valid=p.valid, position_new=p.new and p.valid,
+                         heading=h.value, heading_valid=h.valid, heading_new=h.new and h.valid,
+                         accel=i.accel.copy(), accel_comp=i.accel_comp.copy(), gyro=i.gyro.copy(),
+                         imu_valid=i.valid)
+        p.new = h.new = i.new = False
+        return m
+
+    def snapshot(self, t: float) -> dict:
+        p, h, i = self.position, self.heading, self.imu
+        return {
+            "position": {"value": p.value.tolist(), "valid": p.valid, "age": t - p.t_sample if p.t_sample > -1e300 else None},
+            "heading": {"value": h.value, "valid": h.valid},
+            "imu": {"accel": i.accel.tolist(), "accel_comp": i.accel_comp.tolist(), "gyro": i.gyro.tolist(), "valid": i.valid},
+            "faults": {n: {"mode": s.fault.mode, "magnitude": s.fault.magnitude}
+                       for n, s in (("position", p), ("heading", h), ("imu", i))},
+        }
