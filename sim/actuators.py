@@ -120,14 +120,17 @@ class ActuatorDynamics:
         self.vessel = vessel
         self.xy = Geometry.of(vessel).xy
         self._xy = self.xy.tolist()
-        self._pc = np.asarray(power_coefficients(vessel))
+        self._pc = power_coefficients(vessel)
         self.omega_max = omega_limits(vessel)
         self.delta_max = delta_limit(vessel)
         tc = np.array([a.main.time_constant, a.main.time_constant, a.bow.time_constant])
         self.decay = np.where((tc > 0) & (not ideal), np.exp(-dt / np.maximum(tc, 1e-12)), 0.0)
         rate = math.radians(a.rudder.rate_max_deg)
         self.max_step = rate * dt if (rate > 0 and not ideal) else math.inf
+        self._decay = self.decay.tolist()
         self.state = ActuatorState()
+        self._cmd = ([0.0] * 3, [0.0] * 2)
+        self._w, self._d = [0.0] * 3, [0.0] * 2
         self.tripped = np.zeros(3, dtype=bool)     # fault hook: thruster trip -> ω command 0
         self.rudder_stuck = np.zeros(2, dtype=bool)  # fault hook: rudder holds its angle
 
@@ -135,20 +138,29 @@ class ActuatorDynamics:
         s = self.state
         s.omega_cmd = np.clip(np.asarray(omega, dtype=float), -self.omega_max, self.omega_max)
         s.delta_cmd = np.clip(np.asarray(delta, dtype=float), -self.delta_max, self.delta_max)
+        self._cmd = (s.omega_cmd.tolist(), s.delta_cmd.tolist())
 
     def step(self) -> None:
+        # Scalar loop: runs every physics step, several times faster than numpy on 3 elements.
         s = self.state
-        target = np.where(self.tripped, 0.0, s.omega_cmd)
-        s.omega = target + (s.omega - target) * self.decay
-        d_target = np.where(self.rudder_stuck, s.delta, s.delta_cmd)
-        s.delta = s.delta + np.clip(d_target - s.delta, -self.max_step, self.max_step)
+        w_cmd, d_cmd = self._cmd
+        w, d = s.omega.tolist(), s.delta.tolist()
+        for i in range(3):
+            target = 0.0 if self.tripped[i] else w_cmd[i]
+            w[i] = target + (w[i] - target) * self._decay[i]
+        lim = self.max_step
+        for i in range(2):
+            if not self.rudder_stuck[i]:
+                d[i] += min(max(d_cmd[i] - d[i], -lim), lim)
+        self._w, self._d = w, d
+        s.omega, s.delta = np.array(w), np.array(d)
 
     def forces(self) -> np.ndarray:
         return unit_forces(self.vessel, self.state.omega, self.state.delta)
 
     def tau(self) -> tuple[float, float, float]:
-        w, d = self.state.omega.tolist(), self.state.delta.tolist()
-        return _forces_to_tau(self._xy, _unit_forces(self.vessel.actuators, *w, *d))
+        return _forces_to_tau(self._xy, _unit_forces(self.vessel.actuators, *self._w, *self._d))
 
-    def power(self) -> np.ndarray:
-        return self._pc * np.abs(self.state.omega) ** 3
+    def power(self) -> tuple[float, float, float]:
+        c, w = self._pc, self._w
+        return c[0] * abs(w[0]) ** 3, c[1] * abs(w[1]) ** 3, c[2] * abs(w[2]) ** 3

@@ -212,7 +212,10 @@ class ImuSensor(Strict):
     accel_bias: Vec3 = (0.0, 0.0, 0.0)   # constant accelerometer bias [m/s^2]
     gyro_noise: float = F(1e-4, 0.0, 1.0, "rad/s", "rate-gyro noise std")
     gyro_bias: float = F(0.0, -1.0, 1.0, "rad/s", "rate-gyro bias")
-    lowpass_hz: float = F(2.0, 0.0, 100.0, "Hz", "IMU output low-pass cut-off (FIR f_c = 2 Hz, E.12); 0 = none")
+    # The LN-200 FIR (f_c = 2 Hz, run forward and backward, E.12-E.13) is zero-phase with a 10 ms delay, i.e.
+    # transparent below 2 Hz at this output rate; accel_noise is the noise after it. An optional causal
+    # first-order low-pass is offered for experiments (it adds phase lag at the wave frequency).
+    lowpass_hz: float = F(0.0, 0.0, 100.0, "Hz", "optional first-order low-pass on the IMU output; 0 = none")
     gravity_leak: bool = True    # tilt (roll/pitch) leaks g into the horizontal accelerometers
     fault: FaultSettings = FaultSettings()
 

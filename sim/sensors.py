@@ -127,9 +127,9 @@ class Imu(_Sampled):
         self.g = g
         self.lever = tuple(float(v) for v in lever_arm)
         self.bias = tuple(float(v) for v in cfg.accel_bias)
-        self.accel = -gravity_body(g, 0.0, 0.0)
-        self.accel_comp = np.zeros(3)
-        self.gyro = np.zeros(3)
+        self._accel = (0.0, 0.0, -g)
+        self._accel_comp = (0.0, 0.0, 0.0)
+        self._gyro = (0.0, 0.0, 0.0)
         lp = cfg.lowpass_hz
         self.alpha = 1.0 - math.exp(-2.0 * math.pi * lp * dt * self.every) if lp > 0 else 1.0
 
@@ -156,15 +156,29 @@ class Imu(_Sampled):
         spec = (acc_b[0] - r * r * x - r_dot * y - g[0] + bx + n[0] * na,
                 acc_b[1] - r * r * y + r_dot * x - g[1] + self.bias[1] + n[1] * na,
                 acc_b[2] - g[2] + self.bias[2] + n[2] * na)
-        gyro = [gyro_true[i] + (cfg.gyro_bias if i == 2 else 0.0) + n[3 + i] * ng for i in range(3)]
+        gyro = (gyro_true[0] + n[3] * ng, gyro_true[1] + n[4] * ng, gyro_true[2] + cfg.gyro_bias + n[5] * ng)
         a = self.alpha
-        acc = [p + a * (q - p) for p, q in zip(self.accel, spec)]
-        self.accel = np.array(acc)
-        self.gyro = np.array([p + a * (q - p) for p, q in zip(self.gyro, gyro)])
+        if a < 1.0:
+            spec = tuple(p + a * (q - p) for p, q in zip(self._accel, spec))
+            gyro = tuple(p + a * (q - p) for p, q in zip(self._gyro, gyro))
+        self._accel, self._gyro = spec, gyro
         # Static g-compensation (3.29): â = y_acc + R̂ g^p with the VRU's roll/pitch.
-        self.accel_comp = np.array([acc[0] + gc[0], acc[1] + gc[1], acc[2] + gc[2]])
+        self._accel_comp = (spec[0] + gc[0], spec[1] + gc[1], spec[2] + gc[2])
         self.t_sample = t
         self.new = True
+
+    # Arrays for readers; the hot path keeps tuples.
+    @property
+    def accel(self) -> np.ndarray:
+        return np.array(self._accel)
+
+    @property
+    def accel_comp(self) -> np.ndarray:
+        return np.array(self._accel_comp)
+
+    @property
+    def gyro(self) -> np.ndarray:
+        return np.array(self._gyro)
 
 
 def _gravity(g: float, roll: float, pitch: float) -> tuple[float, float, float]:
@@ -189,7 +203,7 @@ class Sensors:
         p, h, i = self.position, self.heading, self.imu
         m = Measurements(t=t, position=p.value.copy(), position_valid=p.valid, position_new=p.new and p.valid,
                          heading=h.value, heading_valid=h.valid, heading_new=h.new and h.valid,
-                         accel=i.accel.copy(), accel_comp=i.accel_comp.copy(), gyro=i.gyro.copy(),
+                         accel=i.accel, accel_comp=i.accel_comp, gyro=i.gyro,
                          imu_valid=i.valid)
         p.new = h.new = i.new = False
         return m

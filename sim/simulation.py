@@ -28,6 +28,7 @@ from sim.vessel import VesselModel
 
 # Independent random streams, spawned from the seed in this fixed order.
 STREAMS = ("waves", "current", "wind", "position", "heading", "imu")
+RESYNC = 1000   # re-evaluate the wave phasors from t every RESYNC steps (bounds rounding drift)
 
 
 def wrap(a: float) -> float:
@@ -64,8 +65,8 @@ class Simulation:
         self._ideal_tau: np.ndarray | None = None
         self.last_command: ActuatorCommand | None = None
         self.gnc: Any = None
-        self.energy = np.zeros(3)
-        self.power = np.zeros(3)
+        self.energy = [0.0, 0.0, 0.0]   # J per actuator since the start
+        self.power = (0.0, 0.0, 0.0)    # W per actuator
         self._events = sorted(scenario.events, key=lambda e: e.t)
         self._next_event = 0
         self._omega_max = omega_limits(self.vessel)
@@ -186,11 +187,15 @@ class Simulation:
         t = self.t
         self.current.step()
         self.wind.step()
-        self.waves.update(t)
+        if self.step_count % RESYNC == 0:
+            self.waves.update(t)
+        else:
+            self.waves.advance(self.dt)
         self.eta_wf, self.nu_wf, self.acc_wf = self.waves.wf_motion(self.x[2])
         self.attitude.step(self.tau_thr, self.waves.elevation, self.waves.slope, self.waves.direction - self.x[2])
-        p = self.actuators.power() if self._ideal_tau is None else np.zeros(3)
-        self.energy += 0.5 * (self.power + p) * self.dt
+        p = self.actuators.power() if self._ideal_tau is None else (0.0, 0.0, 0.0)
+        h = 0.5 * self.dt
+        self.energy = [e + h * (a + b) for e, a, b in zip(self.energy, self.power, p)]   # trapezoid
         self.power = p
         self._sample_sensors()
 
@@ -201,12 +206,12 @@ class Simulation:
         self.sensors.heading.sample(k, t, wrap(x[2] + wf[2]))
         u, v, r = x[3], x[4], x[5]
         nd, aw = self.nu_dot, self.acc_wf
-        acc_b = (nd[0] - r * v + float(aw[0]), nd[1] + r * u + float(aw[1]), 0.0)   # a^b = ν̇ + r S ν (3.15, 4.75) + WF
+        acc_b = (nd[0] - r * v + aw[0], nd[1] + r * u + aw[1], 0.0)   # a^b = ν̇ + r S ν (3.15, 4.75) + WF
         att = self.attitude
         tilt = (att.roll, att.pitch)
         tilt_comp = (att.lf[1], att.lf[2]) if self.scenario.sensors.imu.gravity_leak else tilt
-        gyro = (att.rates[1], att.rates[2], r + float(self.nu_wf[2]))
-        self.sensors.imu.sample(k, t, acc_b, gyro, nd[2] + float(aw[2]), tilt, tilt_comp)
+        gyro = (att.rates[1], att.rates[2], r + self.nu_wf[2])
+        self.sensors.imu.sample(k, t, acc_b, gyro, nd[2] + aw[2], tilt, tilt_comp)
 
     def run(self, seconds: float) -> "Simulation":
         """Advance by `seconds` of simulated time, as fast as it goes."""
@@ -243,9 +248,9 @@ class Simulation:
             "attitude": {"heave": self.attitude.heave, "roll": self.attitude.roll, "pitch": self.attitude.pitch},
             "eta_wf": [float(v) for v in self.eta_wf],
             "actuators": actuators,
-            "power_total": float(self.power.sum()),
-            "energy": {"port": float(self.energy[0]), "starboard": float(self.energy[1]),
-                       "bow": float(self.energy[2]), "total": float(self.energy.sum())},
+            "power_total": float(sum(self.power)),
+            "energy": {"port": self.energy[0], "starboard": self.energy[1],
+                       "bow": self.energy[2], "total": float(sum(self.energy))},
             "tau_thr": [float(v) for v in self.tau_thr],
             "tau_env": [float(v) for v in self.tau_env],
             "environment": {

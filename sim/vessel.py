@@ -103,16 +103,17 @@ class VesselModel:
     def step(self, x, tau, vc_n, h: float) -> tuple[tuple, tuple]:
         """One RK4 step with τ and current held (zero-order hold). Returns (x_next, ν̇ at the start)."""
         f = self.rhs
-        k1 = f(x, tau, vc_n)
-        x2 = tuple(xi + 0.5 * h * ki for xi, ki in zip(x, k1))
-        k2 = f(x2, tau, vc_n)
-        x3 = tuple(xi + 0.5 * h * ki for xi, ki in zip(x, k2))
-        k3 = f(x3, tau, vc_n)
-        x4 = tuple(xi + h * ki for xi, ki in zip(x, k3))
-        k4 = f(x4, tau, vc_n)
-        h6 = h / 6.0
-        xn = tuple(xi + h6 * (a + 2.0 * b + 2.0 * c + d) for xi, a, b, c, d in zip(x, k1, k2, k3, k4))
-        return xn, k1[3:]
+        x0, x1, x2, x3, x4, x5 = x
+        a0, a1, a2, a3, a4, a5 = f(x, tau, vc_n)
+        q = 0.5 * h
+        b0, b1, b2, b3, b4, b5 = f((x0 + q * a0, x1 + q * a1, x2 + q * a2, x3 + q * a3, x4 + q * a4, x5 + q * a5), tau, vc_n)
+        c0, c1, c2, c3, c4, c5 = f((x0 + q * b0, x1 + q * b1, x2 + q * b2, x3 + q * b3, x4 + q * b4, x5 + q * b5), tau, vc_n)
+        d0, d1, d2, d3, d4, d5 = f((x0 + h * c0, x1 + h * c1, x2 + h * c2, x3 + h * c3, x4 + h * c4, x5 + h * c5), tau, vc_n)
+        k = h / 6.0
+        xn = (x0 + k * (a0 + 2.0 * (b0 + c0) + d0), x1 + k * (a1 + 2.0 * (b1 + c1) + d1),
+              x2 + k * (a2 + 2.0 * (b2 + c2) + d2), x3 + k * (a3 + 2.0 * (b3 + c3) + d3),
+              x4 + k * (a4 + 2.0 * (b4 + c4) + d4), x5 + k * (a5 + 2.0 * (b5 + c5) + d5))
+        return xn, (a3, a4, a5)
 
     def kinetic_energy(self, nu) -> float:
         nu = np.asarray(nu, dtype=float)

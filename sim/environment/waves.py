@@ -60,10 +60,12 @@ class Waves:
         g = 9.81
         k = self.omega ** 2 / g  # deep-water wave number
         a, w = self.amp, self.omega
-        # Rows evaluated against sin θ and cos θ: [ζ, displacement, velocity, acceleration, slope].
-        self._ws = np.vstack([np.zeros_like(a), a, np.zeros_like(a), -a * w ** 2, a * k])
-        self._wc = np.vstack([a, np.zeros_like(a), a * w, np.zeros_like(a), np.zeros_like(a)])
+        # Σ w_k e^{jθ_k}: real parts give ζ (a) and WF velocity (aω), imaginary parts the displacement (a),
+        # acceleration (−aω²) and slope (ak). One complex matrix-vector product per step.
+        self._w = np.vstack([a, a * w + 1j * (-a * w ** 2), 1j * a * k]).astype(complex)
         self.active = cfg.hs > 0.0
+        self._z = np.ones(len(self.omega), dtype=complex)
+        self._dt, self._rot = None, None
         self.zero()
 
     def zero(self) -> None:
@@ -72,31 +74,40 @@ class Waves:
         self.drift = 0.0
 
     def update(self, t: float) -> None:
-        """Evaluate all components at time t (one sin/cos pair each)."""
+        """Evaluate all components at time t: z_k = e^{jθ_k}."""
+        if self.active:
+            self._set(np.exp(1j * (self.omega * t + self.phase)))
+
+    def advance(self, dt: float) -> None:
+        """Step the phasors by dt: one complex multiply per component instead of an exp.
+        Rounding drift is ~1e-16 per step; the loop re-evaluates from t periodically."""
         if not self.active:
             return
-        th = self.omega * t + self.phase
-        s, c = np.sin(th), np.cos(th)
-        out = self._ws @ s + self._wc @ c
-        self.elevation, self.disp, self.vel, self.acc, self.slope = (float(x) for x in out)
-        # |Σ a_k e^{jθ_k}|² = (Σ a cos θ)² + (Σ a sin θ)²; the first is the elevation itself.
+        if dt != self._dt:
+            self._dt, self._rot = dt, np.exp(1j * self.omega * dt)
+        self._set(self._z * self._rot)
+
+    def _set(self, z: np.ndarray) -> None:
+        self._z = z
+        e, va, sl = (self._w @ z).tolist()
+        self.elevation, self.disp = e.real, e.imag
+        self.vel, self.acc, self.slope = va.real, va.imag, sl.imag
+        # |Σ a_k e^{jθ_k}|² = (Σ a cos θ)² + (Σ a sin θ)²: the elevation and the displacement sums.
         self.drift = self.cfg.drift_coefficient * (self.elevation ** 2 + self.disp ** 2) if self.cfg.drift else 0.0
 
-    def wf_motion(self, psi: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def wf_motion(self, psi: float) -> tuple[tuple, tuple, tuple]:
         """WF position (Earth: N, E, ψ), velocity and acceleration (body: u, v, r) at heading ψ."""
         if not (self.active and self.cfg.wf_motion):
-            z = np.zeros(3)
-            return z, z, z
+            return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
         rel = self.direction - psi           # propagation direction seen from the hull
         gx = self.cfg.rao_surge * math.cos(rel)
         gy = self.cfg.rao_sway * math.sin(rel)
         gr = self.cfg.rao_yaw * math.sin(2.0 * rel)
         c, s = math.cos(psi), math.sin(psi)
         d = self.disp
-        pos = np.array([c * gx * d - s * gy * d, s * gx * d + c * gy * d, gr * d])
-        vel = np.array([gx, gy, gr]) * self.vel
-        acc = np.array([gx, gy, gr]) * self.acc
-        return pos, vel, acc
+        v, a = self.vel, self.acc
+        return ((c * gx * d - s * gy * d, s * gx * d + c * gy * d, gr * d),
+                (gx * v, gy * v, gr * v), (gx * a, gy * a, gr * a))
 
     def drift_force_n(self) -> tuple[float, float]:
         """Slowly varying drift force in the Earth frame, along the propagation direction."""

@@ -1,0 +1,87 @@
+"""Cost of one physics step against one step of the peer simulator's supply-vessel DP loop.
+
+    .venv/bin/python bench/step.py [--steps 4000] [--repeats 7]
+
+Ours: vessel (RK4) + actuators + environment (current, wind, 100-component JONSWAP waves with WF
+motion and drift) + sensors (position, heading, IMU), scenario thesis-ch6 with the actuators
+running. Peer: PythonVehicleSimulator `supply('DPcontrol')`: DP PID + pseudo-inverse allocation +
+Euler dynamics + 6-DOF kinematics, h = 0.02 s. Both measured interleaved in one run; medians.
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from sim.simulation import Simulation  # noqa: E402
+
+import peer  # noqa: E402
+
+
+def ours(steps: int) -> float:
+    sim = Simulation.from_scenario("thesis-ch6", seed=1)
+    sim.set_actuators([10.0, 9.0, 20.0], [0.1, -0.05])
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        sim.step()
+    return (time.perf_counter() - t0) / steps
+
+
+def ours_with_gnc(steps: int) -> float | None:
+    try:
+        from sim.modes import DPSystem
+    except ImportError:
+        return None
+    sim = Simulation.from_scenario("thesis-ch6", seed=1)
+    sim.gnc = DPSystem(sim.vessel, sim.scenario)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        sim.step()
+    return (time.perf_counter() - t0) / steps
+
+
+def theirs(steps: int, supply, attitude_euler) -> float:
+    v = supply("DPcontrol", 4.0, 4.0, 50.0, 0.5, -20.0)
+    eta, nu, u = np.zeros(6), v.nu.copy(), v.u_actual.copy()
+    h = 0.02
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        u_control = v.DPcontrol(eta, nu, h)
+        nu, u = v.dynamics(eta, nu, u, u_control, h)
+        eta = attitude_euler(eta, nu, h)
+    return (time.perf_counter() - t0) / steps
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=4000)
+    ap.add_argument("--repeats", type=int, default=7)
+    args = ap.parse_args()
+    supply, attitude_euler, origin = peer.load()
+    a, b, c = [], [], []
+    for _ in range(args.repeats):
+        a.append(ours(args.steps))
+        b.append(theirs(args.steps, supply, attitude_euler))
+        g = ours_with_gnc(args.steps // 4)
+        if g is not None:
+            c.append(g)
+    ma, mb = statistics.median(a), statistics.median(b)
+    print(f"peer: PythonVehicleSimulator supply DP loop ({origin})")
+    print(f"ours, physics step (vessel+actuators+environment+sensors): {ma * 1e6:8.1f} us")
+    print(f"peer, supply DP loop step:                                 {mb * 1e6:8.1f} us")
+    print(f"ratio ours/peer: {ma / mb:.2f}  (goal <= 0.50)")
+    if c:
+        mc = statistics.median(c)
+        print(f"ours incl. DP system (observer+controller+allocation at 25 Hz): {mc * 1e6:8.1f} us/step, "
+              f"ratio {mc / mb:.2f}")
+
+
+if __name__ == "__main__":
+    main()
