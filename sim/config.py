@@ -178,7 +178,7 @@ class Waves(Strict):
     rao_surge: float = F(0.5, 0.0, 5.0, "m/m", "WF surge motion per wave amplitude [A]")
     rao_sway: float = F(0.5, 0.0, 5.0, "m/m", "WF sway motion per wave amplitude [A]")
     rao_yaw: float = F(0.02, 0.0, 5.0, "rad/m", "WF yaw per wave amplitude [A]")
-    drift_coefficient: float = F(2.0, 0.0, 1e6, "N/m^2", "H_W: mean drift force per squared wave amplitude [A]")
+    drift_coefficient: float = F(700.0, 0.0, 1e9, "N/m^2", "H_W: mean drift force per squared wave amplitude [A] (≈ ½ρgB·R², R² = 0.5)")
 
 
 class Environment(Strict):
