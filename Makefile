@@ -49,7 +49,7 @@ experiments: install
 
 bench: install-test
 	$(PY) bench/step.py
-	@for b in bench/allocation.py bench/sessions.py; do [ -f $$b ] && $(PY) $$b || true; done
+	@set -e; for b in bench/allocation.py bench/sessions.py; do if [ -f $$b ]; then $(PY) $$b; fi; done
 
 clean:
 	rm -rf $(VENV) web/node_modules
