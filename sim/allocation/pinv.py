@@ -1,0 +1,26 @@
+"""Pseudo-inverse allocation without rudders: the baseline most simulators use.
+
+Rudders held at δ = 0, so each main unit is a fixed surge thruster and the configuration is the
+square 3×3 B₀ (columns u1x, u2x, u3 of allocation.md §3.2); its pseudo-inverse is its inverse.
+The shaft speeds are then saturated at ω_max by the inverse map (no redistribution).
+The rudder method at α_max = 0 gives the same command (§3.6).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from sim.allocation.base import Allocator
+
+COLS = (0, 2, 4)   # u1x, u2x, u3 in u = [u1x, u1y, u2x, u2y, u3]
+
+
+class PinvAllocator(Allocator):
+    method = "pinv"
+
+    def _rebuild(self) -> None:
+        self.B0pinv = np.linalg.pinv(self.B[:, COLS])
+
+    def allocate_forces(self, tau: np.ndarray) -> np.ndarray:
+        u = np.zeros(5)
+        u[list(COLS)] = self.B0pinv @ tau
+        return u
