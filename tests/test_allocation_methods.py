@@ -188,6 +188,8 @@ def test_qp_rate_limit():
         assert np.abs(u - prev).max() <= 0.04 + 1e-9
         prev = u
     assert np.allclose(B @ u, [0.3, -0.1, 0.05], atol=1e-9)   # reached once the ramp allows it
+    qp.reset()                                                 # no memory: jumps straight there
+    assert np.allclose(B @ qp.allocate_forces(np.array([0.0, 0.24, 0.0])), [0.0, 0.24, 0.0], atol=1e-9)
 
 
 def test_qp_matches_rudder_on_the_step_vector():

@@ -153,7 +153,7 @@ def test_t5_cs2_command_is_continuous_across_sector_boundaries():
     fine = lipschitz(rud.allocate_forces, paths, 400)
     # A jump would make the slope grow with the refinement factor (8×); continuity keeps it flat.
     assert fine <= 1.05 * coarse
-    assert fine < 10.0                                        # largest |Δu|/|Δτ| ≈ 7 (docs/decisions.md)
+    assert fine < 10.0                                        # largest |Δu|/|Δτ| = 6.49 (docs/decisions.md)
 
 
 def test_t5_m2_continuity_needs_gamma_r():

@@ -59,6 +59,9 @@ class Allocator:
         self._rebuild()
         return self.params.model_dump()
 
+    def reset(self) -> None:
+        """Forget any state carried between calls (the QP's rate-limit memory)."""
+
     @property
     def alpha_max(self) -> float:
         return math.radians(self.params.alpha_max_deg)

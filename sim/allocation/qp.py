@@ -146,6 +146,9 @@ class QPAllocator(Allocator):
 
     _u_prev = None
 
+    def reset(self) -> None:
+        self._u_prev = None
+
     def allocate_forces(self, tau: np.ndarray) -> np.ndarray:
         rate = self.params.qp_rate_limit > 0.0
         best = self._solve(tau, False, rate)
