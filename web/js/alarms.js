@@ -1,0 +1,135 @@
+// Alarm list after bridge alert management (BAM, MSC.302(87)): categories alarm / warning / caution;
+// a new alert is active-unacknowledged (flashing) until acknowledged; a cleared alert that was never
+// acknowledged stays listed (rectified-unacknowledged) until it is. Alerts come from the DP system's
+// own list (gnc.alarms) and from checks on the snapshot here (sensor validity, faults, saturation,
+// deviation against the limits the operator set on the plot), de-duplicated by key.
+
+import { el, estimate, fmtTime, gnc, isNum, setpoint, DEG, wrapPi } from './util.js';
+
+const ORDER = { alarm: 0, warning: 1, caution: 2 };
+
+function severity(s) {
+  const v = String(s || '').toLowerCase();
+  if (['alarm', 'critical', 'error', 'emergency', 'high'].includes(v)) return 'alarm';
+  if (['caution', 'info', 'low', 'notice'].includes(v)) return 'caution';
+  return 'warning';
+}
+
+// The DP system's alarms, in whatever reasonable shape it sends them.
+function fromGnc(list) {
+  const out = [];
+  if (!list) return out;
+  const items = Array.isArray(list) ? list : Object.entries(list).map(([k, v]) => (typeof v === 'object' ? { key: k, ...v } : { key: k, message: String(v), active: !!v }));
+  for (const a of items) {
+    if (typeof a === 'string') out.push({ key: `gnc:${a}`, sev: 'warning', text: a });
+    else if (a && a.active !== false) {
+      const key = a.key ?? a.code ?? a.id ?? a.name ?? a.message ?? a.text;
+      out.push({ key: `gnc:${key}`, sev: severity(a.severity ?? a.level ?? a.category), text: a.message ?? a.text ?? String(key) });
+    }
+  }
+  return out;
+}
+
+// Checks made here from the snapshot; limits in metres and degrees.
+export function checks(snap, { warn, alarm, headingWarn = 5, headingAlarm = 10 }) {
+  const out = [];
+  const s = snap.sensors || {};
+  if (s.position && s.position.valid === false) out.push({ key: 'pos-ref', sev: 'alarm', text: 'Position reference lost' });
+  if (s.heading && s.heading.valid === false) out.push({ key: 'hdg-ref', sev: 'alarm', text: 'Heading reference lost' });
+  if (s.imu && s.imu.valid === false) out.push({ key: 'imu', sev: 'warning', text: 'IMU signal lost' });
+  for (const [name, f] of Object.entries(s.faults || {})) {
+    if (f && f.mode && f.mode !== 'none') out.push({ key: `fault-${name}`, sev: 'caution', text: `Sensor fault injected: ${name} ${f.mode}` });
+  }
+  const sat = gnc(snap).saturated;
+  for (const [i, [name, a]] of Object.entries(Object.entries(snap.actuators || {}))) {
+    const label = { port: 'Port', starboard: 'Stbd', bow: 'Bow' }[name] || name;
+    if (a.tripped) out.push({ key: `trip-${name}`, sev: 'alarm', text: `${label} thruster tripped` });
+    if (a.rudder_stuck) out.push({ key: `stuck-${name}`, sev: 'alarm', text: `${label} rudder stuck` });
+    if ((a.utilisation ?? 0) >= 0.98 || (Array.isArray(sat) && sat[i])) out.push({ key: `sat-${name}`, sev: 'warning', text: `${label} thruster at saturation` });
+  }
+  const mode = snap.mode || gnc(snap).mode;
+  const sp = setpoint(snap);
+  const est = estimate(snap) || snap.eta;
+  if (sp && mode === 'auto_position') {
+    const dev = Math.hypot(est[0] - sp[0], est[1] - sp[1]);
+    if (dev > alarm) out.push({ key: 'pos-dev', sev: 'alarm', text: `Position deviation over ${alarm} m` });
+    else if (dev > warn) out.push({ key: 'pos-dev', sev: 'warning', text: `Position deviation over ${warn} m` });
+  }
+  if (sp && isNum(sp[2]) && ['auto_position', 'auto_heading', 'joystick_heading'].includes(mode)) {
+    const e = Math.abs(wrapPi(est[2] - sp[2])) * DEG;
+    if (e > headingAlarm) out.push({ key: 'hdg-dev', sev: 'alarm', text: `Heading deviation over ${headingAlarm}°` });
+    else if (e > headingWarn) out.push({ key: 'hdg-dev', sev: 'warning', text: `Heading deviation over ${headingWarn}°` });
+  }
+  const e2 = estimate(snap);
+  if (e2 && Math.hypot(e2[0] - snap.eta[0], e2[1] - snap.eta[1]) > 0.5) out.push({ key: 'obs-div', sev: 'warning', text: 'Observer diverging: estimate > 0.5 m from the vessel' });
+  return out;
+}
+
+export class AlarmList extends EventTarget {
+  constructor(root) {
+    super();
+    this.root = root;
+    this.items = new Map();     // key -> {key, sev, text, t, active, acked}
+    this.sig = null;
+  }
+
+  update(snap, limits, extra = []) {
+    const now = snap ? snap.t : 0;
+    const current = snap ? [...fromGnc(gnc(snap).alarms), ...checks(snap, limits), ...extra] : extra;
+    const seen = new Set();
+    for (const a of current) {
+      if (seen.has(a.key)) continue;
+      seen.add(a.key);
+      const it = this.items.get(a.key);
+      if (!it) this.items.set(a.key, { ...a, t: now, active: true, acked: false });
+      else {
+        if (!it.active) { it.active = true; it.acked = false; it.t = now; }
+        if (ORDER[a.sev] < ORDER[it.sev]) it.acked = false;     // escalation needs a new acknowledge
+        it.sev = a.sev;
+        it.text = a.text;
+      }
+    }
+    for (const it of this.items.values()) {
+      if (!seen.has(it.key)) {
+        it.active = false;
+        if (it.acked) this.items.delete(it.key);
+      }
+    }
+    this.render();
+  }
+
+  ack(key) {
+    const it = this.items.get(key);
+    if (!it) return;
+    it.acked = true;
+    if (!it.active) this.items.delete(key);
+    this.render(true);
+  }
+
+  ackAll() {
+    for (const k of [...this.items.keys()]) this.ack(k);
+  }
+
+  sorted() {
+    return [...this.items.values()].sort((a, b) => (a.acked - b.acked) || (ORDER[a.sev] - ORDER[b.sev]) || (b.t - a.t));
+  }
+
+  render(force = false) {
+    const list = this.sorted();
+    const sig = list.map((a) => `${a.key}|${a.sev}|${a.active}|${a.acked}|${a.text}`).join(';');
+    if (!force && sig === this.sig) return;
+    this.sig = sig;
+    const unacked = list.filter((a) => !a.acked);
+    this.dispatchEvent(new CustomEvent('count', { detail: { unacked: unacked.length, worst: unacked[0]?.sev || null } }));
+    if (!list.length) {
+      this.root.replaceChildren(el('div', { class: 'empty', text: 'No alarms' }));
+      return;
+    }
+    const rows = list.map((a) => el('tr', { 'data-sev': a.sev, 'data-key': a.key, class: `${a.acked ? 'acked' : 'unacked'}${a.active ? '' : ' cleared'}` },
+      el('td', { class: 't', text: fmtTime(a.t) }),
+      el('td', { class: 'sev', text: a.sev.toUpperCase() }),
+      el('td', { text: a.active ? a.text : `${a.text} (cleared)` }),
+      el('td', { class: 'ack' }, a.acked ? el('span', { class: 'muted', text: 'ack' }) : el('button', { onclick: () => this.ack(a.key), title: 'acknowledge', text: 'Ack' }))));
+    this.root.replaceChildren(el('table', {}, el('tbody', {}, ...rows)));
+  }
+}

@@ -1,0 +1,73 @@
+// What every page shares: palette (day/dusk/night, IEC 62288 / OpenBridge style), the navigation links
+// that carry the session along, the connection lamp and the sim clock, and a message line.
+
+import { fmtTime } from './util.js';
+
+const PALETTES = ['day', 'dusk', 'night'];
+
+export function applyPalette(name) {
+  const p = PALETTES.includes(name) ? name : 'day';
+  document.documentElement.dataset.theme = p;
+  try { localStorage.setItem('dp.palette', p); } catch { /* private mode */ }
+  for (const b of document.querySelectorAll('[data-palette]')) b.setAttribute('aria-pressed', String(b.dataset.palette === p));
+  document.dispatchEvent(new CustomEvent('palette', { detail: p }));
+}
+
+export function initPalette() {
+  const q = new URLSearchParams(location.search).get('palette');
+  let saved = null;
+  try { saved = localStorage.getItem('dp.palette'); } catch { /* private mode */ }
+  applyPalette(q || saved || 'day');
+  for (const b of document.querySelectorAll('[data-palette]')) b.addEventListener('click', () => applyPalette(b.dataset.palette));
+}
+
+export function updateNav(id) {
+  for (const a of document.querySelectorAll('nav a[data-page]')) {
+    const q = new URLSearchParams();
+    if (id) q.set('session', id);
+    const view3d = new URLSearchParams(location.search).get('view3d');
+    if (view3d) q.set('view3d', view3d);
+    a.href = `${a.dataset.page}${q.toString() ? `?${q}` : ''}`;
+  }
+}
+
+let msgTimer = null;
+export function message(text, kind = 'info', ms = 6000) {
+  const box = document.getElementById('message');
+  if (!box) return;
+  box.textContent = text;
+  box.dataset.kind = kind;
+  box.hidden = !text;
+  clearTimeout(msgTimer);
+  if (text && ms) msgTimer = setTimeout(() => { box.hidden = true; }, ms);
+}
+
+// Wire the connection lamp, clock and session label to a SessionLink.
+export function bindLink(link) {
+  const conn = document.getElementById('conn');
+  const clock = document.getElementById('clock');
+  const label = document.getElementById('session-label');
+  const setConn = (connected, text) => {
+    if (!conn) return;
+    conn.dataset.state = connected ? 'up' : 'down';
+    conn.textContent = connected ? 'CONNECTED' : 'DISCONNECTED';
+    conn.title = text || '';
+    document.body.classList.toggle('stale', !connected);
+  };
+  setConn(false, 'connecting');
+  link.addEventListener('status', (e) => setConn(e.detail.connected, e.detail.text));
+  link.addEventListener('session', (e) => {
+    const { id, scenario, renewed } = e.detail;
+    if (label) label.textContent = `${scenario} · ${id}${link.canControl ? '' : ' (watching)'}`;
+    updateNav(id);
+    if (renewed) message(`Server restarted: new session ${id} on scenario ${scenario}`, 'warn', 10000);
+  });
+  let last = 0;
+  link.addEventListener('state', (e) => {
+    const now = performance.now();
+    if (clock && now - last > 200) {
+      last = now;
+      clock.textContent = `t ${fmtTime(e.detail.t)}`;
+    }
+  });
+}

@@ -1,0 +1,322 @@
+// The operator screen (console.md §3): wires the session stream to the instruments and the operator's
+// inputs (modes, joystick, setpoint, Init set-points) to commands. Rendering is coalesced to one
+// animation frame per received state; trends redraw at 4 Hz.
+
+import { get } from './api.js';
+import { boot } from './boot.js';
+import { message } from './chrome.js';
+import { AlarmList } from './alarms.js';
+import { Compass } from './compass.js';
+import { Joystick } from './joystick.js';
+import { PositionPlot } from './posplot.js';
+import { ThrusterPanel } from './thrusters.js';
+import { Trend } from './trends.js';
+import { DEG, estimate, fmt, fmtSigned, isNum, parseNumber, setpoint, tauCmd, wrapPi, wrap360 } from './util.js';
+
+const $ = (id) => document.getElementById(id);
+const MODE_NAMES = {
+  standby: 'Init', joystick: 'Joystick', joystick_heading: 'Joystick + auto heading',
+  auto_heading: 'Auto heading', auto_position: 'Auto position',
+};
+const JOY_FULL = [4.0, 1.5, 1.0];   // N, N, N m: bar full scale for commanded/achieved τ
+
+const link = boot({ rate: 20 });
+window.dpLink = link;                // for tests and the browser console
+
+// ------------------------------------------------------------------ instruments
+const plot = new PositionPlot($('posplot'), { onPick: pickSetpoint });
+const compass = new Compass($('compass'), { hdg: $('c-hdg'), set: $('c-set'), rot: $('c-rot'), err: $('c-err') });
+const thrusters = new ThrusterPanel($('thrusters'), $('thr-total'));
+const alarms = new AlarmList($('alarm-list'));
+const win = () => Number($('trend-window').value);
+const trends = [
+  new Trend($('trend-err'), {
+    series: [{ label: 'N err m', colour: '--s1' }, { label: 'E err m', colour: '--s2' }, { label: 'ψ err °', colour: '--s3', scale: 'y2' }],
+    axes: { y: 'm', y2: 'deg' }, window: win(), span: { y: 0.05, y2: 2 },
+  }),
+  new Trend($('trend-thrust'), {
+    series: [{ label: 'port N', colour: '--s1' }, { label: 'stbd N', colour: '--s2' }, { label: 'bow N', colour: '--s3' }],
+    axes: { y: 'thrust N' }, window: win(), span: { y: 0.5 },
+  }),
+  new Trend($('trend-power'), {
+    series: [{ label: 'port W', colour: '--s1' }, { label: 'stbd W', colour: '--s2' }, { label: 'bow W', colour: '--s3' }, { label: 'total W', colour: '--s4' }],
+    axes: { y: 'power W' }, window: win(), span: { y: 0.5 },
+  }),
+];
+$('trend-window').addEventListener('change', () => trends.forEach((t) => t.setWindow(win())));
+setInterval(() => trends.forEach((t) => t.redraw()), 250);
+
+alarms.addEventListener('count', (e) => {
+  const b = $('alarm-badge');
+  b.textContent = String(e.detail.unacked);
+  b.dataset.sev = e.detail.worst || '';
+});
+$('ack-all').addEventListener('click', () => alarms.ackAll());
+
+function limits() {
+  const w = parseNumber($('lim-warn').value);
+  const a = parseNumber($('lim-alarm').value);
+  $('lim-warn').classList.toggle('invalid', !(w > 0));
+  $('lim-alarm').classList.toggle('invalid', !(a > 0));
+  return { warn: w > 0 ? w : 0.15, alarm: a > 0 ? a : 0.3 };
+}
+
+let latest = null;
+let drawn = null;
+link.addEventListener('state', (e) => {
+  const s = e.detail;
+  latest = s;
+  plot.push(s);
+  const sp = setpoint(s);
+  const est = estimate(s) || s.eta;
+  const err = sp ? [est[0] - sp[0], est[1] - sp[1], wrapPi(est[2] - sp[2]) * DEG] : [NaN, NaN, NaN];
+  trends[0].push(s.t, err);
+  const a = s.actuators || {};
+  trends[1].push(s.t, ['port', 'starboard', 'bow'].map((k) => signedThrust(a[k])));
+  trends[2].push(s.t, [a.port?.power, a.starboard?.power, a.bow?.power, s.power_total]);
+});
+
+function signedThrust(a) {
+  if (!a) return NaN;
+  return a.force ? (Math.abs(a.force[0]) >= Math.abs(a.force[1]) ? a.force[0] : a.force[1]) : a.thrust;
+}
+
+function frame() {
+  requestAnimationFrame(frame);
+  if (!latest || latest === drawn) return;
+  const s = latest;
+  drawn = s;
+  const lim = limits();
+  plot.range = Number($('plot-range').value);
+  plot.draw(s, { mode: s.mode, ...lim });
+  compass.update(s);
+  thrusters.update(s);
+  alarms.update(s, lim, link.connected ? [] : [{ key: 'link', sev: 'warning', text: 'Connection to the server lost' }]);
+  renderModes(s.mode);
+  renderJoyBars(s);
+  renderReadout(s, lim);
+  prefillSetpoint(s);
+}
+requestAnimationFrame(frame);
+link.addEventListener('status', (e) => {
+  if (!e.detail.connected) alarms.update(latest, limits(), [{ key: 'link', sev: 'warning', text: 'Connection to the server lost' }]);
+});
+link.addEventListener('session', () => {
+  drawn = null;
+  plot.trail.length = 0;
+  trends.forEach((t) => t.clear());
+  spDirty = false;
+  setupView3d();
+});
+
+function renderReadout(s, lim) {
+  const sp = setpoint(s);
+  const est = estimate(s);
+  const pos = est || s.eta;
+  const lines = [`N ${fmt(pos[0], 3, 'm')} · E ${fmt(pos[1], 3, 'm')}`];
+  if (sp) {
+    const dev = Math.hypot(pos[0] - sp[0], pos[1] - sp[1]);
+    const cls = dev > lim.alarm ? 'util-alarm' : dev > lim.warn ? 'util-warn' : '';
+    lines.push(`<span class="${cls}">deviation ${fmt(dev, 3, 'm')}</span>`);
+  }
+  const u = Math.hypot(s.nu[0], s.nu[1]);
+  lines.push(`speed ${fmt(u, 3, 'm/s')}`);
+  $('plot-read').innerHTML = lines.join('<br>');
+  const env = s.environment || {};
+  const cur = env.current || {};
+  const wind = env.wind || {};
+  const t = s.tau_thr || [];
+  $('plot-legend').innerHTML = [
+    '<i style="background:var(--vessel)"></i>vessel (true, to scale)',
+    '<i style="background:var(--estimate)"></i>estimate + &nbsp;<i style="background:var(--measured)"></i>measured ×',
+    '<i style="background:var(--setpoint)"></i>setpoint &nbsp;<i style="background:var(--trail)"></i>trail 60 s',
+    `<i style="background:var(--thrust)"></i>thrust ${fmt(Math.hypot(t[0], t[1]), 2, 'N')}`,
+    `<i style="background:var(--wind)"></i>wind to ${fmt(wrap360((wind.direction ?? NaN) * DEG), 0, '°')} ${fmt(wind.speed, 1, 'm/s')}`,
+    `<i style="background:var(--current)"></i>current to ${fmt(wrap360((cur.direction ?? NaN) * DEG), 0, '°')} ${fmt(cur.speed, 3, 'm/s')}`,
+  ].join('<br>');
+}
+
+// ------------------------------------------------------------------ modes
+let pendingMode = null;
+let pendingSince = 0;
+function renderModes(mode) {
+  $('mode-label').textContent = MODE_NAMES[mode] || mode || '';
+  if (pendingMode && (pendingMode === mode || performance.now() - pendingSince > 3000)) pendingMode = null;
+  for (const b of document.querySelectorAll('#modes button')) {
+    b.setAttribute('aria-pressed', String(b.dataset.mode === mode));
+    b.classList.toggle('pending', b.dataset.mode === pendingMode);
+  }
+}
+for (const b of document.querySelectorAll('#modes button')) {
+  b.addEventListener('click', async () => {
+    const mode = b.dataset.mode;
+    $('mode-err').textContent = '';
+    pendingMode = mode;
+    pendingSince = performance.now();
+    renderModes(latest?.mode);
+    try {
+      const r = await link.command('mode', { mode });
+      const refused = r && typeof r === 'object' && (r.accepted === false || r.ok === false);
+      if (refused) throw new Error(r.reason || r.message || 'refused');
+    } catch (e) {
+      pendingMode = null;
+      $('mode-err').textContent = `${MODE_NAMES[mode]} refused: ${e.detail || e.message}`;
+      renderModes(latest?.mode);
+    }
+  });
+}
+
+// ------------------------------------------------------------------ joystick
+const joy = new Joystick($('joy-pad'), $('joy-yaw'));
+let lastSent = null;
+let lastSendAt = 0;
+let trailing = null;
+function sendJoystick() {
+  const [surge, sway, yaw] = joy.value;
+  const key = joy.value.join(',');
+  if (key === lastSent) return;
+  const now = performance.now();
+  if (now - lastSendAt < 100) {           // at most 10 messages a second; the last value always goes
+    clearTimeout(trailing);
+    trailing = setTimeout(sendJoystick, 100 - (now - lastSendAt));
+    return;
+  }
+  lastSendAt = now;
+  lastSent = key;
+  link.send('joystick', { surge, sway, yaw });
+}
+joy.addEventListener('change', (e) => {
+  $('joy-val').textContent = e.detail.map((v) => fmtSigned(v, 2)).join(' ');
+  $('joy-src').textContent = joy.source;
+  sendJoystick();
+});
+link.addEventListener('session', () => { lastSent = null; });
+
+function renderJoyBars(s) {
+  const cmd = tauCmd(s) || [NaN, NaN, NaN];
+  const ach = s.tau_thr || [NaN, NaN, NaN];
+  ['x', 'y', 'n'].forEach((ax, i) => {
+    const bar = $(`bar-${ax}`);
+    place(bar.querySelector('.cmd'), cmd[i] / JOY_FULL[i]);
+    place(bar.querySelector('.ach'), ach[i] / JOY_FULL[i]);
+    $(`tau-${ax}`).textContent = `${fmt(cmd[i], 2)}/${fmt(ach[i], 2)} ${i < 2 ? 'N' : 'N·m'}`;
+  });
+}
+function place(span, f) {
+  const v = isNum(f) ? Math.max(-1, Math.min(1, f)) : 0;
+  span.style.left = `${50 + 50 * Math.min(0, v)}%`;
+  span.style.width = `${50 * Math.abs(v)}%`;
+}
+
+// ------------------------------------------------------------------ setpoint
+let spDirty = false;
+for (const id of ['sp-n', 'sp-e', 'sp-h']) {
+  $(id).addEventListener('input', () => { spDirty = true; });
+  $(id).addEventListener('keydown', (ev) => { if (ev.key === 'Enter') applySetpoint(); });
+}
+function prefillSetpoint(s) {
+  if (spDirty || ['sp-n', 'sp-e', 'sp-h'].includes(document.activeElement?.id)) return;
+  const sp = setpoint(s);
+  if (!sp) return;
+  $('sp-n').value = sp[0].toFixed(2);
+  $('sp-e').value = sp[1].toFixed(2);
+  $('sp-h').value = wrap360(sp[2] * DEG).toFixed(1);
+}
+function pickSetpoint([n, e]) {
+  $('sp-n').value = n.toFixed(2);
+  $('sp-e').value = e.toFixed(2);
+  if (!$('sp-h').value && latest) $('sp-h').value = wrap360(latest.eta[2] * DEG).toFixed(1);
+  spDirty = true;
+  plot.pending = [n, e];
+  $('sp-err').textContent = 'Apply to move the setpoint there';
+  $('sp-err').style.color = 'var(--fg2)';
+}
+$('sp-here').addEventListener('click', () => {
+  if (!latest) return;
+  const p = estimate(latest) || latest.eta;
+  $('sp-n').value = p[0].toFixed(2);
+  $('sp-e').value = p[1].toFixed(2);
+  $('sp-h').value = wrap360(p[2] * DEG).toFixed(1);
+  spDirty = true;
+});
+$('sp-apply').addEventListener('click', applySetpoint);
+async function applySetpoint() {
+  const vals = ['sp-n', 'sp-e', 'sp-h'].map((id) => parseNumber($(id).value));
+  ['sp-n', 'sp-e', 'sp-h'].forEach((id, i) => $(id).classList.toggle('invalid', !isNum(vals[i])));
+  const err = $('sp-err');
+  err.style.color = '';
+  if (!vals.every(isNum)) {
+    err.textContent = 'Setpoint: north, east and heading must be numbers';
+    return;
+  }
+  try {
+    await link.command('setpoint', { north: vals[0], east: vals[1], heading_deg: vals[2] });
+    spDirty = false;
+    plot.pending = null;
+    err.textContent = '';
+  } catch (e) {
+    err.textContent = `Setpoint refused: ${e.detail || e.message}`;
+  }
+}
+
+// ------------------------------------------------------------------ Init: direct set-points
+const INIT = ['in-wp', 'in-ws', 'in-wb', 'in-dp', 'in-ds'];
+for (const id of INIT) $(id).addEventListener('keydown', (ev) => { if (ev.key === 'Enter') applyInit(); });
+$('in-apply').addEventListener('click', applyInit);
+$('in-stop').addEventListener('click', () => {
+  for (const id of INIT) $(id).value = '0';
+  applyInit();
+});
+async function applyInit() {
+  const v = INIT.map((id) => parseNumber($(id).value));
+  INIT.forEach((id, i) => $(id).classList.toggle('invalid', !isNum(v[i])));
+  const err = $('in-err');
+  if (!v.every(isNum)) {
+    err.textContent = 'Set-points must be numbers';
+    return;
+  }
+  try {
+    await link.command('actuators', { omega: [v[0], v[1], v[2]], delta_deg: [v[3], v[4]] });
+    err.textContent = '';
+  } catch (e) {
+    err.textContent = `Refused: ${e.detail || e.message}`;
+  }
+}
+
+// ------------------------------------------------------------------ 3D view (viser, own port)
+function view3dWanted() {
+  const q = new URLSearchParams(location.search).get('view3d');
+  if (q !== null) return q !== '0';
+  try { return localStorage.getItem('dp.view3d') !== '0'; } catch { return true; }
+}
+let viserUrl = null;
+async function setupView3d() {
+  const frame = $('view3d');
+  try {
+    const v = await get('/api/viser');
+    const url = `${location.protocol}//${location.hostname}:${v.port}/`;
+    $('view3d-link').href = url;
+    if (url !== viserUrl) {
+      viserUrl = url;
+      if (view3dWanted()) frame.src = url;
+    }
+  } catch (e) {
+    message(`3D view unavailable: ${e.detail || e}`, 'warn');
+  }
+  showView3d(view3dWanted());
+}
+function showView3d(on) {
+  const frame = $('view3d');
+  frame.hidden = !on;
+  $('view3d-off').hidden = on;
+  $('view3d-toggle').textContent = on ? 'hide' : 'show';
+  if (on && viserUrl && frame.getAttribute('src') !== viserUrl) frame.src = viserUrl;
+  if (!on) frame.removeAttribute('src');        // stop the WebGL rendering (CPU)
+}
+$('view3d-toggle').addEventListener('click', () => {
+  const on = $('view3d').hidden;
+  try { localStorage.setItem('dp.view3d', on ? '1' : '0'); } catch { /* private mode */ }
+  const q = new URLSearchParams(location.search);
+  if (q.has('view3d')) { q.delete('view3d'); history.replaceState(null, '', `${location.pathname}?${q}`); }
+  showView3d(on);
+});
