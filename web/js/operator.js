@@ -187,7 +187,7 @@ function sendJoystick() {
 }
 joy.addEventListener('change', (e) => {
   $('joy-val').textContent = e.detail.map((v) => fmtSigned(v, 2)).join(' ');
-  $('joy-src').textContent = joy.source;
+  $('joy-src').textContent = joy.source === '—' ? '' : joy.source;
   sendJoystick();
 });
 link.addEventListener('session', () => { lastSent = null; });
@@ -199,7 +199,7 @@ function renderJoyBars(s) {
     const bar = $(`bar-${ax}`);
     place(bar.querySelector('.cmd'), cmd[i] / JOY_FULL[i]);
     place(bar.querySelector('.ach'), ach[i] / JOY_FULL[i]);
-    $(`tau-${ax}`).textContent = `${fmt(cmd[i], 2)}/${fmt(ach[i], 2)} ${i < 2 ? 'N' : 'N·m'}`;
+    $(`tau-${ax}`).textContent = `${fmt(cmd[i], 2)}/${fmt(ach[i], 2)}`;
   });
 }
 function place(span, f) {

@@ -22,7 +22,7 @@ export class ThrusterPanel {
     this.k = {};             // utilisation per rev/s, learnt from the stream (u = |ω| / ω_max)
     for (const [key, title] of NAMES) {
       const flag = el('span', { class: 'flag', hidden: true });
-      const s = svg('svg', { viewBox: '0 0 140 96', 'aria-label': `${title} thruster` });
+      const s = svg('svg', { viewBox: '0 0 140 96', preserveAspectRatio: 'xMidYMid meet', 'aria-label': `${title} thruster` });
       // shaft-speed bar: zero in the middle, full scale ±ω_max
       s.append(svg('rect', { x: 4, y: 4, width: 16, height: 88, fill: 'var(--panel)', stroke: 'var(--line)' }));
       const bar = svg('rect', { x: 5, y: 48, width: 14, height: 0, fill: 'var(--accent)' });
