@@ -1,0 +1,1 @@
+"""The DP console server: FastAPI + websockets + viser over sim/ (see docs/architecture.md)."""

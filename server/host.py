@@ -1,0 +1,311 @@
+"""A worker: steps its share of the sessions in real time and publishes state frames.
+
+Runs in its own process (or a thread, for debugging), talking to the web process over one
+multiprocessing Pipe. Each session is anchored to the monotonic clock: step k is due at
+    anchor_wall + (k − anchor_step) · dt / speed,
+so the simulated time never drifts from wall-clock time however long it runs; the loop only decides
+*when* Simulation.step() runs, never what it computes. Lateness of a step = the wall time it
+finished − the time it was due.
+
+Messages in:  (op, req_id, args)   op ∈ create, delete, command, state, events, gains, summary, rate, stop
+Messages out: ("reply", req_id, ok, payload) · ("frames", [(sid, wall, text, pub_rate, force)]) ·
+              ("stats", {...}) once a second · ("ready", {...}) at start.
+"""
+from __future__ import annotations
+
+import bisect
+import json
+import logging
+import math
+import time
+import traceback
+from typing import Any
+
+from server.commands import CommandError
+from server.session import Session, load_dp_class
+
+log = logging.getLogger("server.host")
+
+# Histogram buckets of the step lateness [s] (Prometheus `le` bounds; +Inf implied).
+LATENESS_BUCKETS = (0.0005, 0.001, 0.002, 0.003, 0.005, 0.0075, 0.01, 0.015, 0.02, 0.03, 0.04, 0.06,
+                    0.1, 0.25, 0.5, 1.0, 2.5)
+MAX_CATCHUP_STEPS = 25     # per session per pass, so one late session cannot starve the others
+MAX_BEHIND_S = 1.0         # further behind than this and the session is re-anchored (an overrun)
+STATS_PERIOD_S = 1.0
+
+
+class RunningSession:
+    """A Session plus its real-time clock and publishing schedule."""
+
+    def __init__(self, session: Session, now: float):
+        self.s = session
+        self.dt = session.sim.dt
+        self.paused = False
+        self.speed = 1.0
+        self.pub_rate = 0.0
+        self.next_pub = now
+        self.last_pub_step = -1
+        self.dirty = True          # something changed that a frame should show
+        self.overruns = 0
+        self.anchor(now)
+
+    def anchor(self, now: float) -> None:
+        self.anchor_wall = now
+        self.anchor_step = self.s.sim.step_count
+
+    def due_wall(self, k: int) -> float:
+        """Wall time at which the state of step k is due."""
+        return self.anchor_wall + (k - self.anchor_step) * self.dt / self.speed
+
+    def next_due(self) -> float:
+        return math.inf if self.paused else self.due_wall(self.s.sim.step_count + 1)
+
+    def behind(self, now: float) -> float:
+        return 0.0 if self.paused else max(0.0, now - self.next_due())
+
+    def info(self, now: float) -> dict:
+        sim = self.s.sim
+        return {"id": self.s.id, "scenario": self.s.scenario, "seed": self.s.seed, "t": sim.t,
+                "step": sim.step_count, "mode": self.s.mode, "paused": self.paused, "speed": self.speed,
+                "behind_s": self.behind(now), "dp": self.s.dp is not None, "error": self.s.error,
+                "events": len(self.s.events)}
+
+
+class Host:
+    def __init__(self, conn, index: int = 0, use_dp: bool = True, clock=time.monotonic):
+        self.conn = conn
+        self.index = index
+        self.use_dp = use_dp
+        self.clock = clock
+        self.sessions: dict[str, RunningSession] = {}
+        self.running = True
+        self.steps = 0
+        self.overruns = 0
+        self.buckets = [0] * (len(LATENESS_BUCKETS) + 1)
+        self.lat_sum = 0.0
+        self.lat_count = 0
+        self.lat_max = 0.0          # over the last stats period
+        self.next_stats = 0.0
+        self.out_frames: list[tuple] = []
+
+    # ------------------------------------------------------------------ main loop
+    def run(self) -> None:
+        cls, reason = load_dp_class()
+        self.conn.send(("ready", None, True, {"index": self.index, "dp": cls is not None, "dp_reason": reason}))
+        timeout = 0.0
+        while self.running:
+            if self.conn.poll(max(0.0, timeout)):
+                self._drain()
+            now = self.clock()
+            self._step_due(now)
+            self._publish(self.clock())
+            if now >= self.next_stats:
+                self._send_stats(now)
+            if not self.running:
+                break
+            nxt = min([rs.next_due() for rs in self.sessions.values()] + [self.next_stats] +
+                      [rs.next_pub for rs in self.sessions.values() if rs.dirty and rs.pub_rate > 0])
+            timeout = min(nxt - self.clock(), 0.5)
+
+    def _drain(self) -> None:
+        while self.running and self.conn.poll(0):
+            try:
+                msg = self.conn.recv()
+            except (EOFError, OSError):
+                self.running = False
+                return
+            self._handle(*msg)
+
+    def _step_due(self, now: float) -> None:
+        for rs in list(self.sessions.values()):
+            if rs.paused:
+                continue
+            sim = rs.s.sim
+            due = rs.due_wall(sim.step_count + 1)
+            if now - due > MAX_BEHIND_S:
+                # Cannot keep up (CPU starved or a speed-up too high): skip ahead instead of spiralling.
+                rs.overruns += 1
+                self.overruns += 1
+                rs.anchor(now)
+                continue
+            n = 0
+            while due <= now and n < MAX_CATCHUP_STEPS:
+                if not self._step(rs):
+                    break
+                t_done = self.clock()
+                self._record_lateness(t_done - due)
+                n += 1
+                due = rs.due_wall(sim.step_count + 1)
+            if n:
+                rs.dirty = True
+
+    def _step(self, rs: RunningSession) -> bool:
+        try:
+            rs.s.sim.step()
+        except Exception as err:   # a failing session stops; the others go on
+            log.exception("session %s failed at step %d", rs.s.id, rs.s.sim.step_count)
+            rs.s.error = f"{type(err).__name__}: {err}"
+            rs.paused = True
+            rs.dirty = True
+            rs.s.events.append({"step": rs.s.sim.step_count, "t": rs.s.sim.t, "command": {"type": "error"},
+                                "result": {"ok": False, "error": rs.s.error}})
+            return False
+        self.steps += 1
+        return True
+
+    def _record_lateness(self, late: float) -> None:
+        late = max(0.0, late)
+        self.buckets[bisect.bisect_left(LATENESS_BUCKETS, late)] += 1
+        self.lat_sum += late
+        self.lat_count += 1
+        if late > self.lat_max:
+            self.lat_max = late
+
+    # ------------------------------------------------------------------ frames
+    def _frame(self, rs: RunningSession, now: float) -> str:
+        snap = rs.s.sim.snapshot()
+        snap["session"] = {"id": rs.s.id, "paused": rs.paused, "speed": rs.speed, "behind_s": rs.behind(now),
+                           "error": rs.s.error, "events": len(rs.s.events)}
+        return '{"type":"state",' + json.dumps(snap, separators=(",", ":"))[1:]
+
+    def _publish(self, now: float, force_sid: str | None = None) -> None:
+        for rs in self.sessions.values():
+            force = rs.s.id == force_sid
+            if rs.pub_rate <= 0 or not (force or (rs.dirty and now >= rs.next_pub)):
+                continue
+            self.out_frames.append((rs.s.id, now, self._frame(rs, now), rs.pub_rate, force))
+            rs.dirty = False
+            period = 1.0 / rs.pub_rate
+            rs.next_pub += period
+            if rs.next_pub < now - period:       # fell behind (paused, idle): restart the schedule
+                rs.next_pub = now + period
+        if self.out_frames:
+            self.conn.send(("frames", None, True, self.out_frames))
+            self.out_frames = []
+
+    def _send_stats(self, now: float) -> None:
+        self.next_stats = now + STATS_PERIOD_S
+        self.conn.send(("stats", None, True, {
+            "index": self.index, "sessions": len(self.sessions), "steps": self.steps, "overruns": self.overruns,
+            "buckets": list(self.buckets), "lat_sum": self.lat_sum, "lat_count": self.lat_count,
+            "lat_max": self.lat_max, "cpu": time.process_time(), "wall": now,
+            "session_steps": {sid: rs.s.sim.step_count for sid, rs in self.sessions.items()}}))
+        self.lat_max = 0.0
+
+    # ------------------------------------------------------------------ requests
+    def _reply(self, req_id, ok: bool, payload: Any) -> None:
+        if req_id is not None:
+            self.conn.send(("reply", req_id, ok, payload))
+
+    def _handle(self, op: str, req_id, args: dict) -> None:
+        try:
+            payload = getattr(self, "op_" + op)(**args)
+        except CommandError as err:
+            self._reply(req_id, False, {"status": err.status, "detail": err.message})
+        except Exception as err:
+            log.error("worker %d: %s failed:\n%s", self.index, op, traceback.format_exc())
+            self._reply(req_id, False, {"status": 500, "detail": f"{op}: internal error: {type(err).__name__}: {err}"})
+        else:
+            self._reply(req_id, True, payload)
+
+    def _get(self, sid: str) -> RunningSession:
+        rs = self.sessions.get(sid)
+        if rs is None:
+            raise CommandError(404, f"session: no session {sid!r}")
+        return rs
+
+    def op_stop(self) -> None:
+        self.running = False
+
+    def op_create(self, sid: str, scenario: str, seed: int) -> dict:
+        now = self.clock()
+        rs = RunningSession(Session(sid, scenario, seed, self.use_dp), now)
+        self.sessions[sid] = rs
+        return rs.info(now)
+
+    def op_delete(self, sid: str) -> dict:
+        self._get(sid)
+        del self.sessions[sid]
+        return {"deleted": sid}
+
+    def op_rate(self, sid: str, rate: float) -> None:
+        rs = self.sessions.get(sid)
+        if rs is None:
+            return
+        first = rs.pub_rate <= 0 < rate
+        rs.pub_rate = rate
+        if first:          # a new watcher gets a frame at once, even when paused
+            rs.next_pub = self.clock()
+            rs.dirty = True
+
+    def op_state(self, sid: str) -> str:
+        rs = self._get(sid)
+        return self._frame(rs, self.clock())
+
+    def op_events(self, sid: str, since: int = 0) -> list:
+        return self._get(sid).s.events[since:]
+
+    def op_gains(self, sid: str) -> dict:
+        rs = self._get(sid)
+        dp = rs.s.dp
+        if dp is None:
+            raise CommandError(503, f"gains: not available: {rs.s.dp_reason}")
+        from server.session import _jsonable
+        return _jsonable({"values": dp.gains(), "schema": dp.gain_schema(), "presets": list(dp.presets())})
+
+    def op_summary(self) -> dict:
+        now = self.clock()
+        return {sid: rs.info(now) for sid, rs in self.sessions.items()}
+
+    def op_command(self, sid: str, cmd: dict) -> dict:
+        rs = self._get(sid)
+        kind = cmd["type"]
+        now = self.clock()
+        if kind == "pause":
+            rs.paused = True
+            result: Any = {"paused": True}
+            rs.s.log_realtime(cmd, result)
+        elif kind == "resume":
+            if rs.s.error:
+                raise CommandError(409, f"resume: the session stopped on an error: {rs.s.error}")
+            if rs.paused:
+                rs.paused = False
+                rs.anchor(now)
+            result = {"paused": False}
+            rs.s.log_realtime(cmd, result)
+        elif kind == "speed":
+            rs.speed = float(cmd["factor"])
+            rs.anchor(now)
+            result = {"speed": rs.speed}
+            rs.s.log_realtime(cmd, result)
+        elif kind == "step":
+            if not rs.paused:
+                raise CommandError(409, "step: pause the session first (single steps are for a paused session)")
+            if rs.s.error:
+                raise CommandError(409, f"step: the session stopped on an error: {rs.s.error}")
+            rs.s.log_realtime(cmd, {"from": rs.s.sim.step_count})
+            for _ in range(cmd["n"]):
+                if not self._step(rs):
+                    break
+            result = {"step": rs.s.sim.step_count, "t": rs.s.sim.t}
+        else:
+            result = rs.s.apply(cmd)
+        rs.dirty = True
+        if rs.paused:
+            self._publish(self.clock(), force_sid=sid)
+        return {"result": result, "step": rs.s.sim.step_count, "t": rs.s.sim.t, "mode": rs.s.mode}
+
+
+def worker_main(conn, index: int = 0, use_dp: bool = True, log_level: str = "INFO") -> None:
+    """Entry point of a worker process."""
+    import signal
+    # The web process owns Ctrl-C and SIGTERM and stops us; we also stop when its pipe closes.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    logging.basicConfig(level=log_level, format=f"%(levelname)s worker{index}: %(message)s")
+    try:
+        Host(conn, index, use_dp).run()
+    except (EOFError, OSError, BrokenPipeError):
+        pass
+    finally:
+        conn.close()

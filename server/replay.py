@@ -1,0 +1,73 @@
+"""Replay a session from its event log (GET /api/sessions/{id}/events), bit for bit.
+
+    python -m server.replay events.json --until 1500 --out snapshot.json
+
+The first event names the scenario and seed; every simulation command is re-applied at the step
+index it was applied at live (before that step runs). Real-time commands (pause, resume, step,
+speed) only decided when steps ran, so they are skipped.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from server.commands import REALTIME_ONLY, CommandError
+from server.session import apply_command, new_simulation
+from sim.simulation import Simulation
+
+
+class ReplayMismatch(AssertionError):
+    """A command's outcome in the replay differs from the log (the log is not from this code)."""
+
+
+def replay(events: list[dict], until_step: int | None = None) -> Simulation:
+    """Re-run the logged session up to `until_step` (default: the last logged command's step)."""
+    head = events[0]["command"]
+    if head.get("type") != "session":
+        raise ValueError("events: the first event must be the session's creation {type: session, scenario, seed}")
+    sim, dp, reason = new_simulation(head["scenario"], head["seed"], use_dp=head.get("dp", True))
+    if head.get("dp", True) and dp is None:
+        raise ValueError(f"events: the log was made with the DP system, which is not available: {reason}")
+    cmds = [e for e in events[1:] if e["command"]["type"] not in REALTIME_ONLY | {"error"}]
+    if until_step is None:
+        until_step = max([e["step"] for e in cmds], default=0)
+    i = 0
+    while True:
+        while i < len(cmds) and cmds[i]["step"] <= sim.step_count:
+            e = cmds[i]
+            if e["step"] < sim.step_count:
+                raise ValueError(f"events: step indices must not decrease (event {i + 1} at step {e['step']})")
+            try:
+                apply_command(sim, dp, e["command"], reason)
+                ok = True
+            except CommandError:
+                ok = False
+            if ok != e["result"].get("ok", True):
+                raise ReplayMismatch(f"event at step {e['step']} ({e['command']['type']}): "
+                                     f"{'accepted' if ok else 'refused'} in the replay, not in the log")
+            i += 1
+        if sim.step_count >= until_step:
+            return sim
+        sim.step()
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m server.replay", description=__doc__.split("\n\n")[0])
+    p.add_argument("events", help="event log JSON file (GET /api/sessions/{id}/events), - for stdin")
+    p.add_argument("--until", type=int, default=None, help="step index to stop at")
+    p.add_argument("--out", default="-", help="write the final snapshot here (default stdout)")
+    a = p.parse_args(argv)
+    events = json.load(sys.stdin if a.events == "-" else open(a.events))
+    snap = replay(events, a.until).snapshot()
+    text = json.dumps(snap, indent=1)
+    if a.out == "-":
+        print(text)
+    else:
+        with open(a.out, "w") as fh:
+            fh.write(text + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,191 @@
+"""One session: a Simulation, its DP system (when sim.modes is present) and the event log.
+
+`apply_command` is the only place a command touches the simulation. The live loop (server/host.py)
+and the replay (server/replay.py) both call it, at the step index recorded in the log, so a run
+replays bit for bit from the seed.
+"""
+from __future__ import annotations
+
+import logging
+import math
+from typing import Any
+
+import numpy as np
+
+from server.commands import NEEDS_DP, REALTIME_ONLY, CommandError
+from sim.config import ConfigError
+from sim.simulation import Simulation
+
+log = logging.getLogger("server.session")
+
+
+def load_dp_class():
+    """sim.modes.DPSystem, or (None, reason) when the DP system is not part of this build."""
+    try:
+        from sim.modes import DPSystem
+    except ImportError as err:
+        return None, f"the DP system (sim.modes) is not available in this build ({err})"
+    except Exception as err:   # a broken module must not take the server down
+        log.exception("sim.modes failed to import")
+        return None, f"the DP system (sim.modes) failed to load: {type(err).__name__}: {err}"
+    return DPSystem, ""
+
+
+def joystick_capacity(vessel) -> tuple[float, float, float]:
+    """Rough thrust capacity per axis [N, N, N m] for the joystick stop-gap without a DP system:
+    both mains ahead at ω_max (E.5), the bow tunnel at ω_max, and its moment about the origin."""
+    a = vessel.actuators
+    x = 2.0 * a.main.k_tp * a.main.omega_max ** 2
+    y = a.bow.k_tp * a.bow.omega_max ** 2
+    return x, y, abs(a.bow_x) * y
+
+
+def new_simulation(scenario: str, seed: int, use_dp: bool = True) -> tuple[Simulation, Any, str]:
+    """Build the simulation and attach the DP system when available: (sim, dp or None, reason)."""
+    sim = Simulation.from_scenario(scenario, seed)
+    if not use_dp:
+        return sim, None, "the DP system is switched off for this session"
+    cls, reason = load_dp_class()
+    if cls is None:
+        return sim, None, reason
+    dp = cls(sim.vessel, sim.scenario)
+    sim.gnc = dp
+    return sim, dp, ""
+
+
+def _check_limits(sim: Simulation, omega, delta_deg) -> None:
+    a = sim.vessel.actuators
+    lim = (a.main.omega_max, a.main.omega_max, a.bow.omega_max)
+    for i, (w, m) in enumerate(zip(omega, lim)):
+        if abs(w) > m:
+            raise CommandError(422, f"omega.{i}: {w:g} rev/s is outside the allowed range [{-m:g}, {m:g}] rev/s")
+    dm = a.rudder.delta_max_deg
+    for i, d in enumerate(delta_deg):
+        if abs(d) > dm:
+            raise CommandError(422, f"delta_deg.{i}: {d:g} deg is outside the allowed range [{-dm:g}, {dm:g}] deg")
+
+
+def _jsonable(v: Any) -> Any:
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    if isinstance(v, np.generic):
+        return v.item()
+    return v
+
+
+def apply_command(sim: Simulation, dp: Any, cmd: dict, dp_reason: str = "") -> Any:
+    """Apply one validated command (server.commands.parse_command) to the simulation; returns its result.
+
+    Raises CommandError (status + message naming the field) when refused; a refused command changes
+    nothing. Real-time commands (pause, resume, step, speed) are the loop's and are not handled here.
+    """
+    kind = cmd["type"]
+    if kind in REALTIME_ONLY:
+        raise CommandError(500, f"{kind}: a real-time command, handled by the session loop")
+    if kind in NEEDS_DP and dp is None:
+        raise CommandError(503, f"{kind}: not available: {dp_reason or 'no DP system attached'}")
+    try:
+        return _jsonable(_apply(sim, dp, kind, cmd))
+    except CommandError:
+        raise
+    except ConfigError as err:
+        raise CommandError(422, str(err)) from None
+    except (ValueError, KeyError, TypeError) as err:
+        msg = str(err.args[0]) if isinstance(err, KeyError) and err.args else str(err)
+        raise CommandError(422, msg if msg.startswith(kind) or ":" in msg else f"{kind}: {msg}") from None
+
+
+def _apply(sim: Simulation, dp: Any, kind: str, c: dict) -> Any:
+    if kind == "mode":
+        ok, reason = dp.request_mode(c["mode"])
+        if not ok:
+            raise CommandError(409, f"mode: {c['mode']} refused: {reason}")
+        return {"mode": dp.mode}
+    if kind == "setpoint":
+        dp.set_setpoint(c["north"], c["east"], math.radians(c["heading_deg"]))
+        return {"north": c["north"], "east": c["east"], "heading_deg": c["heading_deg"]}
+    if kind == "gains":
+        return dp.set_gains(c["group"], c["values"])
+    if kind == "preset":
+        gains = c.get("gains")
+        if gains is not None:                    # a preset saved on the server, resolved into the log
+            return _apply_gain_set(dp, gains)
+        presets = dp.presets()                   # the DP system's named controller presets
+        if c["name"] not in presets:
+            raise CommandError(404, f"name: unknown preset {c['name']!r} (allowed: {', '.join(presets)})")
+        return {"controller": dp.set_gains("controller", {"preset": c["name"]})}
+    if kind == "allocation":
+        dp.set_allocator(c["method"], c.get("alpha_max_deg"))
+        return {"method": c["method"], "alpha_max_deg": c.get("alpha_max_deg")}
+    if kind == "joystick":
+        if dp is not None:
+            dp.set_joystick(c["surge"], c["sway"], c["yaw"])
+            return {"mode": dp.mode}
+        # Stop-gap without a DP system: the joystick is an ideal force, scaled by a rough capacity.
+        cap = joystick_capacity(sim.vessel)
+        tau = [c["surge"] * cap[0], c["sway"] * cap[1], c["yaw"] * cap[2]]
+        sim.set_tau(tau)
+        return {"tau": tau, "note": "no DP system: ideal force, bypassing the actuators"}
+    if kind == "actuators":
+        _check_limits(sim, c["omega"], c["delta_deg"])
+        delta = [math.radians(d) for d in c["delta_deg"]]
+        if dp is not None:
+            dp.set_direct(c["omega"], delta)
+        else:
+            sim.set_actuators(c["omega"], delta)
+        return {"omega": list(c["omega"]), "delta_deg": list(c["delta_deg"])}
+    if kind == "environment":
+        changes = {k: c[k] for k in ("current", "wind", "waves") if c.get(k) is not None}
+        env = sim.set_environment(changes)
+        return {k: getattr(env, k).model_dump() for k in changes}
+    if kind == "fault":
+        sim.set_fault(c["target"], c["mode"], c["magnitude"])
+        return {"target": c["target"], "mode": c["mode"], "magnitude": c["magnitude"]}
+    raise CommandError(400, f"type: unknown command type {kind!r}")
+
+
+def _apply_gain_set(dp: Any, gains: dict) -> dict:
+    """A named gain set {group: {name: value}} (a preset). Groups are applied in a fixed order."""
+    applied = {}
+    for group in sorted(gains):
+        applied[group] = dp.set_gains(group, gains[group])
+    return applied
+
+
+class Session:
+    """The simulation of one session plus its log. Owned by one worker (server/host.py)."""
+
+    def __init__(self, sid: str, scenario: str, seed: int, use_dp: bool = True):
+        self.id = sid
+        self.sim, self.dp, self.dp_reason = new_simulation(scenario, seed, use_dp)
+        self.scenario = self.sim.scenario.name
+        self.seed = int(seed)
+        self.events: list[dict] = [{
+            "step": 0, "t": 0.0,
+            "command": {"type": "session", "scenario": scenario, "seed": self.seed, "dp": self.dp is not None},
+            "result": {"ok": True}}]
+        self.error: str | None = None
+
+    def apply(self, cmd: dict) -> Any:
+        """Apply and log a simulation command at the current step index (before the next step)."""
+        step, t = self.sim.step_count, self.sim.t
+        try:
+            result = apply_command(self.sim, self.dp, cmd, self.dp_reason)
+        except CommandError as err:
+            self.events.append({"step": step, "t": t, "command": cmd,
+                                "result": {"ok": False, "status": err.status, "error": err.message}})
+            raise
+        self.events.append({"step": step, "t": t, "command": cmd, "result": {"ok": True, "value": result}})
+        return result
+
+    def log_realtime(self, cmd: dict, result: Any) -> None:
+        self.events.append({"step": self.sim.step_count, "t": self.sim.t, "command": cmd,
+                            "result": {"ok": True, "value": result}})
+
+    @property
+    def mode(self) -> str:
+        return getattr(self.dp, "mode", "standby") if self.dp is not None else "standby"

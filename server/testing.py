@@ -1,0 +1,86 @@
+"""Start the real server as a subprocess on free ports (tests and bench/sessions.py).
+
+    with ServerProcess(["--workers", "1"]) as srv:
+        httpx.get(srv.url + "/api/health")
+
+Readiness is the "DP console: http://HOST:PORT/" line (the real port, --port 0) followed by a
+successful GET /api/health; the server's output goes to a log file for post-mortems.
+"""
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import httpx
+
+ROOT = Path(__file__).resolve().parent.parent
+READY = re.compile(r"DP console: (http://\S+?)/?$")
+
+
+class ServerProcess:
+    def __init__(self, args: list[str] | None = None, timeout: float = 60.0):
+        self.args = list(args or [])
+        self.timeout = timeout
+        self.url = ""
+        self.proc: subprocess.Popen | None = None
+        self.log_path = Path(tempfile.mkstemp(prefix="dpserver-", suffix=".log")[1])
+        self._lines: list[str] = []
+
+    def __enter__(self) -> "ServerProcess":
+        cmd = [sys.executable, "-m", "server", "--port", "0", "--log-level", "warning", *self.args]
+        if "--viser-port" not in self.args and "--no-viser" not in self.args:
+            cmd += ["--viser-port", "0"]
+        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+        self.proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                     env=env)
+        found = threading.Event()
+
+        def pump() -> None:
+            assert self.proc is not None and self.proc.stdout is not None
+            with self.log_path.open("w") as log:
+                for line in self.proc.stdout:
+                    log.write(line)
+                    log.flush()
+                    self._lines.append(line)
+                    m = READY.search(line.strip())
+                    if m and not self.url:
+                        self.url = m.group(1)
+                        found.set()
+            found.set()
+
+        threading.Thread(target=pump, daemon=True).start()
+        if not found.wait(self.timeout) or not self.url:
+            self.__exit__(None, None, None)
+            raise RuntimeError(f"server did not start; log:\n{self.log()}")
+        deadline = time.monotonic() + self.timeout
+        while time.monotonic() < deadline:
+            try:
+                if httpx.get(self.url + "/api/health", timeout=2.0).status_code == 200:
+                    return self
+            except httpx.HTTPError:
+                pass
+            time.sleep(0.1)
+        self.__exit__(None, None, None)
+        raise RuntimeError(f"server not healthy; log:\n{self.log()}")
+
+    @property
+    def ws_url(self) -> str:
+        return self.url.replace("http://", "ws://", 1)
+
+    def log(self) -> str:
+        return "".join(self._lines)
+
+    def __exit__(self, *exc) -> None:
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5)

@@ -1,0 +1,178 @@
+"""The 3D hull view: a viser server in this process, on its own port, following one session.
+
+The scene is in NED (viser's up direction is −z): the hull (server/hull.py, Cybership II's main
+dimensions), rudders turning with δ, propellers and the bow tunnel, an arrow per actuator for its
+force, the setpoint and the sea surface. A thread updates the poses at up to 50 Hz from the latest
+state frame of the session the browser watches, and only while a viser client is connected.
+The environment map is off by default: it stalls software WebGL for seconds (shared/spec/stack.md).
+"""
+from __future__ import annotations
+
+import json
+import logging
+import math
+import threading
+import time
+
+import numpy as np
+
+from server.hull import hull_mesh, quat_from_euler, vessel_pose
+from sim.config import load_vessel
+
+log = logging.getLogger("server.viewer")
+RATE_HZ = 50.0
+ARROW_M_PER_CAPACITY = 0.35   # arrow length at full thrust [m]
+
+
+class HullView:
+    def __init__(self, engine, host: str = "127.0.0.1", port: int = 8080, hdri: str | None = None,
+                 vessel: str = "cybership2"):
+        import viser
+        self.engine = engine
+        self.updates = 0
+        self._clients = 0
+        self._stop = threading.Event()
+        self.server = viser.ViserServer(host=host, port=port, verbose=False)
+        self.port = self.server.get_port()     # viser silently moves on when the port is busy: read it back
+        if self.port != port and port != 0:
+            log.warning("3D view: port %d was busy, viser took %d", port, self.port)
+        self.vessel = load_vessel(vessel)
+        self._build(hdri)
+        self.server.on_client_connect(self._on_connect)
+        self.server.on_client_disconnect(self._on_disconnect)
+        self._last_frame: str | None = None
+        self.thread = threading.Thread(target=self._run, name="dp-viewer", daemon=True)
+        self.thread.start()
+
+    # ------------------------------------------------------------------ scene
+    def _build(self, hdri: str | None) -> None:
+        v = self.vessel
+        h, a = v.hull, v.actuators
+        sc = self.server.scene
+        sc.set_up_direction("-z")
+        cam = self.server.initial_camera      # behind, to port and above the hull, looking at it
+        cam.up = (0.0, 0.0, -1.0)
+        cam.position = (-1.6, -1.4, -1.1)
+        cam.look_at = (0.0, 0.0, 0.0)
+        sc.configure_environment_map(hdri=hdri)
+        sc.add_grid("/grid", width=20.0, height=20.0, plane="xy", cell_size=0.5, section_size=2.5,
+                    cell_color=(170, 190, 210), section_color=(110, 140, 170), position=(0.0, 0.0, 0.001))
+        sea_v = np.array([[-10, -10, 0], [10, -10, 0], [10, 10, 0], [-10, 10, 0]], dtype=np.float32)
+        self.sea = sc.add_mesh_simple("/sea", sea_v, np.array([[0, 1, 2], [0, 2, 3]], dtype=np.uint32),
+                                      color=(40, 110, 170), opacity=0.45, side="double", cast_shadow=False)
+        self.vessel_frame = sc.add_frame("/vessel", show_axes=False)
+        verts, faces = hull_mesh(h.length, h.beam, h.draft)
+        sc.add_mesh_simple("/vessel/hull", verts, faces, color=(225, 120, 40), side="double")
+        # Propellers (discs along x) and rudders (plates behind them, turning with δ about the stock).
+        self.rudders = []
+        for name, (x, y) in (("port", a.port_xy), ("starboard", a.starboard_xy)):
+            zc = 0.7 * h.draft
+            sc.add_cylinder(f"/vessel/prop_{name}", radius=a.main.diameter / 2, height=0.008, color=(200, 190, 60),
+                            wxyz=quat_from_euler(0.0, math.pi / 2, 0.0), position=(x, y, zc))
+            stock = sc.add_frame(f"/vessel/rudder_{name}", show_axes=False, position=(x - 0.035, y, zc))
+            sc.add_box(f"/vessel/rudder_{name}/blade", color=(60, 60, 70), dimensions=(0.045, 0.004, 0.07),
+                       position=(-0.0225, 0.0, 0.0))
+            self.rudders.append(stock)
+        sc.add_cylinder("/vessel/bow_tunnel", radius=a.bow.diameter / 2, height=h.beam * 0.8, color=(90, 90, 100),
+                        wxyz=quat_from_euler(math.pi / 2, 0.0, 0.0), position=(a.bow_x, 0.0, 0.6 * h.draft))
+        self.origins = np.array([[a.port_xy[0], a.port_xy[1], -0.02], [a.starboard_xy[0], a.starboard_xy[1], -0.02],
+                                 [a.bow_x, 0.0, -0.02]], dtype=np.float32)
+        m, b = a.main, a.bow
+        self.capacity = np.array([m.k_tp * m.omega_max ** 2] * 2 + [b.k_tp * b.omega_max ** 2])
+        self.arrows = sc.add_arrows("/vessel/forces", self._arrow_points(np.zeros((3, 2))),
+                                    colors=np.array([[220, 40, 40], [40, 170, 60], [240, 200, 30]], dtype=np.uint8),
+                                    shaft_radius=0.006, head_radius=0.015, head_length=0.04)
+        self.setpoint = sc.add_frame("/setpoint", axes_length=0.25, axes_radius=0.006, visible=False)
+        sc.add_label("/vessel/label", "Cybership II", position=(0.0, 0.0, -0.25))
+
+    def _arrow_points(self, forces: np.ndarray) -> np.ndarray:
+        """Arrows from each actuator along its body force (Fx, Fy), length ∝ force / capacity."""
+        f = np.asarray(forces, dtype=float)
+        d = np.zeros((3, 3))
+        d[:, :2] = f / self.capacity[:, None] * ARROW_M_PER_CAPACITY
+        # A zero-length arrow renders as a point artefact: keep a tiny stub.
+        d[np.linalg.norm(d, axis=1) < 1e-4, 0] = 1e-4
+        pts = np.stack([self.origins, self.origins + d], axis=1)
+        return pts.astype(np.float32)
+
+    # ------------------------------------------------------------------ clients
+    def client_count(self) -> int:
+        return self._clients
+
+    def _on_connect(self, client) -> None:
+        # Never touch client.camera here: it waits for the browser's camera report and would block.
+        self._clients = len(self.server.get_clients())
+        self._tell_engine(True)
+
+    def _on_disconnect(self, client) -> None:
+        self._clients = max(0, len(self.server.get_clients()) - 1)
+        self._tell_engine(self._clients > 0)
+
+    def _tell_engine(self, active: bool) -> None:
+        try:
+            self.engine.loop.call_soon_threadsafe(self.engine.set_viewer_active, active)
+        except RuntimeError:
+            pass
+
+    # ------------------------------------------------------------------ updates
+    def _run(self) -> None:
+        period = 1.0 / RATE_HZ
+        nxt = time.monotonic()
+        while not self._stop.is_set():
+            nxt += period
+            delay = nxt - time.monotonic()
+            if delay < -period:
+                nxt = time.monotonic()
+            elif delay > 0:
+                self._stop.wait(delay)
+            if self._clients == 0:
+                continue
+            rec = self.engine.sessions.get(self.engine.viewer_session or "")
+            text = rec.latest if rec is not None else None
+            if text is None or text is self._last_frame:
+                continue
+            self._last_frame = text
+            try:
+                self.show(json.loads(text))
+            except Exception:
+                log.exception("3D view update failed")
+
+    def show(self, frame: dict) -> None:
+        """Move the scene to one state frame."""
+        pos, q = vessel_pose(frame)
+        acts = frame["actuators"]
+        forces = np.array([acts[n]["force"] for n in ("port", "starboard", "bow")])
+        waves = frame.get("environment", {}).get("waves", {})
+        gnc = frame.get("gnc") or {}
+        sp = gnc.get("setpoint")
+        with self.server.atomic():
+            self.vessel_frame.position = pos
+            self.vessel_frame.wxyz = q
+            for stock, name in zip(self.rudders, ("port", "starboard")):
+                stock.wxyz = quat_from_euler(0.0, 0.0, acts[name].get("delta", 0.0))
+            self.arrows.points = self._arrow_points(forces)
+            self.sea.position = (0.0, 0.0, -float(waves.get("elevation", 0.0)))
+            if sp is not None and frame.get("mode") in ("auto_position", "auto_heading"):
+                sp = _setpoint_ned(sp)
+                self.setpoint.position = (sp[0], sp[1], 0.0)
+                self.setpoint.wxyz = quat_from_euler(0.0, 0.0, sp[2])
+                self.setpoint.visible = True
+            else:
+                self.setpoint.visible = False
+        self.updates += 1
+
+    def stop(self) -> None:
+        self._stop.set()
+        self.thread.join(1.0)
+        try:
+            self.server.stop()
+        except Exception:
+            pass
+
+
+def _setpoint_ned(sp) -> tuple[float, float, float]:
+    """The DP system's setpoint as (N, E, ψ): a list [N, E, ψ] or a dict."""
+    if isinstance(sp, dict):
+        return (float(sp.get("north", sp.get("n", 0.0))), float(sp.get("east", sp.get("e", 0.0))),
+                float(sp.get("heading", sp.get("psi", 0.0))))
+    return float(sp[0]), float(sp[1]), float(sp[2])

@@ -1,0 +1,236 @@
+"""Server parts without sockets: command validation, the real-time clock, replay, frame dropping, hull."""
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from server.app import origin_allowed
+from server.commands import CommandError, parse_command
+from server.host import Host
+from server.hull import hull_mesh, quat_from_euler, rotate, vessel_pose
+from server.replay import ReplayMismatch, replay
+from server.session import Session, apply_command, joystick_capacity, new_simulation
+from server.streaming import ClientStream
+
+try:
+    import sim.modes  # noqa: F401
+    HAVE_DP = True
+except ImportError:
+    HAVE_DP = False
+needs_dp = pytest.mark.skipif(not HAVE_DP, reason="sim.modes (the DP system) is not in this tree yet")
+
+
+def err(kind, data):
+    with pytest.raises(CommandError) as e:
+        parse_command(kind, data)
+    return e.value
+
+
+# ---------------------------------------------------------------------- commands
+def test_commands_name_the_field_and_range():
+    e = err("joystick", {"surge": 1.5, "sway": 0, "yaw": 0})
+    assert e.status == 422 and e.message.startswith("surge:") and "[-1, 1]" in e.message
+    e = err("joystick", {"surge": float("nan")})
+    assert "surge" in e.message and "finite" in e.message
+    e = err("setpoint", {"north": 1.0, "east": float("inf")})
+    assert e.message.startswith("east:") and "finite" in e.message
+    e = err("speed", {"factor": 100})
+    assert "factor" in e.message and "[0.1, 20]" in e.message
+    e = err("gains", {"group": "controller", "values": {"omega_x": float("nan")}})
+    assert "omega_x" in e.message and "finite" in e.message
+    assert err("nope", {}).status == 400
+    assert "allowed" in err("nope", {}).message
+    assert "extra" in err("pause", {"x": 1}).message.lower()
+    assert err("mode", {"mode": "warp"}).message.startswith("mode:")
+    assert parse_command("setpoint", {"north": 1, "east": 2}) == \
+        {"type": "setpoint", "north": 1.0, "east": 2.0, "heading_deg": 0.0}
+    assert parse_command("environment", {"waves": {"hs": 0.02}}) == {"type": "environment", "waves": {"hs": 0.02}}
+
+
+@needs_dp
+def test_apply_checks_vessel_limits_and_environment_ranges():
+    sim, dp, _ = new_simulation("calm", 1)
+    with pytest.raises(CommandError) as e:
+        apply_command(sim, dp, parse_command("actuators", {"omega": [31, 0, 0]}))
+    assert e.value.message.startswith("omega.0:") and "[-30, 30] rev/s" in e.value.message
+    with pytest.raises(CommandError) as e:
+        apply_command(sim, dp, parse_command("environment", {"waves": {"hs": 3.0}}))
+    assert "waves.hs" in e.value.message and "[0, 0.5] m" in e.value.message
+    with pytest.raises(CommandError) as e:
+        apply_command(sim, dp, parse_command("gains", {"group": "controller", "values": {"omega_x": 10.0}}))
+    assert "omega_x" in e.value.message and "3" in e.value.message
+
+
+def test_joystick_stopgap_without_dp_scales_by_capacity():
+    sim, dp, reason = new_simulation("calm", 1, use_dp=False)
+    assert dp is None and reason
+    cap = joystick_capacity(sim.vessel)
+    # Both mains at ω_max ahead (E.5): 2 k_Tp ω² = 2 · 3.74e-3 · 30² N.
+    assert cap[0] == pytest.approx(2 * 3.74e-3 * 900)
+    apply_command(sim, dp, parse_command("joystick", {"surge": 0.5, "sway": -1.0, "yaw": 0.0}))
+    sim.step()
+    assert sim.tau_thr == pytest.approx((0.5 * cap[0], -cap[1], 0.0))
+    with pytest.raises(CommandError) as e:
+        apply_command(sim, dp, parse_command("mode", {"mode": "joystick"}))
+    assert e.value.status == 503 and "not available" in e.value.message
+
+
+# ---------------------------------------------------------------------- real-time clock
+class FakeClock:
+    def __init__(self):
+        self.t = 100.0
+
+    def __call__(self):
+        return self.t
+
+
+def test_realtime_loop_never_drifts_and_follows_speed_and_pause():
+    clock = FakeClock()
+    host = Host(conn=None, use_dp=False, clock=clock)
+    host.op_create(sid="a", scenario="calm", seed=1)
+    rs = host.sessions["a"]
+    rng = np.random.default_rng(0)
+    elapsed = 0.0
+    for _ in range(300):                  # irregular wake-ups, ~20 s in all
+        dt = float(rng.uniform(0.0, 0.15))
+        clock.t += dt
+        elapsed += dt
+        host._step_due(clock.t)
+        host._step_due(clock.t)           # a second pass in the same instant takes no extra step
+        # Exactly the steps due by now: no drift, no running ahead.
+        assert rs.s.sim.step_count == math.floor(elapsed / 0.02 + 1e-9)
+    k0 = rs.s.sim.step_count
+    host.op_command(sid="a", cmd={"type": "speed", "factor": 4.0})
+    clock.t += 1.0
+    for _ in range(10):
+        host._step_due(clock.t)
+    assert rs.s.sim.step_count == k0 + 200
+    host.op_command(sid="a", cmd={"type": "pause"})
+    clock.t += 5.0
+    host._step_due(clock.t)
+    assert rs.s.sim.step_count == k0 + 200
+    host.conn = _NullConn()
+    out = host.op_command(sid="a", cmd={"type": "step", "n": 3})
+    assert out["step"] == k0 + 203
+    host.op_command(sid="a", cmd={"type": "resume"})
+    with pytest.raises(CommandError) as e:              # single steps only while paused
+        host.op_command(sid="a", cmd={"type": "step", "n": 1})
+    assert e.value.status == 409
+    clock.t += 0.02
+    host._step_due(clock.t)
+    assert rs.s.sim.step_count == k0 + 207             # resumed from now at speed 4: nothing skipped or repeated
+    assert host.lat_count > 0 and [e["command"]["type"] for e in rs.s.events[1:]] == \
+        ["speed", "pause", "step", "resume"]
+
+
+def test_far_behind_session_is_reanchored_not_spiralling():
+    clock = FakeClock()
+    host = Host(conn=None, use_dp=False, clock=clock)
+    host.op_create(sid="a", scenario="calm", seed=1)
+    clock.t += 5.0                         # e.g. the machine was suspended
+    host._step_due(clock.t)
+    assert host.overruns == 1 and host.sessions["a"].s.sim.step_count == 0
+    clock.t += 0.1
+    host._step_due(clock.t)
+    assert host.sessions["a"].s.sim.step_count == 5
+
+
+class _NullConn:
+    def send(self, msg):
+        pass
+
+
+# ---------------------------------------------------------------------- replay
+@needs_dp
+def test_replay_reproduces_the_session_bit_for_bit():
+    s = Session("x", "training", 7)
+    script = {10: {"type": "mode", "mode": "joystick"},
+              11: {"type": "joystick", "surge": 0.6, "sway": -0.2, "yaw": 0.1},
+              60: {"type": "environment", "current": {"speed": 0.05}},
+              90: {"type": "mode", "mode": "auto_position"},
+              91: {"type": "setpoint", "north": 0.3, "east": -0.1, "heading_deg": 10.0},
+              120: {"type": "gains", "group": "controller", "values": {"omega_x": 0.9}},
+              130: {"type": "fault", "target": "position", "mode": "jump", "magnitude": 0.05},
+              140: {"type": "gains", "group": "controller", "values": {"omega_x": 9.0}},   # refused
+              150: {"type": "preset", "name": "pid"}}
+    for k in range(200):
+        if k in script:
+            try:
+                s.apply(parse_command(script[k]["type"], {a: b for a, b in script[k].items() if a != "type"}))
+            except CommandError:
+                pass
+        s.sim.step()
+    live = json.loads(json.dumps(s.sim.snapshot()))
+    events = json.loads(json.dumps(s.events))       # as GET /events delivers them
+    assert events[-1]["step"] == 150 and not events[-2]["result"]["ok"]
+    again = json.loads(json.dumps(replay(events, until_step=200).snapshot()))
+    assert again == live
+    # A log that does not match the code is detected, not silently replayed.
+    events[-2]["result"]["ok"] = True
+    with pytest.raises(ReplayMismatch):
+        replay(events, until_step=200)
+
+
+# ---------------------------------------------------------------------- streaming
+class _WS:
+    def __init__(self):
+        self.sent = []
+
+    async def send_text(self, text):
+        self.sent.append(text)
+
+
+def test_client_decimates_to_its_rate_and_counts_drops():
+    c = ClientStream(_WS(), "s", rate=10.0, can_control=False)
+    # Frames published at 20 Hz on the 50 Hz step grid (40/60 ms apart): a 10 Hz client takes every other.
+    walls = np.cumsum([0.0] + [0.04, 0.06] * 50)
+    taken = 0
+    for w in walls:
+        before = c.frame
+        c.offer(f"f{w}", float(w), 20.0)
+        if c.frame is not before:
+            taken += 1
+            c.frame = None              # the sender took it
+    assert taken == pytest.approx(len(walls) / 2, abs=1)
+    assert c.dropped == 0
+    # A stalled client: frames pile onto the single slot, each replaced one counts as dropped.
+    for i, w in enumerate(walls[-1] + 0.1 * np.arange(1, 11)):
+        c.offer(f"g{i}", float(w), 20.0)
+    assert c.frame == "g9" and c.dropped == 9
+
+
+def test_origin_check_same_host_only():
+    assert origin_allowed(None, "127.0.0.1:8000", ())
+    assert origin_allowed("http://127.0.0.1:8000", "127.0.0.1:8000", ())
+    assert not origin_allowed("http://evil.example", "127.0.0.1:8000", ())
+    assert not origin_allowed("http://127.0.0.1:9000", "127.0.0.1:8000", ())
+    assert origin_allowed("http://evil.example", "127.0.0.1:8000", ("http://evil.example",))
+
+
+# ---------------------------------------------------------------------- 3D geometry
+def test_hull_mesh_has_the_main_dimensions():
+    v, f = hull_mesh(1.255, 0.29, 0.11, freeboard=0.07)
+    assert v[:, 0].max() - v[:, 0].min() == pytest.approx(1.255, abs=1e-6)
+    assert v[:, 1].max() - v[:, 1].min() == pytest.approx(0.29, abs=1e-6)
+    assert v[:, 2].max() == pytest.approx(0.11, abs=1e-6)      # keel at the draft (z down)
+    assert v[:, 2].min() == pytest.approx(-0.07, abs=1e-6)     # deck at the freeboard
+    assert f.max() < len(v) and f.min() >= 0
+    # Closed surface: every edge is shared by exactly two triangles.
+    edges = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+    _, counts = np.unique(edges, axis=0, return_counts=True)
+    assert np.all(counts == 2)
+    assert np.allclose(v[:, 1].mean(), 0.0, atol=1e-6)          # port/starboard symmetric
+
+
+def test_quaternion_is_the_zyx_rotation():
+    q = quat_from_euler(0.0, 0.0, math.pi / 2)
+    assert rotate(q, [1, 0, 0]) == pytest.approx([0, 1, 0], abs=1e-12)    # bow to the east at ψ = 90°
+    q = quat_from_euler(0.1, 0.0, 0.0)
+    assert rotate(q, [0, 1, 0]) == pytest.approx([0, math.cos(0.1), math.sin(0.1)], abs=1e-12)  # roll to stbd
+    q = quat_from_euler(0.2, -0.3, 1.0)
+    assert sum(x * x for x in q) == pytest.approx(1.0)
+    pos, q = vessel_pose({"eta": [1.0, 2.0, 0.5], "attitude": {"heave": 0.01, "roll": 0.0, "pitch": 0.0}})
+    assert pos == (1.0, 2.0, 0.01) and q == pytest.approx(quat_from_euler(0, 0, 0.5))
