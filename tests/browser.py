@@ -107,6 +107,15 @@ def wait_until(predicate, timeout: float = 10.0, interval: float = 0.1, what: st
 
 
 # ---------------------------------------------------------------------- screenshots
+def close_viser_notice(page) -> None:
+    """viser's "software WebGL rendering" notice covers the small view in headless Chromium."""
+    try:
+        page.frame_locator("#view3d").locator("button.mantine-Notification-closeButton").first.click(timeout=5000)
+    except Exception:   # no notice: nothing to close
+        pass
+    time.sleep(1)
+
+
 def screenshots(out: Path) -> None:
     """Operator screen in day and night palettes, the gains page; 1366x768 as the console targets."""
     from playwright.sync_api import sync_playwright
@@ -125,15 +134,11 @@ def screenshots(out: Path) -> None:
         page.fill("#sp-h", "30")
         page.click("#sp-apply")
         time.sleep(5)
-        # viser's "software WebGL" notice covers the small view in headless Chromium: close it
-        try:
-            page.frame_locator("#view3d").locator("button.mantine-Notification-closeButton").first.click(timeout=3000)
-        except Exception:
-            pass
-        time.sleep(1)
+        close_viser_notice(page)
         page.screenshot(path=str(out / "operator-day.png"))
-        page.click("[data-palette=night]")
-        time.sleep(1)
+        page.click("[data-palette=night]")          # reloads the 3D view in viser's dark mode
+        time.sleep(4)
+        close_viser_notice(page)
         page.screenshot(path=str(out / "operator-night.png"))
         page.click("[data-palette=day]")
         page.click("nav a[data-page='gains.html']")

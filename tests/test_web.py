@@ -223,7 +223,7 @@ def test_3d_view_canvas_renders(page, server):
     assert len(set(img.tobytes())) > 40
     assert ImageStat.Stat(img).stddev[0] > 10
     info = httpx.get(f"{server.url}/api/viser").json()
-    assert page.get_attribute("#view3d", "src") == f"http://127.0.0.1:{info['port']}/"
+    assert page.get_attribute("#view3d", "src").startswith(f"http://127.0.0.1:{info['port']}/")
 
 
 def test_no_long_tasks_while_streaming(browser, server):

@@ -290,12 +290,25 @@ function view3dWanted() {
   try { return localStorage.getItem('dp.view3d') !== '0'; } catch { return true; }
 }
 let viserUrl = null;
+let viserBase = null;
+// viser's client reads ?darkMode and ?hideViserLogo; dark for the dusk and night palettes.
+function viserSrc(base) {
+  viserBase = base;
+  const dark = document.documentElement.dataset.theme !== 'day';
+  return `${base}?hideViserLogo${dark ? '&darkMode' : ''}`;
+}
+document.addEventListener('palette', () => {
+  if (!viserBase) return;
+  viserUrl = viserSrc(viserBase);
+  if (!$('view3d').hidden) $('view3d').src = viserUrl;
+});
 async function setupView3d() {
   const frame = $('view3d');
   try {
     const v = await get('/api/viser');
-    const url = `${location.protocol}//${location.hostname}:${v.port}/`;
-    $('view3d-link').href = url;
+    const base = `${location.protocol}//${location.hostname}:${v.port}/`;
+    $('view3d-link').href = base;
+    const url = viserSrc(base);
     if (url !== viserUrl) {
       viserUrl = url;
       if (view3dWanted()) frame.src = url;

@@ -144,7 +144,7 @@ export class PositionPlot {
     ctx.textBaseline = 'middle';
     for (let n = Math.ceil((n0 - halfH) / step) * step; n <= n0 + halfH; n += step) {
       const [, y] = this.toXY(n, e0);
-      if (y > 12 && y < this.h - 40) ctx.fillText(`N ${fmt(n, step < 0.1 ? 2 : 1)}`, 3, y - 6);
+      if (y > 12 && y < this.h - 105) ctx.fillText(`N ${fmt(n, step < 0.1 ? 2 : 1)}`, 3, y - 6);
     }
     ctx.textBaseline = 'alphabetic';
     for (let e = Math.ceil((e0 - halfW) / step) * step; e <= e0 + halfW; e += step) {
