@@ -1,0 +1,373 @@
+"""DP controller: PID in the reference-parallel frame with feedforward, anti-windup and acceleration
+feedback (Lindegaard 2003, Ch. 5-6; spec: shared/spec/controller.md §2-§4, §6).
+
+Output feedback law (5.68)-(5.72), certainty equivalence on the observer's η̂, ν̂, ν̇̂:
+    η̂_e = η̂ − η_d,   ν̂_e = ν̂ − Rᵀ(ψ̂_e)ν_d
+    τ̂ = −K_i Rᵀ(ψ̂)ξ − K_p Rᵀ(ψ̂)η̂_e − K_d ν̂_e − K_a a_f + τ̂_rff
+    ξ̇ = η̂_e − (1/T_aw) R K_i⁻¹ (τ_sat − τ̂)          (anti-windup by back-calculation, §6)
+    a_f ← α a_f + (1 − α) Π ν̇̂_e,   α = e^{−h/T_f}     (first-order AFB filter (5.52), exact update)
+Gains by pole placement with the virtual mass M_a = M + K_aΠ (5.55)-(5.64), or given directly.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+from scipy.linalg import expm, solve_continuous_lyapunov
+
+S = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+PI_SURGE_SWAY = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])   # Π (5.52): surge and sway accelerations
+
+
+def wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def rot(psi: float) -> np.ndarray:
+    c, s = math.cos(psi), math.sin(psi)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _f(default, lo, hi, unit, desc):
+    return Field(default, ge=lo, le=hi, description=desc, json_schema_extra={"unit": unit})
+
+
+class ControllerGains(BaseModel):
+    """Operator-tunable controller parameters (controller.md §6): unit, default, allowed range."""
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    synthesis: Literal["poles", "direct"] = Field(
+        "poles", description="'poles': K from Ω, Λ, K_i, γ (5.55)-(5.64); 'direct': K_p, K_d, K_i given")
+    omega_x: float = _f(1.2, 0.05, 3.0, "rad/s", "closed-loop natural frequency Ω, surge (6.1)")
+    omega_y: float = _f(0.7, 0.05, 3.0, "rad/s", "closed-loop natural frequency Ω, sway (6.1)")
+    omega_psi: float = _f(0.8, 0.05, 3.0, "rad/s", "closed-loop natural frequency Ω, yaw (6.1)")
+    zeta_x: float = _f(1.0, 0.3, 2.0, "-", "relative damping Λ, surge (6.2)")
+    zeta_y: float = _f(1.0, 0.3, 2.0, "-", "relative damping Λ, sway (6.2)")
+    zeta_psi: float = _f(1.0, 0.3, 2.0, "-", "relative damping Λ, yaw (6.2)")
+    ki_mode: Literal["fixed_ki", "fixed_kibar"] = Field(
+        "fixed_ki", description="'fixed_ki': K_i as given (Ch. 6); 'fixed_kibar': K_i = M_a K̄_i (5.64)")
+    ki_x: float = _f(0.02, 0.0, 5.0, "N/(m s)", "integral gain K_i, surge (6.3); also used by 'direct'")
+    ki_y: float = _f(0.02, 0.0, 5.0, "N/(m s)", "integral gain K_i, sway (6.3)")
+    ki_psi: float = _f(0.02, 0.0, 5.0, "N m/(rad s)", "integral gain K_i, yaw (6.3)")
+    kibar_x: float = _f(0.0, 0.0, 5.0, "1/s^3", "normalised integral gain K̄_i, surge (5.64)")
+    kibar_y: float = _f(0.0, 0.0, 5.0, "1/s^3", "normalised integral gain K̄_i, sway (5.64)")
+    kibar_psi: float = _f(0.0, 0.0, 5.0, "1/s^3", "normalised integral gain K̄_i, yaw (5.64)")
+    kp_x: float = _f(0.5, 0.0, 1000.0, "N/m", "'direct' K_p, surge (7.53)")
+    kp_y: float = _f(0.8, 0.0, 1000.0, "N/m", "'direct' K_p, sway (7.53)")
+    kp_psi: float = _f(0.5, 0.0, 1000.0, "N m/rad", "'direct' K_p, yaw (7.53)")
+    kd_x: float = _f(8.0, 0.0, 1000.0, "N s/m", "'direct' K_d, surge (7.54)")
+    kd_y: float = _f(6.0, 0.0, 1000.0, "N s/m", "'direct' K_d, sway (7.54)")
+    kd_psi: float = _f(1.0, 0.0, 1000.0, "N m s/rad", "'direct' K_d, yaw (7.54)")
+    gamma_x: float = _f(0.0, 0.0, 3.0, "-", "acceleration feedback γ1: K_a11 = γ1 m11 (Table 6.1)")
+    gamma_y: float = _f(0.0, 0.0, 3.0, "-", "acceleration feedback γ2: K_a22 = γ2 m22")
+    t_f: float = _f(0.5, 0.05, 5.0, "s", "AFB low-pass time constant T_f (5.52)")
+    t_aw: float = _f(10.0, 0.1, 1000.0, "s", "anti-windup back-calculation time T_aw")
+    integral_limit: float = _f(0.5, 0.0, 1.0, "-", "integral force limit per DOF, fraction of thrust capacity")
+
+
+PRESETS: dict[str, dict] = {
+    # Ch. 6 experiment gains (6.1)-(6.4): common Ω, Λ, K_i = 0.02 I fixed; AFB in surge only.
+    "pid": dict(synthesis="poles", omega_x=1.2, omega_y=0.7, omega_psi=0.8, zeta_x=1.0, zeta_y=1.0,
+                zeta_psi=1.0, ki_mode="fixed_ki", ki_x=0.02, ki_y=0.02, ki_psi=0.02, gamma_x=0.0, gamma_y=0.0,
+                t_f=0.5),
+    "low": {},
+    "high": {},
+    # Ch. 7 allocation experiment (7.53)-(7.54): small gains, no integral action.
+    "ch7": dict(synthesis="direct", kp_x=0.5, kp_y=0.8, kp_psi=0.5, kd_x=8.0, kd_y=6.0, kd_psi=1.0,
+                ki_x=0.0, ki_y=0.0, ki_psi=0.0, gamma_x=0.0, gamma_y=0.0),
+    # Console default [A]: softer than Ch. 6 and with an integrator that settles in tens of seconds
+    # (K̄_i = 0.1 Ω³: integrator pole ≈ −0.1 Ω, Routh bound 2ζΩ³).
+    "default": dict(synthesis="poles", omega_x=0.8, omega_y=0.6, omega_psi=0.8, zeta_x=1.0, zeta_y=1.0,
+                    zeta_psi=1.0, ki_mode="fixed_kibar", kibar_x=0.0512, kibar_y=0.0216, kibar_psi=0.0512,
+                    gamma_x=0.0, gamma_y=0.0, t_f=0.5),
+}
+PRESETS["low"] = {**PRESETS["pid"], "gamma_x": 0.78}
+PRESETS["high"] = {**PRESETS["pid"], "gamma_x": 2.0}
+
+
+def preset(name: str) -> ControllerGains:
+    if name not in PRESETS:
+        raise ValueError(f"controller_preset: unknown preset '{name}' (allowed: {', '.join(PRESETS)})")
+    return ControllerGains(**PRESETS[name])
+
+
+@dataclass(frozen=True)
+class GainMatrices:
+    Kp: np.ndarray
+    Kd: np.ndarray
+    Ki: np.ndarray
+    Ka: np.ndarray       # (3, 2) acceleration feedback on Π ν̇ (5.44)
+    Ma: np.ndarray       # virtual mass M + K_a Π (5.46)
+    t_f: float
+
+
+def synthesise(g: ControllerGains, M: np.ndarray, D: np.ndarray) -> GainMatrices:
+    """(5.55)-(5.64): K_p = M_a Ω², K_d = 2 M_a Λ Ω − D_L, K_i = M_a K̄_i (or fixed), K_a = diag(γ m)."""
+    Ka = np.zeros((3, 2))
+    Ka[0, 0] = g.gamma_x * M[0, 0]
+    Ka[1, 1] = g.gamma_y * M[1, 1]
+    Ma = M + Ka @ PI_SURGE_SWAY
+    if g.synthesis == "direct":
+        Kp = np.diag([g.kp_x, g.kp_y, g.kp_psi])
+        Kd = np.diag([g.kd_x, g.kd_y, g.kd_psi])
+        Ki = np.diag([g.ki_x, g.ki_y, g.ki_psi])
+    else:
+        W = np.diag([g.omega_x, g.omega_y, g.omega_psi])
+        L = np.diag([g.zeta_x, g.zeta_y, g.zeta_psi])
+        Kp = Ma @ W @ W
+        Kd = 2.0 * Ma @ L @ W - D
+        if g.ki_mode == "fixed_ki":
+            Ki = np.diag([g.ki_x, g.ki_y, g.ki_psi])
+        else:
+            Ki = Ma @ np.diag([g.kibar_x, g.kibar_y, g.kibar_psi])
+    return GainMatrices(Kp, Kd, Ki, Ka, Ma, g.t_f)
+
+
+# ------------------------------------------------------------------ analysis (§5.3-§5.4, §6, §7)
+
+def closed_loop_matrix(K: GainMatrices, M: np.ndarray, D: np.ndarray, afb: bool = True) -> np.ndarray:
+    """A_c of (5.50) on x_e = [ξ; η_e; ν_e; a_f] (ψ = 0); (5.21) when afb is False."""
+    Mi = np.linalg.inv(M)
+    Z, I = np.zeros((3, 3)), np.eye(3)
+    top = [np.hstack([Z, I, Z]), np.hstack([Z, Z, I]), np.hstack([-Mi @ K.Ki, -Mi @ K.Kp, -Mi @ (D + K.Kd)])]
+    if not afb:
+        return np.vstack(top)
+    Bm = (1.0 / K.t_f) * PI_SURGE_SWAY @ Mi                         # B_M = B_f Π M⁻¹
+    rows = [np.hstack([top[0], np.zeros((3, 2))]), np.hstack([top[1], np.zeros((3, 2))]),
+            np.hstack([top[2], -Mi @ K.Ka]),
+            np.hstack([-Bm @ K.Ki, -Bm @ K.Kp, -Bm @ (D + K.Kd), -np.eye(2) / K.t_f - Bm @ K.Ka])]
+    return np.vstack(rows)
+
+
+def discrete_loop_matrix(K: GainMatrices, M: np.ndarray, D: np.ndarray, h: float) -> np.ndarray:
+    """Sampled loop at period h (controller.md §3 'Discrete time matters'): ZOH plant, measured ν̇,
+    one-sample compute delay, exact filter update α = e^{−h/T_f}. State [η, ν, ξ, a_f, u]."""
+    Mi = np.linalg.inv(M)
+    Ac = np.zeros((6, 6))
+    Ac[:3, 3:] = np.eye(3)
+    Ac[3:, 3:] = -Mi @ D
+    Bc = np.vstack([np.zeros((3, 3)), Mi])
+    E = expm(np.block([[Ac, Bc], [np.zeros((3, 9))]]) * h)
+    Ad, Bd = E[:6, :6], E[:6, 6:]
+    a = math.exp(-h / K.t_f)
+    n = 6 + 3 + 2 + 3
+    F = np.zeros((n, n))
+    F[:6, :6] = Ad
+    F[:6, 11:] = Bd
+    F[6:9, 6:9] = np.eye(3)
+    F[6:9, 0:3] = h * np.eye(3)
+    P = PI_SURGE_SWAY
+    F[9:11, 9:11] = a * np.eye(2)
+    F[9:11, 3:6] = (1 - a) * P @ (-Mi @ D)
+    F[9:11, 11:] = (1 - a) * P @ Mi
+    F[11:, 0:3] = -K.Kp
+    F[11:, 3:6] = -K.Kd
+    F[11:, 6:9] = -K.Ki
+    F[11:, 9:11] = -K.Ka
+    return F
+
+
+def rotation_generator(n_a: int = 2, afb: bool = True) -> np.ndarray:
+    """S_T = Diag(Sᵀ, Sᵀ, 0, 0) of (5.25)."""
+    n = 9 + (n_a if afb else 0)
+    St = np.zeros((n, n))
+    St[0:3, 0:3] = S.T
+    St[3:6, 3:6] = S.T
+    return St
+
+
+def active_states(K: GainMatrices, afb: bool = True) -> np.ndarray:
+    """Indices of x_e without the frozen integrators (K_i,jj = 0 freezes ξ_j, §6)."""
+    keep = [j for j in range(3) if K.Ki[j, j] > 0] + list(range(3, 9 + (2 if afb else 0)))
+    return np.array(keep, dtype=int)
+
+
+def r_max_frozen(A: np.ndarray, St: np.ndarray, r_hi: float = 100.0) -> float:
+    """Largest r [rad/s] with A + r' S_T Hurwitz for every frozen |r'| ≤ r (bisection on a grid).
+
+    A necessary condition only: Corollary 5.1's LMI certificate (which allows fast-varying r) is
+    smaller or equal; no SDP solver is installed, so this is what the console shows."""
+    def ok(r):
+        return all(np.linalg.eigvals(A + s * St).real.max() < 0 for s in np.linspace(-r, r, 9))
+    if ok(r_hi):
+        return r_hi
+    lo, hi = 0.0, r_hi
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
+    return lo
+
+
+def validate_gains(K: GainMatrices, M: np.ndarray, D: np.ndarray, h: float) -> dict:
+    """Validation order of controller.md §6: (1) A_c Hurwitz, (2) discrete spectral radius < 1 at
+    the actual rate, (3) soft warning on T_f, (4) r_max (simple Lyapunov bound). Raises ValueError
+    on (1) or (2)."""
+    keep = active_states(K)
+    A = closed_loop_matrix(K, M, D)[np.ix_(keep, keep)]
+    ev = np.linalg.eigvals(A)
+    if ev.real.max() >= 0.0:
+        raise ValueError(f"controller gains: closed loop A_c not Hurwitz (max Re λ = {ev.real.max():.3g} 1/s)")
+    keep_d = np.r_[np.arange(6), 6 + np.flatnonzero(np.diag(K.Ki) > 0), np.arange(9, 14)]
+    F = discrete_loop_matrix(K, M, D, h)[np.ix_(keep_d, keep_d)]
+    rho = float(np.abs(np.linalg.eigvals(F)).max())
+    if rho >= 1.0:
+        raise ValueError(f"controller gains: sampled loop unstable at h = {h:g} s (spectral radius {rho:.4f} ≥ 1); "
+                         "lower γ, raise t_f or the control rate")
+    warnings = []
+    tf_lim = 0.1 * min(M[0, 0] / D[0, 0], M[1, 1] / D[1, 1])
+    if K.t_f > tf_lim and np.any(K.Ka):
+        warnings.append(f"t_f = {K.t_f:g} s exceeds 0.1·min(m/d) = {tf_lim:.2f} s (5.54)")
+    St = rotation_generator()[np.ix_(keep, keep)]
+    r_max = r_max_frozen(A, St)
+    return {"hurwitz": True, "max_real": float(ev.real.max()), "spectral_radius": rho, "h": h,
+            "warnings": warnings, "r_max_frozen_deg_s": math.degrees(r_max)}
+
+
+def surge_loop(K: GainMatrices, m: float, d: float):
+    """1-DOF surge with ideal states (controller.md §7.4): states [ξ, x, v, a_f], input w1.
+
+    ẋ = v, m v̇ = −d v + τ + w1, ȧ_f = (v̇ − a_f)/T_f, τ = −K_i ξ − K_p x − K_d v − K_a a_f.
+    Returns (A, B, Cx, Ctau)."""
+    ki, kp, kd, ka, tf = K.Ki[0, 0], K.Kp[0, 0], K.Kd[0, 0], K.Ka[0, 0], K.t_f
+    ctau = np.array([-ki, -kp, -kd, -ka])
+    # v̇ = (−d v + τ + w)/m
+    vdot = (ctau + np.array([0, 0, -d, 0])) / m
+    A = np.array([[0, 1, 0, 0], [0, 0, 1, 0], vdot, (vdot - np.array([0, 0, 0, 1])) / tf])
+    B = np.array([0, 0, 1 / m, 1 / (m * tf)])
+    return A, B, np.array([0, 1.0, 0, 0]), ctau
+
+
+def freq_response(A, B, C, w) -> np.ndarray:
+    n = A.shape[0]
+    return np.array([C @ np.linalg.solve(1j * wi * np.eye(n) - A, B) for wi in np.atleast_1d(w)])
+
+
+def h_inf(A, B, C) -> float:
+    """Peak gain over frequency: log grid, then a bounded refinement around the peak."""
+    from scipy.optimize import minimize_scalar
+    w = np.logspace(-5, 3, 2000)
+    mag = np.abs(freq_response(A, B, C, w))
+    i = int(mag.argmax())
+    lo, hi = math.log10(w[max(i - 1, 0)]), math.log10(w[min(i + 1, len(w) - 1)])
+    res = minimize_scalar(lambda lw: -abs(freq_response(A, B, C, 10 ** lw)[0]), bounds=(lo, hi), method="bounded")
+    return float(max(mag.max(), -res.fun))
+
+
+def h_2(A, B, C) -> float:
+    """H2 norm (= energy-to-peak gain for SISO): √(C P Cᵀ), A P + P Aᵀ + B Bᵀ = 0."""
+    P = solve_continuous_lyapunov(A, -np.outer(B, B))
+    return float(math.sqrt(C @ P @ C))
+
+
+# ------------------------------------------------------------------ the controller
+
+@dataclass
+class ControllerState:
+    xi: np.ndarray = field(default_factory=lambda: np.zeros(3))     # ξ, Earth frame [m s, m s, rad s]
+    af: np.ndarray = field(default_factory=lambda: np.zeros(2))     # AFB filter state [m/s²]
+
+
+class Controller:
+    """The DP control law, stepped once per control period: `compute` then `advance`."""
+
+    def __init__(self, M: np.ndarray, D: np.ndarray, gains: ControllerGains | None = None,
+                 capacity: np.ndarray | None = None, h: float = 0.04):
+        self.M, self.D = np.asarray(M, float), np.asarray(D, float)
+        self.capacity = np.full(3, np.inf) if capacity is None else np.asarray(capacity, float)
+        self.h = h
+        self.state = ControllerState()
+        self.gains = gains or preset("default")
+        self.K = synthesise(self.gains, self.M, self.D)
+        self.report = validate_gains(self.K, self.M, self.D, h)
+        self._last: dict = {}
+
+    # -------------------------------------------------------------- gains
+    def set_gains(self, values: dict, psi: float = 0.0) -> ControllerGains:
+        """Validate (pydantic ranges, then §6 order) and apply; the integral force does not jump."""
+        g = ControllerGains.model_validate({**self.gains.model_dump(), **values})
+        K = synthesise(g, self.M, self.D)
+        report = validate_gains(K, self.M, self.D, self.h)
+        # bumpless K_i change (§6): keep −K_i Rᵀ ξ
+        f_i = self.integral_force(psi)
+        self.gains, self.K, self.report = g, K, report
+        self.set_integral_force(f_i, psi)
+        return g
+
+    def set_rate(self, h: float) -> None:
+        if abs(h - self.h) > 1e-12:
+            self.report = validate_gains(self.K, self.M, self.D, h)
+            self.h = h
+
+    # -------------------------------------------------------------- integrator helpers
+    def integral_force(self, psi: float) -> np.ndarray:
+        return -self.K.Ki @ rot(psi).T @ self.state.xi
+
+    def set_integral_force(self, f: np.ndarray, psi: float, dofs=(True, True, True)) -> np.ndarray:
+        """Set ξ so that −K_i Rᵀ ξ = f where K_i allows it (clamped); returns the force left over."""
+        lim = self.gains.integral_limit * self.capacity
+        f = np.clip(np.asarray(f, float), -lim, lim)
+        R = rot(psi)
+        xb = R.T @ self.state.xi
+        ki = np.diag(self.K.Ki)
+        for j in range(3):
+            if dofs[j] and ki[j] > 0:
+                xb[j] = -f[j] / ki[j]
+        self.state.xi = R @ xb
+        return np.asarray(f) - self.integral_force(psi)
+
+    # -------------------------------------------------------------- stepping
+    def compute(self, eta_hat, nu_hat, nu_dot_hat, eta_d, nu_d, nu_dot_d) -> np.ndarray:
+        """τ̂ of (5.71) for the current estimate and reference (all 3 DOF, body frame)."""
+        K, M, D = self.K, self.M, self.D
+        psi = float(eta_hat[2])
+        R = rot(psi)
+        eta_e = np.asarray(eta_hat, float) - eta_d
+        eta_e[2] = wrap(eta_e[2])
+        Re = rot(eta_e[2])
+        r_e = float(nu_hat[2] - nu_d[2])
+        nu_e = np.asarray(nu_hat, float) - Re.T @ nu_d
+        ff_acc = r_e * (S.T @ Re.T @ nu_d) + Re.T @ nu_dot_d
+        tau_rff = D @ Re.T @ nu_d + M @ ff_acc
+        f_i = self.integral_force(psi)
+        tau = f_i - K.Kp @ R.T @ eta_e - K.Kd @ nu_e - K.Ka @ self.state.af + tau_rff
+        self._last = dict(psi=psi, eta_e=eta_e, nu_dot_e=np.asarray(nu_dot_hat, float) - ff_acc, tau=tau,
+                          f_i=f_i, tau_rff=tau_rff)
+        return tau
+
+    def advance(self, tau_sat: np.ndarray | None = None, dofs=(True, True, True), afb: bool = True) -> None:
+        """Integrator (with back-calculation) and AFB filter after the allocation reported τ_sat."""
+        if not self._last:
+            return
+        h, K, st = self.h, self.K, self.state
+        L = self._last
+        R = rot(L["psi"])
+        ki = np.diag(K.Ki)
+        ki_inv = np.where(ki > 0, 1.0 / np.where(ki > 0, ki, 1.0), 0.0)
+        aw = np.zeros(3)
+        if tau_sat is not None:
+            aw = (1.0 / self.gains.t_aw) * (R @ (ki_inv * (np.asarray(tau_sat, float) - L["tau"])))
+        xi_dot = L["eta_e"] - aw
+        # freeze ξ where K_i = 0 (body axes) and for DOFs out of control
+        active = np.asarray(dofs, bool) & (ki > 0)
+        xb_dot = R.T @ xi_dot
+        xb_dot = np.where(active, xb_dot, 0.0)
+        st.xi = st.xi + h * (R @ xb_dot)
+        # clamp the integral force to its share of the thrust capacity
+        f_i = self.integral_force(L["psi"])
+        lim = self.gains.integral_limit * self.capacity
+        if np.any(np.abs(f_i) > lim):
+            self.set_integral_force(np.clip(f_i, -lim, lim), L["psi"])
+        if afb and dofs[0] and dofs[1]:
+            a = math.exp(-h / K.t_f)
+            st.af = a * st.af + (1.0 - a) * (PI_SURGE_SWAY @ L["nu_dot_e"])
+
+    def reset_filter(self, nu_dot_e: np.ndarray) -> None:
+        self.state.af = PI_SURGE_SWAY @ np.asarray(nu_dot_e, float)
+
+    def snapshot(self) -> dict:
+        K = self.K
+        return {"Kp": K.Kp.tolist(), "Kd": K.Kd.tolist(), "Ki": K.Ki.tolist(), "Ka": K.Ka.tolist(),
+                "xi": self.state.xi.tolist(), "af": self.state.af.tolist(), "validation": self.report}

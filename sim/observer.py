@@ -1,0 +1,485 @@
+"""Wave-filtering DP observers (Lindegaard 2003, Ch. 4; spec: shared/spec/observer.md).
+
+`Observer` is the simplified passive observer "Observer B" (§4.4, (4.61)-(4.80)) with
+    y1 = [N, E, ψ] (camera), y2 = r (gyro yaw rate), y3 = [u̇, v̇] (g-compensated IMU),
+separate 4th-order wave models per measured channel and the accelerometer filter a_f (4.76).
+The position-and-heading-only variant (§4.3, used in Ch. 7) is the same structure with y2 and
+y3 switched off: with C̄ = [1 0 0 0] the 4th-order p_w model is exactly Observer A's x_w (4.9).
+
+State (37): p_w (3x4) | η (3) | b (3) | v_w (4) | a_w (2x4) | ν (3) | a_f (2) | a_f2 (2).
+Earth-fixed blocks (p_w, η, b in N/E) rotate with R(ψ_y); ψ_y is the measured heading, held over a
+control period (A1 of (4.3)). Holding ψ_y makes the step exact:
+    x⁺ = Tᵀ(ψ_y) (Φ T(ψ_y) x + Γ u'),   T = Diag(Rᵀ, …, Rᵀ, I)   (4.66)-(4.67)
+with Φ, Γ the ZOH discretisation of the ψ = 0 observer, computed once per gain set.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+from scipy.linalg import expm
+
+from sim.config import Vessel
+from sim.interfaces import Measurements
+
+TWO_PI = 2.0 * math.pi
+
+# ------------------------------------------------------------------ state layout
+PW = slice(0, 12)        # p_w: N(0:4), E(4:8), ψ(8:12)
+ETA = slice(12, 15)
+B = slice(15, 18)
+VW = slice(18, 22)       # yaw-rate wave model
+AW = slice(22, 30)       # accel wave models: surge(22:26), sway(26:30)
+NU = slice(30, 33)
+AF = slice(33, 35)
+AF2 = slice(35, 37)      # second filter stage (accel_filter_order = 2)
+NX = 37
+# inputs u' = [y1 (3, N/E rotated to body), y2 (1), y3 (2), τ (3)]
+NU_IN = 9
+# Earth-fixed N/E index pairs rotated by T(ψ): (p_w rows j of N and E), η, b.
+NE_PAIRS = np.array([(j, 4 + j) for j in range(4)] + [(12, 13), (15, 16)])
+
+
+def wrap(a):
+    """Angle to [−π, π)."""
+    return (a + math.pi) % TWO_PI - math.pi
+
+
+def rot(psi: float) -> np.ndarray:
+    c, s = math.cos(psi), math.sin(psi)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+# ------------------------------------------------------------------ tuning (4.98)-(4.110)
+
+def wave_block(omega: float, zeta: float) -> np.ndarray:
+    """4th-order wave model of one DOF (4.103): two cascaded s² + βs + α, α = ω², β = 2ζω."""
+    a, b = omega * omega, 2.0 * zeta * omega
+    return np.array([[0, 1, 0, 0], [-a, -b, 0, 1], [0, 0, 0, 1], [0, 0, -a, -b]], dtype=float)
+
+
+def notch_gain(omega: float, zeta: float, delta: float, omega_c: float) -> np.ndarray:
+    """k11 = L⁻¹c of (4.105)-(4.108), corrected (observer.md §4): with k21 = ω_c the map
+    y → η̂ is h_d(s) = ω_c (s²+βs+α)² / ((s²+δβs+α)² (s+ω_c)) (4.101), p = 2.
+    With ω_c = 0 the same formula gives the pure notch used for acceleration (K53)."""
+    a, b, d, wc = omega * omega, 2.0 * zeta * omega, delta, omega_c
+    L = np.array([[1, 0, 0, 0], [2 * b, 1, 0, 0], [a + b * b, b, 0, 1], [b, 1, -1, 0]], dtype=float)
+    c = np.array([2 * b * (d - 1),
+                  b * b * (d * d - 1) + 2 * b * (d - 1) * wc,       # printed "2β²" is wrong
+                  2 * a * b * (d - 1) + b * b * (d * d - 1) * wc,   # printed (4.108) lacks the 2
+                  2 * b * (d - 1) * wc])
+    return np.linalg.solve(L, c)
+
+
+@dataclass(frozen=True)
+class WaveFilterGains:
+    """Result of `tune`: the notch gains of one DOF and the LF cut-off."""
+    omega: float        # wave model frequency ω = 2π/T_p [rad/s]
+    omega_c: float      # cut-off ω_c = k21 = K62 = T_f⁻¹ [rad/s] (4.106 erratum, 4.109)
+    k11: np.ndarray     # (4,) position/heading notch, also K42 for the yaw rate
+    k53: np.ndarray     # (4,) acceleration notch (ω_c = 0)
+
+
+def tune(wave_period: float, delta: float, zeta: float, omega_c: float) -> WaveFilterGains:
+    """Wave period T_p, notch damping δ, wave-model ζ and cut-off ω_c → observer gains."""
+    if not (wave_period > 0 and delta >= 1 and zeta > 0 and omega_c > 0):
+        raise ValueError("tune: need wave_period > 0, delta >= 1, zeta > 0, omega_c > 0")
+    w = TWO_PI / wave_period
+    return WaveFilterGains(w, omega_c, notch_gain(w, zeta, delta, omega_c), notch_gain(w, zeta, delta, 0.0))
+
+
+def h_desired(s, omega: float, zeta: float, delta: float, omega_c: float, p: int = 2):
+    """Target transfer y1 → η̂ (4.101)."""
+    a, b = omega * omega, 2.0 * zeta * omega
+    return omega_c * (s * s + b * s + a) ** p / ((s * s + delta * b * s + a) ** p * (s + omega_c))
+
+
+def lf_gains(m: float, d: float, omega_c: float, omega_o: float, zeta_o: float = 1.0,
+             kappa: float = 1.0) -> tuple[float, float]:
+    """K61 [1/s²] and K31 [N/(m s)] of one DOF [D, decisions.md]. With the wave model out, the LF
+    error obeys s³ + (ω_c + κd/m)s² + (ω_c κd/m + k61)s + κ k31/m, κ = 1 − K_a the weight left on
+    the model when the accelerometer is used (K_a → 1 leaves the bias unobservable). This places
+    it at (s + p)(s² + 2ζ_o ω_o s + ω_o²)."""
+    a2 = omega_c + kappa * d / m
+    p = a2 - 2 * zeta_o * omega_o
+    k61 = 2 * zeta_o * omega_o * p + omega_o ** 2 - omega_c * kappa * d / m
+    k31 = m * p * omega_o ** 2 / kappa
+    return max(k61, 0.0), max(k31, 0.0)
+
+
+# ------------------------------------------------------------------ gains (pydantic)
+
+def _f(default, lo, hi, unit, desc):
+    return Field(default, ge=lo, le=hi, description=desc, json_schema_extra={"unit": unit})
+
+
+class ObserverGains(BaseModel):
+    """Live-tunable observer parameters (unit, default, allowed range in the schema)."""
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_assignment=True)
+
+    wave_period: float = _f(0.75, 0.2, 30.0, "s", "wave peak period T_p the notch is centred on (ω = 2π/T_p)")
+    zeta: float = _f(0.1, 0.01, 1.0, "-", "relative damping ζ of the wave model (4.98)")
+    delta: float = _f(10.0, 1.0, 100.0, "-", "notch damping δ ≥ 1: depth −20·p·log10(δ) dB at ω, p = 2 (4.101)")
+    cutoff_ratio: float = _f(0.2, 0.02, 10.0, "-", "LF cut-off ω_c/ω = k21/ω (4.101); the thesis asks ω_c ≥ ω (decisions.md)")
+    accel_cutoff_ratio: float = _f(0.2, 0.05, 10.0, "-", "accelerometer filter cut-off T_f⁻¹/ω (4.109 uses ω_c/ω; lower cuts the WF tail)")
+    accel_filter_order: int = _f(2, 1, 2, "-", "order of the accelerometer filter a_f: 1 = (4.76), 2 = two cascaded stages")
+    lf_bandwidth: float = _f(0.1, 0.02, 2.0, "rad/s", "bandwidth ω_o of the LF velocity/bias loop (sets K61, K31)")
+    bias_inv_time: float = _f(0.0, 0.0, 1.0, "1/s", "T_b⁻¹ of the bias model; 0 = pure integral action")
+    accel_weight: float = _f(0.8, 0.0, 0.95, "-", "K_a: 0 = model only, → 1 = accelerometer at LF (4.80); 1 leaves the bias unobservable")
+    recovery_time: float = _f(5.0, 0.0, 60.0, "s", "blend-in time of a returning position reference")
+    wave_filter: bool = Field(True, description="notch out wave-frequency motion (K11, K42, K53 on)")
+    use_accel: bool = Field(True, description="use the IMU surge/sway accelerations (y3)")
+    use_yaw_rate: bool = Field(True, description="use the gyro yaw rate (y2)")
+
+    @property
+    def omega(self) -> float:
+        return TWO_PI / self.wave_period
+
+    @property
+    def omega_c(self) -> float:
+        return self.cutoff_ratio * self.omega
+
+
+def position_only_gains(**kw) -> ObserverGains:
+    """§4.3 variant: position and heading only (velocity from the model, so a faster LF loop)."""
+    return ObserverGains(**{"use_accel": False, "use_yaw_rate": False, "lf_bandwidth": 0.2, **kw})
+
+
+# ------------------------------------------------------------------ the linear model
+
+def vessel_matrices(vessel: Vessel) -> tuple[np.ndarray, np.ndarray]:
+    """M (2.66) and D_L (2.68) from the typed vessel config."""
+    rb, am, dp = vessel.rigid_body, vessel.added_mass, vessel.damping
+    m = rb.mass
+    M = np.array([[m - am.x_udot, 0, 0],
+                  [0, m - am.y_vdot, m * rb.xg - am.y_rdot],
+                  [0, m * rb.xg - am.n_vdot, rb.iz - am.n_rdot]], dtype=float)
+    D = np.array([[-dp.x_u, 0, 0], [0, -dp.y_v, -dp.y_r], [0, -dp.n_v, -dp.n_r]], dtype=float)
+    return M, D
+
+
+def build_observer(M: np.ndarray, D: np.ndarray, g: ObserverGains,
+                   pos_ok: bool = True, head_ok: bool = True, imu_ok: bool = True):
+    """Continuous ψ = 0 observer ẋ = A x + B_u u' (closed loop, innovations injected), (4.77)-(4.80).
+
+    Returns (A, Bu) with u' = [y1 (3), y2, y3 (2), τ (3)]. Invalid sensors get zero gain columns
+    (dead reckoning, observer.md §6.9); the bias is then held (T_b⁻¹ → 0)."""
+    Minv = np.linalg.inv(M)
+    wg = tune(g.wave_period, g.delta, g.zeta, g.omega_c)
+    wc = g.omega_c
+    Aw = wave_block(wg.omega, g.zeta)
+    c4 = np.array([1.0, 0, 0, 0])
+    use_acc = g.use_accel and imu_ok
+    use_r = g.use_yaw_rate and imu_ok
+    ka = g.accel_weight if use_acc else 0.0
+
+    A = np.zeros((NX, NX))
+    Bt = np.zeros((NX, 3))                                     # τ input (open loop)
+    for i in range(3):
+        A[4 * i:4 * i + 4, 4 * i:4 * i + 4] = Aw
+    A[ETA, NU] = np.eye(3)                                      # η̇ = ν (R absorbed in T)
+    tb = g.bias_inv_time if (pos_ok and head_ok) else 0.0
+    A[B, B] = -tb * np.eye(3)
+    A[VW, VW] = Aw
+    A[22:26, 22:26] = Aw
+    A[26:30, 26:30] = Aw
+    A[NU, NU] = -Minv @ D
+    A[NU, B] = Minv
+    wf = g.accel_cutoff_ratio * wg.omega                        # T_f⁻¹ (4.109: ω_c; decisions.md)
+    A[AF, AF] = -wf * np.eye(2)
+    A[AF2, AF2] = -wf * np.eye(2)
+    A[AF2, AF] = wf * np.eye(2)                                 # optional 2nd stage [D, decisions.md]
+    out = AF2 if g.accel_filter_order == 2 else AF
+    A[NU, out] = ka * np.eye(3)[:, :2]                          # K_f = [0; K_a] (4.80)
+    Bt[NU] = Minv
+
+    # outputs ŷ = C x + D_y τ (corrected C_y, observer.md §4)
+    C = np.zeros((6, NX))
+    Dy = np.zeros((6, 3))
+    for i in range(3):
+        C[i, 4 * i] = 1.0
+        C[i, 12 + i] = 1.0
+    C[3, 18] = 1.0
+    C[3, 32] = 1.0                                              # y2 = r + C_vw v_w
+    C[4:6, B] = Minv[:2]
+    C[4:6, NU] = -(Minv @ D)[:2]
+    C[4, 22] = 1.0
+    C[5, 26] = 1.0
+    Dy[4:6] = Minv[:2]
+
+    # gains K (4.79)
+    K = np.zeros((NX, 6))
+    valid1 = np.array([pos_ok, pos_ok, head_ok], dtype=float)
+    m_ne = 0.5 * (M[0, 0] + M[1, 1])      # N/E bias gains must be equal (Property 4.1, A3b)
+    d_ne = 0.5 * (D[0, 0] + D[1, 1])
+    for i in range(3):
+        if valid1[i] == 0.0:
+            continue
+        if g.wave_filter:
+            K[4 * i:4 * i + 4, i] = wg.k11
+        K[12 + i, i] = wc                                       # k21 = ω_c (erratum)
+        kappa = 1.0 - ka if i < 2 else 1.0
+        k61, _ = lf_gains(M[i, i], D[i, i], wc, g.lf_bandwidth, kappa=kappa)
+        _, k31 = lf_gains(m_ne if i < 2 else M[2, 2], d_ne if i < 2 else D[2, 2], wc, g.lf_bandwidth, kappa=kappa)
+        if i == 2 and use_r:
+            k61 = 0.0                                           # yaw rate comes from the gyro
+            k31 = M[2, 2] * g.lf_bandwidth ** 2 * 0.5
+        K[15 + i, i] = k31
+        K[30 + i, i] = k61
+    if use_r:
+        if g.wave_filter:
+            K[VW, 3] = wg.k11                                   # K42 = L⁻¹c
+        K[32, 3] = wc                                           # K62 = ω_c
+    if use_acc:
+        if g.wave_filter:
+            K[22:26, 4] = wg.k53                                # K53 = L⁻¹c (ω_c = 0), [D]
+            K[26:30, 5] = wg.k53
+        K[33, 4] = wf                                           # ȧ_f = T_f⁻¹(−a_f + ỹ3) (4.76)
+        K[34, 5] = wf
+    if not g.wave_filter:
+        C[:, PW] = 0.0
+        C[:, VW] = 0.0
+        C[:, AW] = 0.0
+    Acl = A - K @ C
+    Bu = np.hstack([K, Bt - K @ Dy])
+    return Acl, Bu, C, Dy
+
+
+def discretise(A: np.ndarray, Bu: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact ZOH: expm([[A, B], [0, 0]] h)."""
+    n, m = Bu.shape
+    Z = np.zeros((n + m, n + m))
+    Z[:n, :n] = A * h
+    Z[:n, n:] = Bu * h
+    E = expm(Z)
+    return E[:n, :n], E[:n, n:]
+
+
+def rotation_generator() -> np.ndarray:
+    """S_z of Theorem 4.2: ż = (A + r S_z) z in rotated coordinates (Sᵀ on each N/E pair)."""
+    S = np.zeros((NX, NX))
+    for a, b in NE_PAIRS:
+        # d/dt(Rᵀx) = r Sᵀ Rᵀ x, Sᵀ = [[0, 1], [−1, 0]]
+        S[a, b] = 1.0
+        S[b, a] = -1.0
+    return S
+
+
+# ------------------------------------------------------------------ the observer
+
+@dataclass
+class Estimate:
+    eta: np.ndarray          # LF position/heading [m, m, rad] (heading wrapped)
+    nu: np.ndarray           # LF velocity [m/s, m/s, rad/s]
+    nu_dot: np.ndarray       # LF acceleration estimate [m/s², m/s², rad/s²]
+    bias: np.ndarray         # Earth-fixed bias force [N, N, N m]
+    eta_wf: np.ndarray       # WF position/heading estimate C_pw p_w
+    dead_reckoning_s: float  # time since the last valid position reference [s]
+    valid: bool
+
+
+class Observer:
+    """Observer B (or the position-only variant) stepped once per control period."""
+
+    kind = "b"
+
+    def __init__(self, vessel: Vessel, gains: ObserverGains | None = None):
+        self.M, self.D = vessel_matrices(vessel)
+        self.Minv = np.linalg.inv(self.M)
+        self.gains = gains or ObserverGains()
+        self.x = np.zeros(NX)
+        self.initialised = False
+        self.dr_time = 0.0
+        self._cache: dict = {}
+        self._pos_ok_prev = True
+        self._head_ok_prev = True
+        self._blend = np.zeros(3)        # measurement offset being blended out after a dropout
+        self._blend_t = 0.0
+        self._blend_T = 0.0
+        self._nu_dot = np.zeros(3)
+
+    # -------------------------------------------------------------- gains
+    def set_gains(self, values: dict) -> ObserverGains:
+        new = self.gains.model_copy(update={})
+        merged = {**new.model_dump(), **values}
+        g = ObserverGains.model_validate(merged)
+        self.check(g)
+        self.gains = g
+        self._cache.clear()
+        return g
+
+    def check(self, g: ObserverGains) -> None:
+        """A_z Hurwitz (Theorem 4.2) for every sensor-validity combination in use."""
+        for imu_ok in (True, False):
+            A, *_ = build_observer(self.M, self.D, g, True, True, imu_ok)
+            worst = np.linalg.eigvals(A).real.max()
+            if worst >= 0.0:
+                raise ValueError(f"observer gains: A_z not Hurwitz (max Re λ = {worst:.3g}); "
+                                 "lower lf_bandwidth or raise cutoff_ratio")
+
+    def stability(self, r_max: float = 1.0) -> dict:
+        """Frozen-r eigenvalues of A_z + r S_z at ±r_max (observer.md §6.5)."""
+        A, *_ = build_observer(self.M, self.D, self.gains)
+        S = rotation_generator()
+        worst = max(np.linalg.eigvals(A + s * r_max * S).real.max() for s in (-1.0, 0.0, 1.0))
+        return {"hurwitz": bool(worst < 0), "max_real": float(worst), "r_max": r_max}
+
+    def _matrices(self, h: float, pos_ok: bool, head_ok: bool, imu_ok: bool):
+        key = (round(h, 9), pos_ok, head_ok, imu_ok)
+        if key not in self._cache:
+            A, Bu, C, Dy = build_observer(self.M, self.D, self.gains, pos_ok, head_ok, imu_ok)
+            Phi, Gam = discretise(A, Bu, h)
+            self._cache[key] = (Phi, Gam, C, Dy)
+        return self._cache[key]
+
+    # -------------------------------------------------------------- stepping
+    def reset(self, meas: Measurements) -> None:
+        self.x[:] = 0.0
+        self.x[ETA] = [meas.position[0], meas.position[1], meas.heading]
+        if meas.imu_valid:
+            self.x[32] = meas.gyro[2]
+        self.initialised = True
+        self.dr_time = 0.0
+
+    def update(self, meas: Measurements, tau: np.ndarray, h: float) -> Estimate:
+        """One control period: innovations from `meas`, model input τ (body, the force actually
+        commanded), ZOH over h."""
+        g = self.gains
+        pos_ok = bool(meas.position_valid)
+        head_ok = bool(meas.heading_valid)
+        imu_ok = bool(meas.imu_valid) and np.all(np.isfinite(meas.accel_comp)) and np.all(np.isfinite(meas.gyro))
+        if not self.initialised:
+            if pos_ok and head_ok:
+                self.reset(meas)
+            else:
+                return self.estimate(valid=False)
+        x = self.x
+        psi_y = float(meas.heading) if head_ok else float(x[14] + x[8])
+
+        # heading measurement unwrapped next to the prediction ŷψ
+        y_psi_hat = x[14] + (x[8] if g.wave_filter else 0.0)
+        y1 = np.array([meas.position[0], meas.position[1], y_psi_hat + wrap(psi_y - y_psi_hat)])
+        if not pos_ok:
+            y1[:2] = x[12:14]
+        # a returning reference is blended in: feed y1 − Δ·s(t), s: 1 → 0 (raised cosine)
+        if (pos_ok and not self._pos_ok_prev) or (head_ok and not self._head_ok_prev):
+            yhat = x[ETA] + (x[[0, 4, 8]] if g.wave_filter else 0.0)
+            d = y1 - yhat
+            mask = np.array([pos_ok and not self._pos_ok_prev] * 2 + [head_ok and not self._head_ok_prev])
+            self._blend = np.where(mask, d, self._blend)
+            self._blend_t, self._blend_T = 0.0, g.recovery_time
+        if self._blend_T > 0 and self._blend_t < self._blend_T:
+            s = 0.5 * (1 + math.cos(math.pi * self._blend_t / self._blend_T))
+            y1 = y1 - self._blend * s
+            self._blend_t += h
+        self._pos_ok_prev, self._head_ok_prev = pos_ok, head_ok
+        self.dr_time = 0.0 if pos_ok else self.dr_time + h
+
+        r_meas = float(meas.gyro[2]) if imu_ok else float(x[32])
+        # (4.75): the accelerometer measures ν̇ + r S ν; remove r S ν = [−r v, r u] (Sec. 3.3)
+        acc = np.asarray(meas.accel_comp, dtype=float)[:2] if imu_ok else np.zeros(2)
+        y3 = acc - r_meas * np.array([-x[31], x[30]])
+
+        R = rot(psi_y)
+        y1b = y1.copy()
+        y1b[:2] = R[:2, :2].T @ y1[:2]
+        u = np.concatenate([y1b, [r_meas], y3, np.asarray(tau, dtype=float)])
+        Phi, Gam, C, Dy = self._matrices(h, pos_ok, head_ok, imu_ok)
+        z = self._rotate(x, psi_y, inverse=False)
+        z = Phi @ z + Gam @ u
+        self.x = self._rotate(z, psi_y, inverse=True)
+        # LF acceleration estimate: model + K_a a_f (observer.md §7 suggestion)
+        xb = z
+        ka = g.accel_weight if (g.use_accel and imu_ok) else 0.0
+        nd = self.Minv @ (-self.D @ xb[NU] + xb[B] + tau)
+        nd[:2] += ka * xb[AF2 if g.accel_filter_order == 2 else AF]
+        self._nu_dot = nd
+        return self.estimate()
+
+    @staticmethod
+    def _rotate(x: np.ndarray, psi: float, inverse: bool) -> np.ndarray:
+        """z = T(ψ) x (Rᵀ on N/E pairs) or x = Tᵀ z."""
+        c, s = math.cos(psi), math.sin(psi)
+        if inverse:
+            s = -s
+        out = x.copy()
+        a, b = NE_PAIRS[:, 0], NE_PAIRS[:, 1]
+        out[a] = c * x[a] + s * x[b]
+        out[b] = -s * x[a] + c * x[b]
+        return out
+
+    def estimate(self, valid: bool = True) -> Estimate:
+        x = self.x
+        eta = x[ETA].copy()
+        eta[2] = wrap(eta[2])
+        wf = x[[0, 4, 8]].copy() if self.gains.wave_filter else np.zeros(3)
+        return Estimate(eta=eta, nu=x[NU].copy(), nu_dot=self._nu_dot.copy(), bias=x[B].copy(),
+                        eta_wf=wf, dead_reckoning_s=self.dr_time, valid=valid and self.initialised)
+
+
+class PassThrough:
+    """observer = "none": raw position/heading, gyro yaw rate, velocity from a filtered difference.
+
+    No wave filtering at all; for comparison and for vessels without a tuned observer."""
+
+    kind = "none"
+
+    def __init__(self, vessel: Vessel, t_filter: float = 0.5):
+        self.t_filter = t_filter
+        self.gains = ObserverGains(wave_filter=False, use_accel=False)
+        self.initialised = False
+        self.eta = np.zeros(3)
+        self.nu = np.zeros(3)
+        self.nu_dot = np.zeros(3)
+        self.dr_time = 0.0
+
+    def set_gains(self, values: dict) -> ObserverGains:
+        self.gains = ObserverGains.model_validate({**self.gains.model_dump(), **values})
+        return self.gains
+
+    def stability(self, r_max: float = 1.0) -> dict:
+        return {"hurwitz": True, "max_real": -1.0 / self.t_filter, "r_max": r_max}
+
+    def update(self, meas: Measurements, tau: np.ndarray, h: float) -> Estimate:
+        if not (meas.position_valid and meas.heading_valid):
+            self.dr_time += h
+            if self.initialised:
+                self.eta = self.eta + h * (rot(self.eta[2]) @ self.nu)
+            return self.estimate()
+        self.dr_time = 0.0
+        y = np.array([meas.position[0], meas.position[1], float(meas.heading)])
+        if not self.initialised:
+            self.eta, self.initialised = y, True
+        a = 1.0 - math.exp(-h / self.t_filter)
+        d = y - self.eta
+        d[2] = wrap(d[2])
+        vel_b = rot(y[2]).T @ (d / h)
+        new_nu = self.nu + a * (vel_b - self.nu)
+        if meas.imu_valid:
+            new_nu[2] = meas.gyro[2]
+        self.nu_dot = (new_nu - self.nu) / h
+        self.nu = new_nu
+        self.eta = y
+        return self.estimate()
+
+    def estimate(self, valid: bool = True) -> Estimate:
+        eta = self.eta.copy()
+        eta[2] = wrap(eta[2])
+        return Estimate(eta=eta, nu=self.nu.copy(), nu_dot=self.nu_dot.copy(), bias=np.zeros(3),
+                        eta_wf=np.zeros(3), dead_reckoning_s=self.dr_time, valid=self.initialised and valid)
+
+
+def make_observer(kind: str, vessel: Vessel, gains: ObserverGains | None = None):
+    """"b" (Observer B with IMU), "position_only" (§4.3 variant), "none" (pass-through)."""
+    if kind == "b":
+        return Observer(vessel, gains)
+    if kind == "position_only":
+        obs = Observer(vessel, gains or position_only_gains())
+        obs.kind = "position_only"
+        return obs
+    if kind == "none":
+        return PassThrough(vessel)
+    raise ValueError(f"observer: unknown kind '{kind}' (allowed: b, position_only, none)")

@@ -1,0 +1,146 @@
+"""Third-order reference model per DOF with velocity and acceleration limits (controller.md §1.2).
+
+    η_d⃛ + (2ζ_r+1)ω_r η̈_d + (2ζ_r+1)ω_r² η̇_d + ω_r³ η_d = ω_r³ η_sp
+
+fed by the operator setpoint η_sp (Earth frame). Outputs η_d, η̇_d, η̈_d (Earth frame) and, through
+the centre-of-rotation relations (5.8)-(5.10), the vessel-origin η_d, ν_d, ν̇_d in the d-frame.
+The heading error to the setpoint is wrapped, so a heading change always goes the short way.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+S = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+
+
+def wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def rot(psi: float) -> np.ndarray:
+    c, s = math.cos(psi), math.sin(psi)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _f(default, lo, hi, unit, desc):
+    return Field(default, ge=lo, le=hi, description=desc, json_schema_extra={"unit": unit})
+
+
+class ReferenceGains(BaseModel):
+    """Reference-model parameters (model scale defaults, controller.md §1.2)."""
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    enabled: bool = Field(True, description="smooth setpoint changes; off = raw steps (thesis Ch. 7)")
+    omega_x: float = _f(0.4, 0.01, 5.0, "rad/s", "surge/North natural frequency ω_r")
+    omega_y: float = _f(0.3, 0.01, 5.0, "rad/s", "sway/East natural frequency ω_r")
+    omega_psi: float = _f(0.3, 0.01, 5.0, "rad/s", "heading natural frequency ω_r")
+    zeta: float = _f(1.0, 0.5, 2.0, "-", "relative damping ζ_r")
+    v_max_x: float = _f(0.10, 0.001, 5.0, "m/s", "North velocity limit")
+    v_max_y: float = _f(0.10, 0.001, 5.0, "m/s", "East velocity limit")
+    r_max_deg: float = _f(10.0, 0.1, 90.0, "deg/s", "yaw-rate limit")
+    a_max_x: float = _f(0.05, 0.001, 5.0, "m/s^2", "North acceleration limit")
+    a_max_y: float = _f(0.05, 0.001, 5.0, "m/s^2", "East acceleration limit")
+    rdot_max_deg: float = _f(5.0, 0.1, 90.0, "deg/s^2", "yaw-acceleration limit")
+    cor_x: float = _f(0.0, -100.0, 100.0, "m", "centre of rotation x_br in b (5.8)")
+    cor_y: float = _f(0.0, -100.0, 100.0, "m", "centre of rotation y_br in b (5.8)")
+
+    @property
+    def omega(self) -> np.ndarray:
+        return np.array([self.omega_x, self.omega_y, self.omega_psi])
+
+    @property
+    def v_max(self) -> np.ndarray:
+        return np.array([self.v_max_x, self.v_max_y, math.radians(self.r_max_deg)])
+
+    @property
+    def a_max(self) -> np.ndarray:
+        return np.array([self.a_max_x, self.a_max_y, math.radians(self.rdot_max_deg)])
+
+    @property
+    def cor(self) -> np.ndarray:
+        return np.array([self.cor_x, self.cor_y, 0.0])
+
+
+class ReferenceModel:
+    """States per DOF (position, velocity, acceleration) of the COR trajectory η_dr (Earth frame)."""
+
+    def __init__(self, gains: ReferenceGains | None = None):
+        self.gains = gains or ReferenceGains()
+        self.pos = np.zeros(3)       # η_dr; heading kept continuous (unwrapped)
+        self.vel = np.zeros(3)
+        self.acc = np.zeros(3)
+        self.setpoint = np.zeros(3)  # η_sp of the COR (heading wrapped)
+
+    @property
+    def bypass(self) -> bool:
+        """Raw setpoint steps (thesis Ch. 7), no smoothing."""
+        return not self.gains.enabled
+
+    def set_gains(self, values: dict) -> ReferenceGains:
+        self.gains = ReferenceGains.model_validate({**self.gains.model_dump(), **values})
+        return self.gains
+
+    def reset(self, eta: np.ndarray, eta_dot: np.ndarray | None = None, eta_ddot: np.ndarray | None = None) -> None:
+        """Start at the vessel-origin state η (Earth frame) with η̇ (default 0), setpoint = there."""
+        eta = np.asarray(eta, dtype=float)
+        self.pos = eta + rot(eta[2]) @ self.gains.cor       # COR position (5.8) inverted
+        self.vel = np.zeros(3) if eta_dot is None else np.clip(np.asarray(eta_dot, float), -self.gains.v_max, self.gains.v_max)
+        self.acc = np.zeros(3) if eta_ddot is None else np.clip(np.asarray(eta_ddot, float), -self.gains.a_max, self.gains.a_max)
+        self.setpoint = self.pos.copy()
+        self.setpoint[2] = wrap(self.setpoint[2])
+
+    def set_setpoint(self, north: float, east: float, heading: float) -> None:
+        """Setpoint of the vessel origin (Earth frame); the COR setpoint follows from (5.8)."""
+        sp = np.array([north, east, heading], dtype=float) + rot(heading) @ self.gains.cor
+        if not np.all(np.isfinite(sp)):
+            raise ValueError("setpoint: north, east and heading must be finite numbers")
+        sp[2] = wrap(sp[2])
+        self.setpoint = sp
+
+    def error(self) -> np.ndarray:
+        e = self.setpoint - self.pos
+        e[2] = wrap(e[2])                        # the short way round
+        return e
+
+    def step(self, h: float) -> None:
+        """Advance one control period: semi-implicit Euler, a then v then η, each clamped.
+
+        Clamping a holds the integration at the limit; when |v| is at its limit, a is not allowed
+        to push it further (no wind-up of the acceleration state)."""
+        if self.bypass:
+            self.pos = self.pos + self.error()
+            self.vel[:] = 0.0
+            self.acc[:] = 0.0
+            return
+        g = self.gains
+        w, z = g.omega, g.zeta
+        e = self.error()
+        jerk = w ** 3 * e - (2 * z + 1) * w ** 2 * self.vel - (2 * z + 1) * w * self.acc
+        acc = np.clip(self.acc + h * jerk, -g.a_max, g.a_max)
+        at_limit = (np.abs(self.vel) >= g.v_max - 1e-12) & (np.sign(acc) == np.sign(self.vel))
+        acc = np.where(at_limit, 0.0, acc)
+        vel = np.clip(self.vel + h * acc, -g.v_max, g.v_max)
+        self.pos = self.pos + h * vel
+        self.vel, self.acc = vel, acc
+
+    def outputs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Vessel-origin η_d (Earth), ν_d and ν̇_d (d-frame), (5.8)-(5.10); heading wrapped."""
+        r_br = self.gains.cor
+        psi_d = self.pos[2]
+        R = rot(psi_d)
+        r_d = self.vel[2]
+        rdot_d = self.acc[2]
+        eta_d = self.pos - R @ r_br                                       # (5.8)
+        nu_d = R.T @ self.vel - r_d * (S @ r_br)                          # (5.9)
+        nu_dot_d = R.T @ self.acc - r_d * (R.T @ S @ self.vel) - rdot_d * (S @ r_br)   # (5.10)
+        eta_d = eta_d.copy()
+        eta_d[2] = wrap(eta_d[2])
+        return eta_d, nu_d, nu_dot_d
+
+    def snapshot(self) -> dict:
+        eta_d, nu_d, nu_dot_d = self.outputs()
+        return {"setpoint": self.setpoint.tolist(), "eta_d": eta_d.tolist(), "nu_d": nu_d.tolist(),
+                "nu_dot_d": nu_dot_d.tolist(), "bypass": self.bypass}
