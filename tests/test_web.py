@@ -292,3 +292,36 @@ def test_reconnects_after_server_restart(browser):
     finally:
         ctx.close()
         srv.stop()
+
+
+def test_refused_mode_shows_reason_and_alarm_is_acknowledged(page, server):
+    open_session(page, server, "calm")
+    page.evaluate("dpLink.command('fault', {target: 'position', mode: 'dropout', magnitude: 0})")
+    row = page.locator("#alarm-list tr[data-key='pos-ref']")
+    row.wait_for()
+    assert row.get_attribute("data-sev") == "alarm"
+    assert "unacked" in row.get_attribute("class")
+    assert page.inner_text("#alarm-badge") != "0"
+    page.click("[data-mode=auto_position]")
+    wait_until(lambda: "no valid position reference" in page.inner_text("#mode-err"), what="refusal reason")
+    assert page.get_attribute("[data-mode=standby]", "aria-pressed") == "true"
+    row.locator("button").click()                      # acknowledge: stays listed while active, steady
+    wait_until(lambda: "acked" in row.get_attribute("class").split(), what="acknowledged alarm")
+    # the reference comes back: the acknowledged alarm leaves the list
+    page.evaluate("dpLink.command('fault', {target: 'position', mode: 'none', magnitude: 0})")
+    page.locator("#alarm-list tr[data-key='pos-ref']").wait_for(state="detached")
+
+
+def test_scenario_picker_starts_a_session(page, server):
+    page.goto(f"{server.url}/?view3d=0")
+    page.locator("#picker[open]").wait_for()
+    page.locator("#pick-scenarios button[data-scenario=calm]").click()
+    page.wait_for_function("window.dpLink && window.dpLink.connected")
+    sid = page.evaluate("dpLink.id")
+    assert page.evaluate("location.search").endswith(f"session={sid}") or f"session={sid}" in page.evaluate("location.search")
+    assert not page.locator("#picker[open]").count()
+    assert "calm" in page.inner_text("#session-label")
+    # another browser tab joins the same session from the picker's list and watches it
+    page.goto(f"{server.url}/?session={sid}&view3d=0")
+    page.wait_for_function("window.dpLink && window.dpLink.connected")
+    assert page.evaluate("dpLink.id") == sid

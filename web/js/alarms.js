@@ -114,6 +114,8 @@ export class AlarmList extends EventTarget {
     return [...this.items.values()].sort((a, b) => (a.acked - b.acked) || (ORDER[a.sev] - ORDER[b.sev]) || (b.t - a.t));
   }
 
+  // Rows are kept per key and updated in place, so a message whose text changes every frame (a count of
+  // seconds) never replaces the row, and its Ack button stays clickable.
   render(force = false) {
     const list = this.sorted();
     const sig = list.map((a) => `${a.key}|${a.sev}|${a.active}|${a.acked}|${a.text}`).join(';');
@@ -122,14 +124,40 @@ export class AlarmList extends EventTarget {
     const unacked = list.filter((a) => !a.acked);
     this.dispatchEvent(new CustomEvent('count', { detail: { unacked: unacked.length, worst: unacked[0]?.sev || null } }));
     if (!list.length) {
+      this.rows = new Map();
       this.root.replaceChildren(el('div', { class: 'empty', text: 'No alarms' }));
       return;
     }
-    const rows = list.map((a) => el('tr', { 'data-sev': a.sev, 'data-key': a.key, class: `${a.acked ? 'acked' : 'unacked'}${a.active ? '' : ' cleared'}` },
-      el('td', { class: 't', text: fmtTime(a.t) }),
-      el('td', { class: 'sev', text: a.sev.toUpperCase() }),
-      el('td', { text: a.active ? a.text : `${a.text} (cleared)` }),
-      el('td', { class: 'ack' }, a.acked ? el('span', { class: 'muted', text: 'ack' }) : el('button', { onclick: () => this.ack(a.key), title: 'acknowledge', text: 'Ack' }))));
-    this.root.replaceChildren(el('table', {}, el('tbody', {}, ...rows)));
+    if (!this.tbody || !this.root.contains(this.tbody)) {
+      this.tbody = el('tbody');
+      this.rows = new Map();
+      this.root.replaceChildren(el('table', {}, this.tbody));
+    }
+    const keep = new Set(list.map((a) => a.key));
+    for (const [k, tr] of this.rows) if (!keep.has(k)) { tr.remove(); this.rows.delete(k); }
+    list.forEach((a, i) => {
+      let tr = this.rows.get(a.key);
+      if (!tr) {
+        tr = el('tr', { 'data-key': a.key },
+          el('td', { class: 't' }), el('td', { class: 'sev' }), el('td', { class: 'msg' }), el('td', { class: 'ack' }));
+        this.rows.set(a.key, tr);
+      }
+      tr.dataset.sev = a.sev;
+      tr.className = `${a.acked ? 'acked' : 'unacked'}${a.active ? '' : ' cleared'}`;
+      const [t, sev, msg, ack] = tr.children;
+      setText(t, fmtTime(a.t));
+      setText(sev, a.sev.toUpperCase());
+      setText(msg, a.active ? a.text : `${a.text} (cleared)`);
+      const want = a.acked ? 'ack' : 'button';
+      if (ack.dataset.kind !== want) {
+        ack.dataset.kind = want;
+        ack.replaceChildren(a.acked ? el('span', { class: 'muted', text: 'ack' }) : el('button', { onclick: () => this.ack(a.key), title: 'acknowledge', text: 'Ack' }));
+      }
+      if (this.tbody.children[i] !== tr) this.tbody.insertBefore(tr, this.tbody.children[i] || null);
+    });
   }
+}
+
+function setText(node, text) {
+  if (node.textContent !== text) node.textContent = text;
 }
