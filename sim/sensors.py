@@ -64,8 +64,19 @@ class _Sampled:
             raise ValueError(f"fault mode: must be one of {', '.join(FAULT_MODES)}, got {mode!r}")
         self.fault = Fault(mode, float(magnitude), t)
 
-    def due(self, step: int) -> bool:
-        return step % self.every == 0
+    def fresh(self, step: int, n_noise: int) -> list[float] | None:
+        """On a sample step, draw the noise (always, so the stream does not depend on faults) and apply
+        dropout/freeze. Returns the noise draws when a fresh value should be taken, else None."""
+        if step % self.every:
+            return None
+        noise = self.rng.standard_normal(n_noise).tolist()
+        mode = self.fault.mode
+        self.valid = mode != "dropout"
+        self.new = self.valid
+        return noise if mode not in ("dropout", "freeze") else None
+
+    def stamp(self, t: float) -> None:
+        self.t_sample = t
 
 
 class PositionReference(_Sampled):
@@ -78,20 +89,13 @@ class PositionReference(_Sampled):
 
     def sample(self, step: int, t: float, true_ne) -> None:
         self.buffer.append(true_ne)
-        if not self.due(step):
+        n = self.fresh(step, 2)
+        if n is None:
             return
-        noise = self.rng.standard_normal(2) * self.noise * self.fault.noise_factor()
-        f = self.fault
-        if f.mode == "dropout":
-            self.valid = False
-            return
-        self.valid = True
-        if f.mode == "freeze":
-            self.new = True
-            return
-        self.value = np.asarray(self.buffer[0], dtype=float) + noise + np.array([f.offset(t), 0.0])
-        self.t_sample = t
-        self.new = True
+        f, sd = self.fault, self.noise * self.fault.noise_factor()
+        north, east = self.buffer[0]
+        self.value = np.array([north + n[0] * sd + f.offset(t), east + n[1] * sd])
+        self.stamp(t)
 
 
 class HeadingSensor(_Sampled):
@@ -101,21 +105,12 @@ class HeadingSensor(_Sampled):
         self.value = 0.0
 
     def sample(self, step: int, t: float, true_psi: float) -> None:
-        if not self.due(step):
+        n = self.fresh(step, 1)
+        if n is None:
             return
-        noise = float(self.rng.standard_normal()) * self.noise * self.fault.noise_factor()
-        f = self.fault
-        if f.mode == "dropout":
-            self.valid = False
-            return
-        self.valid = True
-        if f.mode == "freeze":
-            self.new = True
-            return
-        psi = true_psi + noise + math.radians(f.offset(t))
+        psi = true_psi + n[0] * self.noise * self.fault.noise_factor() + math.radians(self.fault.offset(t))
         self.value = math.atan2(math.sin(psi), math.cos(psi))
-        self.t_sample = t
-        self.new = True
+        self.stamp(t)
 
 
 class Imu(_Sampled):
@@ -135,18 +130,10 @@ class Imu(_Sampled):
 
     def sample(self, step: int, t: float, acc_b, gyro_true, r_dot: float, tilt, tilt_comp) -> None:
         """acc_b: true acceleration of the body origin in b (3); tilt: (roll, pitch) true; tilt_comp: what the VRU knows."""
-        if not self.due(step):
+        n = self.fresh(step, 6)
+        if n is None:
             return
-        cfg = self.cfg
-        n = self.rng.standard_normal(6).tolist()
-        f = self.fault
-        if f.mode == "dropout":
-            self.valid = False
-            return
-        self.valid = True
-        if f.mode == "freeze":
-            self.new = True
-            return
+        cfg, f = self.cfg, self.fault
         r = gyro_true[2]
         x, y, _ = self.lever
         g, gc = _gravity(self.g, *tilt), _gravity(self.g, *tilt_comp)
@@ -164,8 +151,7 @@ class Imu(_Sampled):
         self._accel, self._gyro = spec, gyro
         # Static g-compensation (3.29): â = y_acc + R̂ g^p with the VRU's roll/pitch.
         self._accel_comp = (spec[0] + gc[0], spec[1] + gc[1], spec[2] + gc[2])
-        self.t_sample = t
-        self.new = True
+        self.stamp(t)
 
     # Arrays for readers; the hot path keeps tuples.
     @property
