@@ -9,6 +9,7 @@ import argparse
 import errno
 import logging
 import os
+import re
 import socket
 import sys
 from pathlib import Path
@@ -50,6 +51,18 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 # grows it past a megabyte, i.e. seconds of stale frames queued for a slow client before it drops any;
 # 64 KiB (the kernel doubles it) still carries 20 Hz frames across a 100 ms round trip.
 SNDBUF = 64 * 1024
+
+
+class RedactTokens(logging.Filter):
+    """uvicorn logs websocket paths; their ?token=... is a control token and must not reach the log."""
+    TOKEN = re.compile(r"(token=)[^&\s\"']+")
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if isinstance(record.args, tuple):
+            record.args = tuple(self.TOKEN.sub(r"\1***", a) if isinstance(a, str) else a for a in record.args)
+        if isinstance(record.msg, str):
+            record.msg = self.TOKEN.sub(r"\1***", record.msg)
+        return True
 
 
 def bind(host: str, port: int) -> socket.socket:
@@ -97,6 +110,8 @@ def main(argv: list[str] | None = None) -> int:
     config = uvicorn.Config(app, log_level=args.log_level, ws_max_size=1 << 16, ws_ping_interval=20.0,
                             ws_ping_timeout=20.0, timeout_graceful_shutdown=3, access_log=False)
     server = uvicorn.Server(config)
+    for name in ("uvicorn", "uvicorn.error", "uvicorn.access"):
+        logging.getLogger(name).addFilter(RedactTokens())
 
     original_startup = server.startup
 

@@ -21,6 +21,8 @@ import time
 import traceback
 from typing import Any
 
+import orjson
+
 from server.commands import CommandError
 from server.session import Session, load_dp_class
 
@@ -32,6 +34,15 @@ LATENESS_BUCKETS = (0.0005, 0.001, 0.002, 0.003, 0.005, 0.0075, 0.01, 0.015, 0.0
 MAX_CATCHUP_STEPS = 25     # per session per pass, so one late session cannot starve the others
 MAX_BEHIND_S = 1.0         # further behind than this and the session is re-anchored (an overrun)
 STATS_PERIOD_S = 1.0
+IDLE_FRAME_S = 1.0         # a paused session still sends a frame this often (clients' liveness watchdogs)
+
+
+def dumps(obj) -> str:
+    """Compact JSON; orjson is ~15x faster than json for a 4 kB frame, and its floats round-trip exactly."""
+    try:
+        return orjson.dumps(obj, option=orjson.OPT_SERIALIZE_NUMPY).decode()
+    except TypeError:
+        return json.dumps(obj, separators=(",", ":"))
 
 
 class RunningSession:
@@ -44,7 +55,7 @@ class RunningSession:
         self.speed = 1.0
         self.pub_rate = 0.0
         self.next_pub = now
-        self.last_pub_step = -1
+        self.last_pub_wall = -math.inf
         self.dirty = True          # something changed that a frame should show
         self.overruns = 0
         self.anchor(now)
@@ -104,7 +115,9 @@ class Host:
             if not self.running:
                 break
             nxt = min([rs.next_due() for rs in self.sessions.values()] + [self.next_stats] +
-                      [rs.next_pub for rs in self.sessions.values() if rs.dirty and rs.pub_rate > 0])
+                      [rs.next_pub for rs in self.sessions.values() if rs.dirty and rs.pub_rate > 0] +
+                      [rs.last_pub_wall + IDLE_FRAME_S for rs in self.sessions.values()
+                       if rs.paused and rs.pub_rate > 0])
             timeout = min(nxt - self.clock(), 0.5)
 
     def _drain(self) -> None:
@@ -166,15 +179,17 @@ class Host:
         snap = rs.s.sim.snapshot()
         snap["session"] = {"id": rs.s.id, "paused": rs.paused, "speed": rs.speed, "behind_s": rs.behind(now),
                            "error": rs.s.error, "events": len(rs.s.events)}
-        return '{"type":"state",' + json.dumps(snap, separators=(",", ":"))[1:]
+        return '{"type":"state",' + dumps(snap)[1:]
 
     def _publish(self, now: float, force_sid: str | None = None) -> None:
         for rs in self.sessions.values():
             force = rs.s.id == force_sid
-            if rs.pub_rate <= 0 or not (force or (rs.dirty and now >= rs.next_pub)):
+            idle = rs.paused and now - rs.last_pub_wall >= IDLE_FRAME_S
+            if rs.pub_rate <= 0 or not (force or idle or (rs.dirty and now >= rs.next_pub)):
                 continue
             self.out_frames.append((rs.s.id, now, self._frame(rs, now), rs.pub_rate, force))
             rs.dirty = False
+            rs.last_pub_wall = now
             period = 1.0 / rs.pub_rate
             rs.next_pub += period
             if rs.next_pub < now - period:       # fell behind (paused, idle): restart the schedule

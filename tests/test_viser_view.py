@@ -1,0 +1,96 @@
+"""The 3D view: a client speaking viser's own protocol connects and receives the hull and its pose.
+
+viser's wire format (viser/infra/_infra.py): each server message is
+[8 B msgpack size][8 B zstd size][zstd(msgpack {"messages": [...]})][binary buffers]; a client
+counts as connected once it has sent its first ViewerCameraMessage (msgpack, with "type").
+"""
+from __future__ import annotations
+
+import json
+import time
+
+import httpx
+import msgspec
+import numpy as np
+import pytest
+import viser
+import zstandard
+from websockets.sync.client import connect
+
+from server.testing import ServerProcess
+
+CAMERA = {"type": "ViewerCameraMessage", "wxyz": [1.0, 0.0, 0.0, 0.0], "position": [-2.0, -1.0, -1.0], "fov": 1.0,
+          "near": 0.01, "far": 100.0, "image_height": 180, "image_width": 320, "look_at": [0.0, 0.0, 0.0],
+          "up_direction": [0.0, 0.0, -1.0]}
+
+
+def decode(raw: bytes) -> tuple[list[dict], bytes]:
+    n_inner = int.from_bytes(raw[:8], "little")
+    n_comp = int.from_bytes(raw[8:16], "little")
+    inner = zstandard.ZstdDecompressor().decompress(raw[16:16 + n_comp], max_output_size=n_inner)
+    return msgspec.msgpack.decode(inner)["messages"], raw
+
+
+def binary(raw: bytes, placeholder: dict, lengths: list[int]) -> np.ndarray:
+    """A numpy array sent as a raw binary buffer after the msgpack payload (8-byte aligned)."""
+    n_comp = int.from_bytes(raw[8:16], "little")
+    off = 16 + n_comp
+    for i, n in enumerate(lengths):
+        off += (8 - off % 8) % 8
+        if i == placeholder["__binary_index"]:
+            return np.frombuffer(raw[off:off + n], dtype=np.dtype(placeholder["dtype"]))
+        off += n
+    raise KeyError(placeholder)
+
+
+@pytest.fixture(scope="module")
+def srv():
+    with ServerProcess(["--workers", "1", "--scenario", "current"]) as s:
+        yield s
+
+
+def test_viser_client_receives_the_hull_and_its_pose(srv):
+    http = httpx.Client(base_url=srv.url, timeout=10.0)
+    s = http.post("/api/sessions", json={"scenario": "current", "seed": 2}).json()
+    info = http.get("/api/viser").json()
+    assert info["url"].endswith(f":{info['port']}/") and info["port"] > 0
+    # The real port serves viser's bundled client page.
+    page = httpx.get(f"http://127.0.0.1:{info['port']}/", timeout=10.0)
+    assert page.status_code == 200 and "text/html" in page.headers["content-type"]
+    hull, env_map, poses = None, None, []
+    with connect(f"{srv.ws_url}/ws/sessions/{s['id']}", open_timeout=10, max_queue=None) as console, \
+            connect(f"ws://127.0.0.1:{info['port']}", subprotocols=[f"viser-v{viser.__version__}"],
+                    max_size=None, open_timeout=10) as vs:
+        json.loads(console.recv(timeout=5))                 # the console watches this session
+        vs.send(msgspec.msgpack.encode(CAMERA))
+        end = time.monotonic() + 3.0
+        while time.monotonic() < end:
+            try:
+                msgs, raw = decode(vs.recv(timeout=1.0))
+            except TimeoutError:
+                continue
+            lengths = msgspec.msgpack.decode(zstandard.ZstdDecompressor().decompress(
+                raw[16:16 + int.from_bytes(raw[8:16], "little")],
+                max_output_size=int.from_bytes(raw[:8], "little")))["binaryBufferLengths"]
+            for m in msgs:
+                if m["type"] == "MeshMessage" and m["name"] == "/vessel/hull":
+                    hull = binary(raw, m["props"]["vertices"], lengths).reshape(-1, 3)
+                elif m["type"] == "EnvironmentMapMessage":
+                    env_map = m
+                elif m["type"] == "SetPositionMessage" and m["name"] == "/vessel":
+                    poses.append((time.monotonic(), m["position"]))
+        state = http.get(f"/api/sessions/{s['id']}/state").json()
+    assert http.get("/api/viser").json()["session"] == s["id"]
+    # The hull mesh has Cybership II's main dimensions (L 1.255 m, B 0.29 m, T 0.11 m; z down).
+    assert hull is not None
+    assert np.ptp(hull[:, 0]) == pytest.approx(1.255, abs=1e-4)
+    assert np.ptp(hull[:, 1]) == pytest.approx(0.29, abs=1e-4)
+    assert hull[:, 2].max() == pytest.approx(0.11, abs=1e-4)
+    assert env_map is not None and "hdri_data" in env_map and env_map["hdri_data"] is None   # off by default
+    # The pose follows the session: many updates, moving with the current, ending where the state is.
+    live = [p for p in poses if p[1] != [0.0, 0.0, 0.0]]
+    assert len(live) >= 30, len(live)
+    last = np.array(live[-1][1])
+    assert last[:2] == pytest.approx(state["eta"][:2], abs=0.02)
+    assert np.linalg.norm(np.array(live[-1][1]) - np.array(live[0][1])) > 0.0
+    http.close()
