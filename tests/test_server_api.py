@@ -237,8 +237,13 @@ def test_rest_contract(srv, http):
     r = http.post(f"/api/sessions/{s['id']}/commands/actuators", json={"omega": [10, 10, 0], "delta_deg": [5, 5]},
                   headers=h)
     assert r.status_code == 200 and r.json()["ok"] is True
-    r = http.post(f"/api/sessions/{s['id']}/commands/mode", json={"mode": "auto_position"}, headers=h)
-    assert r.json()["result"]["mode"] == "auto_position"
+    for _ in range(30):    # DP is refused until the observer has its first position fix
+        r = http.post(f"/api/sessions/{s['id']}/commands/mode", json={"mode": "auto_position"}, headers=h)
+        if r.status_code != 409:
+            break
+        assert "observer" in r.json()["detail"] or "position" in r.json()["detail"]
+        time.sleep(0.1)
+    assert r.status_code == 200 and r.json()["result"]["mode"] == "auto_position", r.text
     g = http.get(f"/api/sessions/{s['id']}/gains").json()
     assert set(g["values"]) == {"observer", "controller", "reference", "allocation"}
     assert g["schema"]["controller"]["properties"]["omega_x"]["maximum"] == 3.0 and "pid" in g["presets"]
