@@ -225,8 +225,9 @@ def build_observer(M: np.ndarray, D: np.ndarray, g: ObserverGains,
         k61, _ = lf_gains(M[i, i], D[i, i], wc, g.lf_bandwidth, kappa=kappa)
         _, k31 = lf_gains(m_ne if i < 2 else M[2, 2], d_ne if i < 2 else D[2, 2], wc, g.lf_bandwidth, kappa=kappa)
         if i == 2 and use_r:
-            k61 = 0.0                                           # yaw rate comes from the gyro
-            k31 = M[2, 2] * g.lf_bandwidth ** 2 * 0.5
+            # yaw rate comes from the gyro (K62 = ω_c): the bias loop is then ≈ s + k31/(m ω_c²)
+            k61 = 0.0
+            k31 = M[2, 2] * g.lf_bandwidth * wc ** 2
         K[15 + i, i] = k31
         K[30 + i, i] = k61
     if use_r:
