@@ -35,7 +35,7 @@ COLUMNS = ("s_x", "x_rms", "s_tau1", "tau1_rms", "tau1_mean")
 
 
 def run_one(preset_name: str, seed: int, duration: float, analyse_from: float,
-            scenario: str = "thesis-ch6", record_every: float = 0.2) -> dict:
+            scenario: str = "thesis-ch6") -> dict:
     """One basin run; statistics over t ≥ analyse_from. x is the LF North position (the vessel's
     own motion, what DP controls); x_total adds the WF motion (what the camera sees)."""
     sim = Simulation.from_scenario(scenario, seed=seed, control={"controller_preset": preset_name,
@@ -43,7 +43,6 @@ def run_one(preset_name: str, seed: int, duration: float, analyse_from: float,
     dp = DPSystem(sim.vessel, sim.scenario)
     sim.gnc = dp
     n_ctl = int(round(duration / sim.control_period))
-    every = max(1, int(round(record_every / sim.control_period)))
     rows = []
     for k in range(n_ctl):
         for _ in range(sim.control_every):
@@ -51,10 +50,7 @@ def run_one(preset_name: str, seed: int, duration: float, analyse_from: float,
         t = sim.t
         if t >= analyse_from - 1e-9:
             est = dp.estimate
-            rows.append((t, *sim.eta, *sim.eta_wf, *dp.tau_cmd, *est.eta, *est.nu_dot[:2],
-                         sim.nu_dot[0] + 0.0, sim.waves.drift))
-        if k % every == 0 and t < analyse_from:
-            pass
+            rows.append((t, *sim.eta, *sim.eta_wf, *dp.tau_cmd, *est.eta, sim.waves.drift))
     a = np.array(rows)
     x, y = a[:, 1], a[:, 2]
     x_tot, y_tot = x + a[:, 4], y + a[:, 5]
@@ -125,8 +121,9 @@ def at7_checks(runs: list[dict]) -> dict:
     return out
 
 
-def print_report(runs, summary, t62, checks, file=sys.stdout) -> None:
-    p = lambda *a: print(*a, file=file)
+def print_report(runs, summary, t62, checks, file=None) -> None:
+    def p(*a):
+        print(*a, file=file or sys.stdout)
     p("Table 6.3 (normalised to PID; simulated mean over seeds | thesis)")
     p(f"{'':6s}" + "".join(f"{c:>18s}" for c in COLUMNS))
     for name in PRESETS:
