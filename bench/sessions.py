@@ -7,7 +7,7 @@ N sessions of the "training" scenario in DP (auto_position), except up to 5 prob
 joystick mode; one websocket client per session at 20 Hz. After a warm-up it measures, over the
 window: step lateness p50/p99 (from the /metrics histogram, interpolated in the bucket), state
 frames delivered per second, server CPU per session (all server processes, from
-dp_process_cpu_seconds_total), and joystick-to-frame latency: a probe flips the joystick surge and
+/proc, the web process and its workers), and joystick-to-frame latency: a probe flips the joystick surge and
 times the first frame whose commanded thrust (gnc.tau_cmd) shows the new value.
 
 Baseline, measured in the same run: the bare cost of one real-time session in-process (50 steps
@@ -22,6 +22,7 @@ import argparse
 import asyncio
 import json
 import math
+import os
 import random
 import sys
 import time
@@ -31,6 +32,7 @@ import httpx
 import websockets
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from server.host import LATENESS_BUCKETS  # noqa: E402
 from server.testing import ServerProcess  # noqa: E402
@@ -71,8 +73,21 @@ def quantile(cum0: list[float], cum1: list[float], q: float) -> float:
     return math.inf
 
 
-def cpu_total(m: dict[str, float]) -> float:
-    return sum(v for k, v in m.items() if k.startswith("dp_process_cpu_seconds_total"))
+def proc_cpu(pid: int) -> float:
+    """CPU seconds (user + system) of a process and all its descendants, from /proc.
+    (The workers report their CPU in /metrics only once a second, late when they are saturated.)"""
+    total, todo = 0.0, [pid]
+    tick = os.sysconf("SC_CLK_TCK")
+    while todo:
+        p = todo.pop()
+        try:
+            fields = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()
+            total += (int(fields[11]) + int(fields[12])) / tick
+            for task in Path(f"/proc/{p}/task").iterdir():
+                todo += [int(c) for c in (task / "children").read_text().split()]
+        except (FileNotFoundError, ProcessLookupError):
+            continue
+    return total
 
 
 def pct(xs: list[float], q: float) -> float:
@@ -140,7 +155,7 @@ class Client:
             await self.ws.send(json.dumps({"type": "joystick", "surge": 0.5 * sign, "sway": 0.0, "yaw": 0.0}))
 
 
-async def level(base: str, n: int, seconds: float, warmup: float) -> dict:
+async def level(base: str, pid: int, n: int, seconds: float, warmup: float) -> dict:
     async with httpx.AsyncClient(base_url=base, timeout=30.0) as http:
         sessions = []
         for i in range(n):
@@ -169,12 +184,12 @@ async def level(base: str, n: int, seconds: float, warmup: float) -> dict:
         f0 = sum(c.frames for c in clients)
         for c in clients:
             c.latencies.clear()
-        t0, cpu_b0 = time.monotonic(), time.process_time()
+        t0, cpu_b0, cpu_s0 = time.monotonic(), time.process_time(), proc_cpu(pid)
         flips = [asyncio.create_task(c.flip_joystick(capacity, t0 + seconds)) for c in clients if c.probe]
         await asyncio.sleep(seconds)
         m1 = parse_metrics((await http.get("/metrics")).text)
         f1 = sum(c.frames for c in clients)
-        wall, cpu_b = time.monotonic() - t0, time.process_time() - cpu_b0
+        wall, cpu_b, cpu_s = time.monotonic() - t0, time.process_time() - cpu_b0, proc_cpu(pid) - cpu_s0
         for c in clients:
             c.stop = True
         for t in flips + tasks:
@@ -184,7 +199,7 @@ async def level(base: str, n: int, seconds: float, warmup: float) -> dict:
             await http.delete(f"/api/sessions/{s['id']}", headers={"X-Control-Token": s["control_token"]})
     h0, h1 = histogram(m0), histogram(m1)
     lat = [x for c in clients for x in c.latencies]
-    cpu = (cpu_total(m1) - cpu_total(m0)) / wall
+    cpu = cpu_s / wall
     return {
         "sessions": n, "seconds": round(wall, 2),
         "steps_per_s": (m1["dp_steps_total"] - m0["dp_steps_total"]) / wall,
@@ -206,14 +221,21 @@ def main() -> int:
     p.add_argument("--warmup", type=float, default=3.0)
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--json", type=Path, default=None)
+    p.add_argument("--what-if-stability-cache", action="store_true",
+                   help="run the server with Observer.stability() cached (bench/_whatif_stability_cache.py)")
     a = p.parse_args()
+    launcher = None
+    if a.what_if_stability_cache:
+        launcher = [str(Path(__file__).resolve().parent / "_whatif_stability_cache.py")]
+        import _whatif_stability_cache  # noqa: F401  (the baseline gets the same patch)
+        print("WHAT-IF: Observer.stability() cached per gain set (not the code in the tree)")
     bare = bare_session_cost()
     print(f"baseline: one real-time session in-process (50 steps/s DP + 20 frames/s) = {100 * bare:.2f} % of a core")
     rows = []
     with ServerProcess(["--workers", str(a.workers), "--max-sessions", str(max(a.levels)),
-                        "--idle-timeout", "0"]) as srv:
+                        "--idle-timeout", "0"], launcher=launcher) as srv:
         for n in a.levels:
-            r = asyncio.run(level(srv.url, n, a.seconds, a.warmup))
+            r = asyncio.run(level(srv.url, srv.proc.pid, n, a.seconds, a.warmup))
             r["overhead_ratio"] = r["cpu_per_session_pct"] / (100 * bare)
             rows.append(r)
             print(f"N={n:4d}  steps/s {r['steps_per_s']:7.0f}  lateness p50 {r['lateness_p50_ms']:6.2f} ms  "

@@ -31,7 +31,7 @@ log = logging.getLogger("server.host")
 # Histogram buckets of the step lateness [s] (Prometheus `le` bounds; +Inf implied).
 LATENESS_BUCKETS = (0.0005, 0.001, 0.002, 0.003, 0.005, 0.0075, 0.01, 0.015, 0.02, 0.03, 0.04, 0.06,
                     0.1, 0.25, 0.5, 1.0, 2.5)
-MAX_CATCHUP_STEPS = 25     # per session per pass, so one late session cannot starve the others
+MAX_CATCHUP_STEPS = 5      # per session per pass: passes stay short, so commands and frames keep flowing
 MAX_BEHIND_S = 1.0         # further behind than this and the session is re-anchored (an overrun)
 STATS_PERIOD_S = 1.0
 IDLE_FRAME_S = 1.0         # a paused session still sends a frame this often (clients' liveness watchdogs)
@@ -57,6 +57,8 @@ class RunningSession:
         self.next_pub = now
         self.last_pub_wall = -math.inf
         self.dirty = True          # something changed that a frame should show
+        self.prompt = False        # a command arrived: publish right after the next GNC update
+        self.prompt_ready = False
         self.overruns = 0
         self.anchor(now)
 
@@ -148,9 +150,13 @@ class Host:
                 t_done = self.clock()
                 self._record_lateness(t_done - due)
                 n += 1
+                if rs.prompt and (sim.step_count - 1) % sim.control_every == 0:
+                    rs.prompt, rs.prompt_ready = False, True   # the GNC has acted on the command
                 due = rs.due_wall(sim.step_count + 1)
             if n:
                 rs.dirty = True
+            if self.clock() >= self.next_stats:      # timely stats even when a pass is long
+                self._send_stats(self.clock())
 
     def _step(self, rs: RunningSession) -> bool:
         try:
@@ -183,17 +189,23 @@ class Host:
 
     def _publish(self, now: float, force_sid: str | None = None) -> None:
         for rs in self.sessions.values():
-            force = rs.s.id == force_sid
+            if rs.pub_rate <= 0:
+                continue
+            period = 1.0 / rs.pub_rate
+            scheduled = rs.dirty and now >= rs.next_pub
             idle = rs.paused and now - rs.last_pub_wall >= IDLE_FRAME_S
-            if rs.pub_rate <= 0 or not (force or idle or (rs.dirty and now >= rs.next_pub)):
+            # Forced: a command's effect (paused, or the GNC's answer to it) goes out at once, to every
+            # watcher; it takes the place of a scheduled frame due within half a period.
+            force = rs.s.id == force_sid or rs.prompt_ready
+            if not (scheduled or idle or force):
                 continue
             self.out_frames.append((rs.s.id, now, self._frame(rs, now), rs.pub_rate, force))
-            rs.dirty = False
+            rs.dirty = rs.prompt_ready = False
             rs.last_pub_wall = now
-            period = 1.0 / rs.pub_rate
-            rs.next_pub += period
-            if rs.next_pub < now - period:       # fell behind (paused, idle): restart the schedule
-                rs.next_pub = now + period
+            if now >= rs.next_pub - 0.5 * period:
+                rs.next_pub += period
+                if rs.next_pub < now - period:       # fell behind (paused, idle): restart the schedule
+                    rs.next_pub = now + period
         if self.out_frames:
             self.conn.send(("frames", None, True, self.out_frames))
             self.out_frames = []
@@ -305,6 +317,7 @@ class Host:
             result = {"step": rs.s.sim.step_count, "t": rs.s.sim.t}
         else:
             result = rs.s.apply(cmd)
+            rs.prompt = not rs.paused
         rs.dirty = True
         if rs.paused:
             self._publish(self.clock(), force_sid=sid)

@@ -24,8 +24,9 @@ READY = re.compile(r"DP console: (http://\S+?)/?$")
 
 
 class ServerProcess:
-    def __init__(self, args: list[str] | None = None, timeout: float = 60.0):
+    def __init__(self, args: list[str] | None = None, timeout: float = 60.0, launcher: list[str] | None = None):
         self.args = list(args or [])
+        self.launcher = launcher or ["-m", "server"]   # e.g. ["bench/some_wrapper.py"]
         self.timeout = timeout
         self.url = ""
         self.proc: subprocess.Popen | None = None
@@ -33,7 +34,7 @@ class ServerProcess:
         self._lines: list[str] = []
 
     def __enter__(self) -> "ServerProcess":
-        cmd = [sys.executable, "-m", "server", "--port", "0", "--log-level", "warning", *self.args]
+        cmd = [sys.executable, *self.launcher, "--port", "0", "--log-level", "warning", *self.args]
         if "--viser-port" not in self.args and "--no-viser" not in self.args:
             cmd += ["--viser-port", "0"]
         env = {**os.environ, "PYTHONUNBUFFERED": "1"}

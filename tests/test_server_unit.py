@@ -89,7 +89,7 @@ class FakeClock:
 
 def test_realtime_loop_never_drifts_and_follows_speed_and_pause():
     clock = FakeClock()
-    host = Host(conn=None, use_dp=False, clock=clock)
+    host = Host(conn=_NullConn(), use_dp=False, clock=clock)
     host.op_create(sid="a", scenario="calm", seed=1)
     rs = host.sessions["a"]
     rng = np.random.default_rng(0)
@@ -98,14 +98,14 @@ def test_realtime_loop_never_drifts_and_follows_speed_and_pause():
         dt = float(rng.uniform(0.0, 0.15))
         clock.t += dt
         elapsed += dt
-        host._step_due(clock.t)
-        host._step_due(clock.t)           # a second pass in the same instant takes no extra step
+        for _ in range(3):                # catch-up is capped per pass; extra passes take no extra step
+            host._step_due(clock.t)
         # Exactly the steps due by now: no drift, no running ahead.
         assert rs.s.sim.step_count == math.floor(elapsed / 0.02 + 1e-9)
     k0 = rs.s.sim.step_count
     host.op_command(sid="a", cmd={"type": "speed", "factor": 4.0})
     clock.t += 1.0
-    for _ in range(10):
+    for _ in range(60):
         host._step_due(clock.t)
     assert rs.s.sim.step_count == k0 + 200
     host.op_command(sid="a", cmd={"type": "pause"})
@@ -128,7 +128,7 @@ def test_realtime_loop_never_drifts_and_follows_speed_and_pause():
 
 def test_far_behind_session_is_reanchored_not_spiralling():
     clock = FakeClock()
-    host = Host(conn=None, use_dp=False, clock=clock)
+    host = Host(conn=_NullConn(), use_dp=False, clock=clock)
     host.op_create(sid="a", scenario="calm", seed=1)
     clock.t += 5.0                         # e.g. the machine was suspended
     host._step_due(clock.t)
