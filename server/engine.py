@@ -117,7 +117,7 @@ class Engine:
         self.loop: asyncio.AbstractEventLoop = None   # type: ignore[assignment]
         self.workers: list[Worker] = []
         self.sessions: dict[str, SessionRecord] = {}
-        self._pending: dict[int, asyncio.Future] = {}
+        self._pending: dict[int, tuple[asyncio.Future, Worker]] = {}
         self._ids = itertools.count(1)
         self.dp_available = False
         self.dp_reason = ""
@@ -160,19 +160,40 @@ class Engine:
                 pass
 
     def _on_worker_exit(self, w: Worker) -> None:
-        if w.alive and not self.stopping:
-            log.error("session worker %d exited; its %d sessions are lost", w.index, len(w.sessions))
-        w.alive = False
-        for fut in list(self._pending.values()):
-            if not fut.done():
-                fut.set_exception(CommandError(503, f"session worker {w.index} is not running"))
+        was_alive, w.alive = w.alive, False
+        for req_id, (fut, owner) in list(self._pending.items()):
+            if owner is w:
+                self._pending.pop(req_id, None)
+                if not fut.done():
+                    fut.set_exception(CommandError(503, f"session worker {w.index} is not running"))
+        if self.stopping or not was_alive:
+            return
+        # A crashed worker takes its sessions with it; tell their clients and start a fresh worker.
+        log.error("session worker %d exited; its %d sessions are lost; starting a new worker",
+                  w.index, len(w.sessions))
+        for sid in list(w.sessions):
+            rec = self.sessions.pop(sid, None)
+            if rec is not None:
+                for c in list(rec.clients.values()):
+                    c.close_session("its worker process exited")
+        w.sessions.clear()
+        self.loop.create_task(self._respawn(w.index))
+
+    async def _respawn(self, index: int) -> None:
+        w = Worker(index, self, self.mode)
+        self.workers[index] = w
+        try:
+            await asyncio.wait_for(w.ready, 60.0)
+            log.info("session worker %d restarted", index)
+        except Exception:
+            log.exception("session worker %d did not restart", index)
 
     def _on_message(self, w: Worker, msg: tuple) -> None:
         kind, req_id, ok, payload = msg
         if kind == "frames":
             self._on_frames(payload)
         elif kind == "reply":
-            fut = self._pending.pop(req_id, None)
+            fut, _ = self._pending.pop(req_id, (None, None))
             if fut is not None and not fut.done():
                 if ok:
                     fut.set_result(payload)
@@ -189,7 +210,7 @@ class Engine:
         """Send a request now (so requests keep their order); the future resolves with the reply."""
         req_id = next(self._ids)
         fut = self.loop.create_future()
-        self._pending[req_id] = fut
+        self._pending[req_id] = (fut, w)
         try:
             w.send((op, req_id, args))
         except Exception:
@@ -243,7 +264,7 @@ class Engine:
         self.counters["frames_sent"] += rec.frames_sent
         self.counters["frames_dropped"] += rec.frames_dropped
         for c in list(rec.clients.values()):
-            c.close_session()
+            c.close_session("it was deleted")
         if self.viewer_session == sid:
             self.set_viewer_session(next((s for s, r in self.sessions.items() if r.clients), None))
         try:

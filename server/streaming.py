@@ -56,10 +56,10 @@ class ClientStream:
         self.control.append(json.dumps(msg, separators=(",", ":")))
         self.wake.set()
 
-    def close_session(self) -> None:
-        """The session was deleted: tell the client and end the stream."""
+    def close_session(self, why: str = "it was deleted") -> None:
+        """The session is gone: tell the client and end the stream."""
         self.session_gone = True
-        self.send_message({"type": "error", "message": f"session: session {self.session_id} was deleted"})
+        self.send_message({"type": "error", "message": f"session: session {self.session_id} ended: {why}"})
 
     async def run_sender(self) -> None:
         try:

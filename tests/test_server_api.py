@@ -2,10 +2,13 @@
 from __future__ import annotations
 
 import json
+import os
+import signal
 import socket
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import httpx
 import pytest
@@ -345,3 +348,30 @@ def test_busy_port_is_one_clear_line_and_a_nonzero_exit(srv):
     assert "Traceback" not in p.stderr + p.stdout
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and f"port {port}" in lines[0] and "in use" in lines[0]
+
+
+def worker_pids(pid: int) -> list[int]:
+    kids = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        kids += [int(c) for c in (task / "children").read_text().split()]
+    return [k for k in kids if "spawn_main" in Path(f"/proc/{k}/cmdline").read_text()]
+
+
+def test_a_crashed_worker_is_replaced_and_its_sessions_end_cleanly(srv, http):
+    s = new_session(http)
+    with ws_for(srv, s) as ws:
+        wait_for(ws, lambda m: m["type"] == "state")
+        (pid,) = worker_pids(srv.proc.pid)
+        os.kill(pid, signal.SIGKILL)
+        gone = wait_for(ws, lambda m: m["type"] == "error", timeout=5.0)
+    assert gone["message"].startswith("session:") and "worker" in gone["message"]
+    assert http.get(f"/api/sessions/{s['id']}").status_code == 404
+    for _ in range(100):      # the replacement worker starts in a second or two
+        r = http.post("/api/sessions", json={"scenario": "calm", "seed": 1})
+        if r.status_code == 201:
+            break
+        time.sleep(0.1)
+    assert r.status_code == 201, r.text
+    assert http.get("/api/health").json()["ok"] is True
+    assert http.get(f"/api/sessions/{r.json()['id']}/state").json()["seed"] == 1
+    delete(http, r.json())
