@@ -25,7 +25,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--viser-port", type=int, default=8080,
                    help="port of the 3D view (viser moves to the next free one if busy; 0 = any free port)")
     p.add_argument("--no-viser", action="store_true", help="do not start the 3D view")
-    p.add_argument("--hdri", default=None, help="viser environment map (e.g. 'city'); off by default")
+    p.add_argument("--hdri", default=None, choices=("apartment", "city", "dawn", "forest", "lobby", "night", "park",
+                                                    "studio", "sunset", "warehouse"),
+                   help="viser environment map; off by default (it stalls software WebGL for seconds)")
     p.add_argument("--max-sessions", type=int, default=100, help="session limit (429 beyond it)")
     p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
                    help="session worker processes (default: the cores, at most 2)")

@@ -2,7 +2,8 @@
 
 The scene is in NED (viser's up direction is −z): the hull (server/hull.py, Cybership II's main
 dimensions), rudders turning with δ, propellers and the bow tunnel, an arrow per actuator for its
-force, the setpoint and the sea surface. A thread updates the poses at up to 50 Hz from the latest
+force, the setpoint and the sea surface. The view is vessel-centred: the hull stays above the origin and
+the world (grid, setpoint) moves by −(N, E) under it. A thread updates the poses at up to 50 Hz from the latest
 state frame of the session the browser watches, and only while a viser client is connected.
 The environment map is off by default: it stalls software WebGL for seconds (shared/spec/stack.md).
 """
@@ -52,11 +53,15 @@ class HullView:
         sc.set_up_direction("-z")
         cam = self.server.initial_camera      # behind, to port and above the hull, looking at it
         cam.up = (0.0, 0.0, -1.0)
-        cam.position = (-1.6, -1.4, -1.1)
+        cam.position = (-1.3, -1.0, -0.75)
         cam.look_at = (0.0, 0.0, 0.0)
         sc.configure_environment_map(hdri=hdri)
-        sc.add_grid("/grid", width=20.0, height=20.0, plane="xy", cell_size=0.5, section_size=2.5,
-                    cell_color=(170, 190, 210), section_color=(110, 140, 170), position=(0.0, 0.0, 0.001))
+        # Vessel-centred: the hull stays above the origin (camera controls keep working) and the world
+        # (grid, setpoint) is shifted by −(N, E), so the grid lines show the motion.
+        self.world = sc.add_frame("/world", show_axes=False)
+        sc.add_grid("/world/grid", width=40.0, height=40.0, plane="xy", cell_size=0.25, section_size=1.0,
+                    infinite_grid=True, cell_color=(170, 190, 210), section_color=(110, 140, 170),
+                    position=(0.0, 0.0, -0.002))   # just above the water (z down)
         sea_v = np.array([[-10, -10, 0], [10, -10, 0], [10, 10, 0], [-10, 10, 0]], dtype=np.float32)
         self.sea = sc.add_mesh_simple("/sea", sea_v, np.array([[0, 1, 2], [0, 2, 3]], dtype=np.uint32),
                                       color=(40, 110, 170), opacity=0.45, side="double", cast_shadow=False)
@@ -75,14 +80,16 @@ class HullView:
             self.rudders.append(stock)
         sc.add_cylinder("/vessel/bow_tunnel", radius=a.bow.diameter / 2, height=h.beam * 0.8, color=(90, 90, 100),
                         wxyz=quat_from_euler(math.pi / 2, 0.0, 0.0), position=(a.bow_x, 0.0, 0.6 * h.draft))
-        self.origins = np.array([[a.port_xy[0], a.port_xy[1], -0.02], [a.starboard_xy[0], a.starboard_xy[1], -0.02],
-                                 [a.bow_x, 0.0, -0.02]], dtype=np.float32)
+        # Force arrows just above the deck (z = −freeboard), from above each actuator.
+        zf = -0.09
+        self.origins = np.array([[a.port_xy[0], a.port_xy[1], zf], [a.starboard_xy[0], a.starboard_xy[1], zf],
+                                 [a.bow_x, 0.0, zf]], dtype=np.float32)
         m, b = a.main, a.bow
         self.capacity = np.array([m.k_tp * m.omega_max ** 2] * 2 + [b.k_tp * b.omega_max ** 2])
         self.arrows = sc.add_arrows("/vessel/forces", self._arrow_points(np.zeros((3, 2))),
                                     colors=np.array([[220, 40, 40], [40, 170, 60], [240, 200, 30]], dtype=np.uint8),
                                     shaft_radius=0.006, head_radius=0.015, head_length=0.04)
-        self.setpoint = sc.add_frame("/setpoint", axes_length=0.25, axes_radius=0.006, visible=False)
+        self.setpoint = sc.add_frame("/world/setpoint", axes_length=0.25, axes_radius=0.006, visible=False)
         sc.add_label("/vessel/label", "Cybership II", position=(0.0, 0.0, -0.25))
 
     def _arrow_points(self, forces: np.ndarray) -> np.ndarray:
@@ -146,7 +153,8 @@ class HullView:
         gnc = frame.get("gnc") or {}
         sp = gnc.get("setpoint")
         with self.server.atomic():
-            self.vessel_frame.position = pos
+            self.world.position = (-pos[0], -pos[1], 0.0)
+            self.vessel_frame.position = (0.0, 0.0, pos[2])
             self.vessel_frame.wxyz = q
             for stock, name in zip(self.rudders, ("port", "starboard")):
                 stock.wxyz = quat_from_euler(0.0, 0.0, acts[name].get("delta", 0.0))

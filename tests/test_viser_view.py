@@ -57,7 +57,7 @@ def test_viser_client_receives_the_hull_and_its_pose(srv):
     # The real port serves viser's bundled client page.
     page = httpx.get(f"http://127.0.0.1:{info['port']}/", timeout=10.0)
     assert page.status_code == 200 and "text/html" in page.headers["content-type"]
-    hull, env_map, poses = None, None, []
+    hull, env_map, poses, quats = None, None, [], []
     with connect(f"{srv.ws_url}/ws/sessions/{s['id']}", open_timeout=10, max_queue=None) as console, \
             connect(f"ws://127.0.0.1:{info['port']}", subprotocols=[f"viser-v{viser.__version__}"],
                     max_size=None, open_timeout=10) as vs:
@@ -77,8 +77,10 @@ def test_viser_client_receives_the_hull_and_its_pose(srv):
                     hull = binary(raw, m["props"]["vertices"], lengths).reshape(-1, 3)
                 elif m["type"] == "EnvironmentMapMessage":
                     env_map = m
-                elif m["type"] == "SetPositionMessage" and m["name"] == "/vessel":
-                    poses.append((time.monotonic(), m["position"]))
+                elif m["type"] == "SetPositionMessage" and m["name"] == "/world":
+                    poses.append(m["position"])          # the view is vessel-centred: world at −(N, E)
+                elif m["type"] == "SetOrientationMessage" and m["name"] == "/vessel":
+                    quats.append(m["wxyz"])
         state = http.get(f"/api/sessions/{s['id']}/state").json()
     assert http.get("/api/viser").json()["session"] == s["id"]
     # The hull mesh has Cybership II's main dimensions (L 1.255 m, B 0.29 m, T 0.11 m; z down).
@@ -88,9 +90,11 @@ def test_viser_client_receives_the_hull_and_its_pose(srv):
     assert hull[:, 2].max() == pytest.approx(0.11, abs=1e-4)
     assert env_map is not None and "hdri_data" in env_map and env_map["hdri_data"] is None   # off by default
     # The pose follows the session: many updates, moving with the current, ending where the state is.
-    live = [p for p in poses if p[1] != [0.0, 0.0, 0.0]]
+    live = [p for p in poses if p != [0.0, 0.0, 0.0]]
     assert len(live) >= 30, len(live)
-    last = np.array(live[-1][1])
-    assert last[:2] == pytest.approx(state["eta"][:2], abs=0.02)
-    assert np.linalg.norm(np.array(live[-1][1]) - np.array(live[0][1])) > 0.0
+    assert [-x for x in live[-1][:2]] == pytest.approx(state["eta"][:2], abs=0.02)
+    assert np.linalg.norm(np.array(live[-1]) - np.array(live[0])) > 0.0
+    w, x, y, z = quats[-1]
+    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    assert yaw == pytest.approx(state["eta"][2], abs=0.01)
     http.close()
