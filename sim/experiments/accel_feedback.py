@@ -34,13 +34,42 @@ THESIS_62 = {"pid": (1.0, 1.0, 1.0, 1.0), "low": (0.56, 0.95, 0.56, 1.30), "high
 COLUMNS = ("s_x", "x_rms", "s_tau1", "tau1_rms", "tau1_mean")
 
 
+class IdealStates:
+    """State feedback on the true LF states (controller.md §7.6 'ideal state feedback'), same
+    controller and allocation; the reference for what the observer costs."""
+
+    def __init__(self, sim: Simulation, preset_name: str):
+        from sim.allocation import make_allocator
+        from sim.control import Controller
+        from sim.modes import axis_capacity
+        M, D = vessel_matrices(sim.vessel)
+        ctl = sim.scenario.control
+        self.sim = sim
+        self.allocator = make_allocator(ctl.allocation, sim.vessel, ctl.alpha_max_deg)
+        self.controller = Controller(M, D, preset(preset_name), axis_capacity(self.allocator), sim.control_period)
+        self.tau_cmd = np.zeros(3)
+        self.estimate = None
+
+    def update(self, meas, dt):
+        s, z = self.sim, np.zeros(3)
+        tau = self.controller.compute(s.eta, s.nu, np.array(s.nu_dot), z, z, z)
+        cmd = self.allocator.allocate(tau)
+        self.controller.advance(cmd.tau)
+        self.tau_cmd = tau
+        self.estimate = type("E", (), {"eta": s.eta})()
+        return cmd
+
+    def snapshot(self) -> dict:
+        return {}
+
+
 def run_one(preset_name: str, seed: int, duration: float, analyse_from: float,
-            scenario: str = "thesis-ch6") -> dict:
+            scenario: str = "thesis-ch6", ideal: bool = False, overrides: dict | None = None) -> dict:
     """One basin run; statistics over t ≥ analyse_from. x is the LF North position (the vessel's
     own motion, what DP controls); x_total adds the WF motion (what the camera sees)."""
-    sim = Simulation.from_scenario(scenario, seed=seed, control={"controller_preset": preset_name,
-                                                                  "mode": "auto_position"})
-    dp = DPSystem(sim.vessel, sim.scenario)
+    over = {"control": {"controller_preset": preset_name, "mode": "auto_position"}, **(overrides or {})}
+    sim = Simulation.from_scenario(scenario, seed=seed, **over)
+    dp = IdealStates(sim, preset_name) if ideal else DPSystem(sim.vessel, sim.scenario)
     sim.gnc = dp
     n_ctl = int(round(duration / sim.control_period))
     rows = []
@@ -186,13 +215,19 @@ def plot(runs, summary, path: Path) -> None:
 
 
 def run(duration: float = 1800.0, seeds=(1, 2, 3), analyse_from: float | None = None,
-        scenario: str = "thesis-ch6") -> dict:
+        scenario: str = "thesis-ch6", ideal: bool = False, position_noise: float | None = None) -> dict:
     if analyse_from is None:
         analyse_from = duration / 3.0          # 30 min runs, last 20 min analysed
-    runs = [run_one(p, s, duration, analyse_from, scenario) for s in seeds for p in PRESETS]
+    over = {"sensors": {"position": {"noise": position_noise}}} if position_noise is not None else None
+    runs = [run_one(p, s, duration, analyse_from, scenario, overrides=over) for s in seeds for p in PRESETS]
     summary = summarise(runs)
-    return {"runs": runs, "summary": summary, "table_6_2": table_62(), "at7": at7_checks(runs),
-            "thesis_table_6_3": THESIS_63, "thesis_table_6_2": THESIS_62}
+    res = {"runs": runs, "summary": summary, "table_6_2": table_62(), "at7": at7_checks(runs),
+           "thesis_table_6_3": THESIS_63, "thesis_table_6_2": THESIS_62, "position_noise": position_noise}
+    if ideal:
+        iruns = [run_one(p, s, duration, analyse_from, scenario, ideal=True) for s in seeds for p in PRESETS]
+        res["ideal_runs"] = iruns
+        res["ideal_summary"] = summarise(iruns)
+    return res
 
 
 def main(argv=None) -> int:
@@ -201,16 +236,27 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3], help="wave seeds (default 1 2 3)")
     ap.add_argument("--analyse-from", type=float, default=None, help="start of the analysed window [s] "
                     "(default duration/3: the last 20 of 30 min)")
+    ap.add_argument("--ideal", action="store_true", help="also run ideal state feedback (true LF states)")
+    ap.add_argument("--position-noise", type=float, default=None, help="override the camera noise std [m]")
     ap.add_argument("--json", type=Path, default=None, help="write the results here")
     ap.add_argument("--plot", type=Path, default=None, help="write a PNG plot here")
     args = ap.parse_args(argv)
     t0 = time.time()
-    res = run(args.duration, tuple(args.seeds), args.analyse_from)
+    res = run(args.duration, tuple(args.seeds), args.analyse_from, ideal=args.ideal,
+              position_noise=args.position_noise)
     print_report(res["runs"], res["summary"], res["table_6_2"], res["at7"])
+    if args.ideal:
+        print("\nIdeal state feedback (true LF states, same controller and allocation), mean ratios to PID")
+        for name in PRESETS:
+            m = res["ideal_summary"]["mean"][name]
+            print(f"{name:6s} s_x {m['s_x']:.3f}  x_rms {m['x_rms']:.3f}  s_tau1 {m['s_tau1']:.3f}  "
+                  f"tau1_rms {m['tau1_rms']:.3f}  tau1_mean {m['tau1_mean']:.3f}")
     print(f"\n{len(res['runs'])} runs of {args.duration:g} s in {time.time() - t0:.1f} s wall time")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         slim = {**res, "runs": [{k: v for k, v in r.items() if k != "series"} for r in res["runs"]]}
+        if "ideal_runs" in res:
+            slim["ideal_runs"] = [{k: v for k, v in r.items() if k != "series"} for r in res["ideal_runs"]]
         args.json.write_text(json.dumps(slim, indent=2))
     if args.plot:
         plot(res["runs"], res["summary"], args.plot)
