@@ -295,6 +295,7 @@ class Observer:
         self.initialised = False
         self.dr_time = 0.0
         self._cache: dict = {}
+        self._stab = None
         self._pos_ok_prev = True
         self._head_ok_prev = True
         self._blend = np.zeros(3)        # measurement offset being blended out after a dropout
@@ -310,6 +311,7 @@ class Observer:
         self.check(g)
         self.gains = g
         self._cache.clear()
+        self._stab = None
         return g
 
     def check(self, g: ObserverGains) -> None:
@@ -322,7 +324,13 @@ class Observer:
                                  "lower lf_bandwidth or raise cutoff_ratio")
 
     def stability(self, r_max: float = 1.0) -> dict:
-        """Frozen-r eigenvalues of A_z + r S_z at ±r_max (observer.md §6.5)."""
+        """Frozen-r eigenvalues of A_z + r S_z at ±r_max (observer.md §6.5); cached per gain set."""
+        key = r_max
+        if self._stab is None or self._stab[0] != key:
+            self._stab = (key, self._stability(r_max))
+        return dict(self._stab[1])
+
+    def _stability(self, r_max: float) -> dict:
         A, *_ = build_observer(self.M, self.D, self.gains)
         S = rotation_generator()
         worst = max(np.linalg.eigvals(A + s * r_max * S).real.max() for s in (-1.0, 0.0, 1.0))
