@@ -1,0 +1,468 @@
+"""Twin simulation: two copies of one scenario and seed, differing only in the thrust allocation.
+
+    twin = TwinSimulation("training", seed=1, a={"allocation": "pinv"},
+                          b={"allocation": "rudder", "alpha_max_deg": 32})
+    twin.dp.request_mode("auto_position"); twin.dp.set_setpoint(0.0, 0.3, 0.0)
+    twin.run(20.0); snap = twin.snapshot()       # run A at the top level, run B under "b", "twin": {...}
+
+Lock-step by construction: one `step()` steps both, so their times never differ. Every command goes
+to both (TwinSimulation for the simulation commands, `twin.dp` (TwinDP) for the DP commands). Both
+draw the same random streams from the seed and the waves are evaluated at the Earth origin
+(docs/decisions.md, lead), so both see the same sea, current and wind at the same time.
+
+Energy (sim.simulation: trapezoid of the shaft power, J) is reported in Wh at model scale and at full
+scale by Froude scaling with λ = vessel.scale: time ×√λ, power ×λ^3.5, hence energy ×λ^4 (same water
+density assumed [A]). The running ratio is E_b / E_a, per actuator, mains and total.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict
+
+from sim.actuators import NAMES
+from sim.config import F, Scenario, format_validation_error
+from sim.simulation import Simulation
+
+RUNS = ("a", "b")
+METHOD_LABELS = {"pinv": "pseudo-inverse", "qp": "constrained QP", "rudder": "rudder-assisted"}
+J_PER_WH = 3600.0
+
+
+class TwinRun(BaseModel):
+    """How one run of the twin allocates thrust (the only thing that differs between the runs)."""
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    allocation: Literal["pinv", "qp", "rudder"]
+    alpha_max_deg: float | None = F(None, 0.0, 45.0, "deg",
+                                    "rudder force-direction sector α_max (7.55); the scenario's when omitted")
+
+
+class TwinConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    a: TwinRun
+    b: TwinRun
+
+
+def parse_twin(data) -> TwinConfig:
+    """Validate a twin specification; ValueError names the field and the allowed values."""
+    from pydantic import ValidationError
+    if isinstance(data, TwinConfig):
+        return data
+    try:
+        return TwinConfig.model_validate(data)
+    except ValidationError as err:
+        raise ValueError(format_validation_error(err, TwinConfig, "twin")) from None
+
+
+def froude_factors(scale: float) -> dict:
+    """Froude scaling model → full scale (same density): t ×√λ, P ×λ^3.5, E ×λ^4."""
+    lam = float(scale)
+    return {"scale": lam, "time": math.sqrt(lam), "power": lam ** 3.5, "energy": lam ** 4}
+
+
+def _ratio(b: float, a: float) -> float | None:
+    return b / a if a > 0.0 else None
+
+
+def energy_breakdown(energy_j) -> dict:
+    """{port, starboard, bow, mains, total} [J] from the per-actuator energies."""
+    e = [float(v) for v in energy_j]
+    return {"port": e[0], "starboard": e[1], "bow": e[2], "mains": e[0] + e[1], "total": e[0] + e[1] + e[2]}
+
+
+# ---------------------------------------------------------------------- energy log
+LOG_RUN_COLS = ("north", "east", "heading", "sp_north", "sp_east", "sp_heading",
+                "power_port", "power_starboard", "power_bow", "energy_port", "energy_starboard", "energy_bow")
+LOG_COLS = ("t",) + tuple(f"{r}_{c}" for r in RUNS for c in LOG_RUN_COLS)
+
+
+class EnergyLog:
+    """Per-step log of both runs: pose, setpoint, shaft power [W] and energy [J] (LOG_COLS).
+
+    Every physics step is kept up to `max_rows` rows (~44 min at 50 Hz by default); after that the log
+    keeps every other row and records every 2nd step, and so on, so the memory stays bounded. The
+    energy columns are the simulations' own exact running integrals at every row.
+    """
+
+    def __init__(self, max_rows: int = 2 ** 17):
+        self.max_rows = int(max_rows)
+        self.data = np.empty((min(4096, self.max_rows), len(LOG_COLS)))
+        self.n = 0
+        self.stride = 1         # physics steps between rows
+        self._skip = 0
+
+    def append(self, row) -> None:
+        if self._skip:
+            self._skip -= 1
+            return
+        self._skip = self.stride - 1
+        if self.n == len(self.data):
+            if self.n >= self.max_rows:       # thin: keep every other row from now on
+                keep = self.data[: self.n: 2].copy()
+                self.data[: len(keep)] = keep
+                self.n = len(keep)
+                self.stride *= 2
+                self._skip = self.stride - 1
+            else:
+                grown = np.empty((min(2 * len(self.data), self.max_rows), len(LOG_COLS)))
+                grown[: self.n] = self.data[: self.n]
+                self.data = grown
+        self.data[self.n] = row
+        self.n += 1
+
+    def array(self, every: int = 1) -> np.ndarray:
+        """The rows so far (a copy), every `every`-th row (the last row always included)."""
+        a = self.data[: self.n]
+        if every > 1 and self.n:
+            idx = np.arange(0, self.n, every)
+            if idx[-1] != self.n - 1:
+                idx = np.append(idx, self.n - 1)
+            a = a[idx]
+        return a.copy()
+
+    def column(self, name: str) -> np.ndarray:
+        return self.data[: self.n, LOG_COLS.index(name)].copy()
+
+
+# ---------------------------------------------------------------------- DP fan-out
+class TwinDP:
+    """The DPSystem API (docs/architecture.md) over both runs' DP systems: every command goes to both.
+
+    The allocation is what the twin compares, so it is fixed at creation: allocation changes are refused.
+    """
+
+    def __init__(self, a, b):
+        self.a, self.b = a, b
+        self.both = (a, b)
+
+    @property
+    def mode(self) -> str:
+        return self.a.mode
+
+    def request_mode(self, mode: str) -> tuple[bool, str]:
+        # Both runs see identical sensors, so they refuse alike; check both before changing either.
+        reasons = []
+        for name, dp in zip(RUNS, self.both):
+            check = getattr(dp, "_refusal", None)
+            if check is not None and mode != dp.mode:
+                try:
+                    r = check(mode)
+                except KeyError:
+                    r = ""
+                if r:
+                    reasons.append(f"{name.upper()}: {r}" if name == "b" else r)
+        if reasons:
+            return False, reasons[0]
+        ok_a, why_a = self.a.request_mode(mode)
+        if not ok_a:
+            return False, why_a
+        ok_b, why_b = self.b.request_mode(mode)
+        if not ok_b:     # cannot happen with identical sensors; reported rather than hidden
+            return False, f"B: {why_b} (A changed to {mode})"
+        return True, ""
+
+    def set_setpoint(self, north: float, east: float, heading: float) -> None:
+        for dp in self.both:
+            dp.set_setpoint(north, east, heading)
+
+    def set_joystick(self, surge: float, sway: float, yaw: float) -> None:
+        for dp in self.both:
+            dp.set_joystick(surge, sway, yaw)
+
+    def set_direct(self, omega, delta) -> None:
+        for dp in self.both:
+            dp.set_direct(omega, delta)
+
+    def set_allocator(self, method: str, alpha_max_deg: float | None = None) -> None:
+        raise ValueError("allocation: a twin session compares two allocations fixed at its start; "
+                         "start a new twin to compare others")
+
+    def set_gains(self, group: str, values: dict) -> dict:
+        if group == "allocation":
+            self.set_allocator("")
+        out = self.a.set_gains(group, dict(values))
+        self.b.set_gains(group, dict(values))
+        return out
+
+    def gains(self) -> dict:
+        return self.a.gains()
+
+    def gain_schema(self) -> dict:
+        return self.a.gain_schema()
+
+    def presets(self) -> dict:
+        return self.a.presets()
+
+
+# ---------------------------------------------------------------------- the twin
+class TwinSimulation:
+    """Two Simulations of one scenario and seed, stepped together; see the module docstring."""
+
+    def __init__(self, scenario: str | Path | Scenario, seed: int = 0, a: dict | TwinRun | None = None,
+                 b: dict | TwinRun | None = None, dp_class=None, log_rows: int = 2 ** 17):
+        cfg = parse_twin({"a": _as_dict(a) or {"allocation": "pinv"},
+                          "b": _as_dict(b) or {"allocation": "rudder"}})
+        if dp_class is None:
+            from sim.modes import DPSystem as dp_class
+        self.config = cfg
+        self.runs: dict[str, Simulation] = {}
+        dps = {}
+        for name in RUNS:
+            sim = Simulation.from_scenario(scenario, seed)
+            dp = dp_class(sim.vessel, sim.scenario)
+            run = getattr(cfg, name)
+            dp.set_allocator(run.allocation, run.alpha_max_deg)
+            sim.gnc = dp
+            self.runs[name] = sim
+            dps[name] = dp
+        self.a, self.b = self.runs["a"], self.runs["b"]
+        # The joystick and the integrator limit scale with the thrust capacity per axis, which depends on
+        # the allocation; a common (smaller) capacity keeps the two runs' force demands identical.
+        if hasattr(dps["a"], "capacity") and hasattr(dps["b"], "capacity"):
+            cap = np.minimum(dps["a"].capacity, dps["b"].capacity)
+            for dp in dps.values():
+                dp.capacity = cap.copy()
+                if hasattr(dp, "controller"):
+                    dp.controller.capacity = cap.copy()
+        self.dp = TwinDP(dps["a"], dps["b"])
+        self.froude = froude_factors(self.a.vessel.scale)
+        self.log = EnergyLog(log_rows)
+        self._log_row()
+
+    # ------------------------------------------------------------------ what the server reads
+    @property
+    def scenario(self) -> Scenario:
+        return self.a.scenario
+
+    @property
+    def seed(self) -> int:
+        return self.a.seed
+
+    @property
+    def vessel(self):
+        return self.a.vessel
+
+    @property
+    def dt(self) -> float:
+        return self.a.dt
+
+    @property
+    def control_every(self) -> int:
+        return self.a.control_every
+
+    @property
+    def control_period(self) -> float:
+        return self.a.control_period
+
+    @property
+    def step_count(self) -> int:
+        return self.a.step_count
+
+    @property
+    def t(self) -> float:
+        return self.a.t
+
+    @property
+    def environment(self):
+        return self.a.environment
+
+    def run_config(self) -> dict:
+        """The effective allocation of each run (method, α_max, label)."""
+        out = {}
+        for name, dp in zip(RUNS, self.dp.both):
+            method = getattr(dp, "allocation_method", getattr(self.config, name).allocation)
+            alpha = float(dp.allocator.params.alpha_max_deg)
+            label = METHOD_LABELS.get(method, method) + (f" α_max {alpha:g}°" if method != "pinv" else "")
+            out[name] = {"allocation": method, "alpha_max_deg": alpha, "label": label}
+        return out
+
+    # ------------------------------------------------------------------ loop
+    def step(self) -> None:
+        self.a.step()
+        self.b.step()
+        if self.a.step_count != self.b.step_count:      # pragma: no cover - guards the invariant
+            raise RuntimeError(f"twin out of lock-step: {self.a.step_count} vs {self.b.step_count}")
+        self._log_row()
+
+    def run(self, seconds: float) -> "TwinSimulation":
+        for _ in range(int(round(seconds / self.dt))):
+            self.step()
+        return self
+
+    def _log_row(self) -> None:
+        row = [self.a.t]
+        for sim, dp in zip((self.a, self.b), self.dp.both):
+            sp = _setpoint(dp)
+            row += [*sim.x[:3], *sp, *sim.power, *sim.energy]
+        self.log.append(row)
+
+    # ------------------------------------------------------------------ commands (fanned out)
+    def set_environment(self, changes: dict):
+        env = self.a.set_environment(changes)     # validated here; B gets the same, valid change
+        self.b.set_environment(changes)
+        return env
+
+    def set_fault(self, target: str, mode: str, magnitude: float = 0.0) -> None:
+        self.a.set_fault(target, mode, magnitude)
+        self.b.set_fault(target, mode, magnitude)
+
+    def set_actuators(self, omega, delta) -> None:
+        self.a.set_actuators(omega, delta)
+        self.b.set_actuators(omega, delta)
+
+    def set_tau(self, tau) -> None:
+        self.a.set_tau(tau)
+        self.b.set_tau(tau)
+
+    # ------------------------------------------------------------------ output
+    def energies(self) -> dict:
+        """{a, b: breakdown [J]} from the simulations' running integrals."""
+        return {"a": energy_breakdown(self.a.energy), "b": energy_breakdown(self.b.energy)}
+
+    def ratios(self) -> dict:
+        """E_b / E_a per actuator, mains and total (None while run A has used no energy)."""
+        e = self.energies()
+        return {k: _ratio(e["b"][k], e["a"][k]) for k in e["a"]}
+
+    def twin_summary(self) -> dict:
+        e = self.energies()
+        fr = self.froude
+        wh = {r: {k: v / J_PER_WH for k, v in e[r].items()} for r in RUNS}
+        errors = {}
+        for name, sim, dp in zip(RUNS, (self.a, self.b), self.dp.both):
+            sp = _setpoint(dp)
+            d = math.atan2(math.sin(sim.x[2] - sp[2]), math.cos(sim.x[2] - sp[2]))
+            errors[name] = {"north": sim.x[0] - sp[0], "east": sim.x[1] - sp[1],
+                            "position": math.hypot(sim.x[0] - sp[0], sim.x[1] - sp[1]),
+                            "heading_deg": math.degrees(d)}
+        power = {name: {**{n: float(p) for n, p in zip(NAMES, sim.power)}, "total": float(sum(sim.power))}
+                 for name, sim in zip(RUNS, (self.a, self.b))}
+        return {
+            "runs": self.run_config(),
+            "lockstep": self.a.step_count == self.b.step_count,
+            "energy_wh": wh,
+            "energy_wh_full": {r: {k: v * fr["energy"] for k, v in wh[r].items()} for r in RUNS},
+            "power_w": power,
+            "power_w_full": {r: {k: v * fr["power"] for k, v in power[r].items()} for r in RUNS},
+            "ratio": self.ratios(),
+            "error": errors,
+            "froude": {**fr, "t_full": self.t * fr["time"]},
+            "log": {"rows": self.log.n, "stride": self.log.stride},
+        }
+
+    def snapshot(self) -> dict:
+        """Run A's snapshot at the top level (every page and the 3D view work on a twin as on one
+        session), run B's under "b", and the comparison under "twin"."""
+        snap = self.a.snapshot()
+        snap["b"] = self.b.snapshot()
+        snap["twin"] = self.twin_summary()
+        return snap
+
+
+def _setpoint(dp) -> tuple[float, float, float]:
+    ref = getattr(dp, "reference", None)
+    if ref is None:
+        return (math.nan, math.nan, math.nan)
+    sp = ref.setpoint
+    return (float(sp[0]), float(sp[1]), float(sp[2]))
+
+
+def _as_dict(run):
+    if run is None:
+        return None
+    return run.model_dump() if isinstance(run, BaseModel) else dict(run)
+
+
+# ---------------------------------------------------------------------- export
+def log_table(data: np.ndarray, froude: dict) -> tuple[list[str], np.ndarray]:
+    """Columns for the CSV export: time, both runs' pose, errors, power [W] and energy [J, Wh model,
+    Wh full scale], and the running ratio E_b/E_a (empty while E_a = 0)."""
+    t = data[:, 0]
+    names = ["t_s", "t_full_s"]
+    cols = [t, t * froude["time"]]
+    ratio_total = None
+    totals = {}
+    for r in RUNS:
+        c = {k: data[:, LOG_COLS.index(f"{r}_{k}")] for k in LOG_RUN_COLS}
+        pos_err = np.hypot(c["north"] - c["sp_north"], c["east"] - c["sp_east"])
+        hdg_err = np.degrees(np.arctan2(np.sin(c["heading"] - c["sp_heading"]), np.cos(c["heading"] - c["sp_heading"])))
+        p_tot = c["power_port"] + c["power_starboard"] + c["power_bow"]
+        e_tot = c["energy_port"] + c["energy_starboard"] + c["energy_bow"]
+        totals[r] = e_tot
+        names += [f"{r}_north_m", f"{r}_east_m", f"{r}_heading_deg", f"{r}_setpoint_north_m", f"{r}_setpoint_east_m",
+                  f"{r}_setpoint_heading_deg", f"{r}_position_error_m", f"{r}_heading_error_deg",
+                  f"{r}_power_port_W", f"{r}_power_starboard_W", f"{r}_power_bow_W", f"{r}_power_total_W",
+                  f"{r}_energy_port_J", f"{r}_energy_starboard_J", f"{r}_energy_bow_J", f"{r}_energy_total_J",
+                  f"{r}_energy_total_Wh", f"{r}_energy_total_Wh_fullscale"]
+        cols += [c["north"], c["east"], np.degrees(c["heading"]), c["sp_north"], c["sp_east"], np.degrees(c["sp_heading"]),
+                 pos_err, hdg_err, c["power_port"], c["power_starboard"], c["power_bow"], p_tot,
+                 c["energy_port"], c["energy_starboard"], c["energy_bow"], e_tot,
+                 e_tot / J_PER_WH, e_tot / J_PER_WH * froude["energy"]]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio_total = np.where(totals["a"] > 0, totals["b"] / np.where(totals["a"] > 0, totals["a"], 1.0), np.nan)
+    names.append("ratio_energy_total_b_over_a")
+    cols.append(ratio_total)
+    return names, np.column_stack(cols)
+
+
+def log_csv(data: np.ndarray, froude: dict, runs: dict | None = None) -> str:
+    """The comparison's time series as CSV text (header row, then one row per logged step)."""
+    import io
+    names, table = log_table(data, froude)
+    buf = io.StringIO()
+    buf.write(",".join(names) + "\n")
+    for row in table:
+        buf.write(",".join("" if not math.isfinite(v) else repr(float(v)) for v in row) + "\n")
+    return buf.getvalue()
+
+
+def log_plot_png(data: np.ndarray, froude: dict, runs: dict) -> bytes:
+    """The comparison as a PNG: east position, position error, total power, energy (model and full
+    scale) and the running energy ratio."""
+    import io
+
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    names, table = log_table(data, froude)
+    col = {n: table[:, i] for i, n in enumerate(names)}
+    t = col["t_s"]
+    la, lb = (f"A: {runs['a']['label']}", f"B: {runs['b']['label']}") if runs else ("A", "B")
+    fig, ax = plt.subplots(2, 3, figsize=(13, 7), sharex=True)
+    style = {"a": dict(color="tab:blue", lw=1.2), "b": dict(color="tab:orange", lw=1.2)}
+    for r, lab in (("a", la), ("b", lb)):
+        ax[0, 0].plot(t, col[f"{r}_east_m"], label=lab + " east", **style[r])
+        ax[0, 0].plot(t, col[f"{r}_north_m"], ls="--", label=lab + " north", **style[r])
+        ax[0, 1].plot(t, col[f"{r}_position_error_m"] * 1e3, label=lab, **style[r])
+        ax[0, 2].plot(t, col[f"{r}_power_total_W"], label=lab, **style[r])
+        ax[1, 0].plot(t, col[f"{r}_power_bow_W"], label=lab + " bow", **style[r])
+        ax[1, 0].plot(t, col[f"{r}_power_port_W"] + col[f"{r}_power_starboard_W"], ls="--", label=lab + " mains",
+                      **style[r])
+        ax[1, 1].plot(t, col[f"{r}_energy_total_Wh"] * 1e3, label=lab, **style[r])
+    ax[1, 2].plot(t, col["ratio_energy_total_b_over_a"], "k", lw=1.2)
+    ax[0, 0].set_ylabel("position [m]")
+    ax[0, 1].set_ylabel("position error [mm]")
+    ax[0, 2].set_ylabel("shaft power, total [W]")
+    ax[1, 0].set_ylabel("shaft power [W]")
+    ax[1, 1].set_ylabel("energy since start [mWh], model scale")
+    sec = ax[1, 1].secondary_yaxis("right", functions=(lambda y: y * 1e-3 * froude["energy"] / 1e3,
+                                                       lambda y: y * 1e3 / froude["energy"] * 1e3))
+    sec.set_ylabel(f"full scale [kWh] (×λ⁴ = {froude['energy']:.4g})")
+    ax[1, 2].set_ylabel("energy ratio E_B / E_A")
+    last = col["ratio_energy_total_b_over_a"][-1] if len(t) else math.nan
+    ax[1, 2].set_title(f"E_B / E_A = {last:.3f}" if math.isfinite(last) else "E_B / E_A = —", fontsize=10)
+    for a in ax.ravel():
+        a.grid(alpha=0.3)
+    for a in ax.ravel()[:5]:
+        a.legend(fontsize=7, loc="best")
+    for a in ax[1]:
+        a.set_xlabel(f"t [s] model scale (full scale ×√λ = {froude['time']:.3f})")
+    fig.suptitle(f"Twin A/B comparison, λ = {froude['scale']:g}: {la} vs {lb}")
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
+    plt.close(fig)
+    return buf.getvalue()
