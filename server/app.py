@@ -27,6 +27,7 @@ from server.engine import Engine
 from server.metrics import render
 from server.presets import PresetStore
 from server.streaming import ClientStream
+from server.twin import router as twin_router
 from sim.config import load_scenario, scenario_names
 
 log = logging.getLogger("server")
@@ -87,6 +88,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             reaper.cancel()
             if state["viewer"] is not None:
                 state["viewer"].stop()
+            twin_helper.stop()
             await engine.stop()
 
     async def _reap_idle() -> None:
@@ -178,9 +180,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         name = req.scenario or settings.scenario
         if name not in scenario_names():
             raise CommandError(422, f"scenario: unknown scenario {name!r} (allowed: {', '.join(scenario_names())})")
-        rec = await engine.create(name, req.seed)
+        twin = req.twin.model_dump() if req.twin is not None else None
+        rec = await engine.create(name, req.seed, twin)
         return JSONResponse({"id": rec.id, "control_token": rec.token, "scenario": name, "seed": req.seed,
-                             "ws": f"/ws/sessions/{rec.id}"}, status_code=201)
+                             "ws": f"/ws/sessions/{rec.id}", **({"twin": twin} if twin else {})},
+                            status_code=201)
 
     @app.get("/api/sessions", tags=["sessions"])
     async def list_sessions():
@@ -258,6 +262,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def unknown_command(sid: str, kind: str):
         engine.get(sid)
         raise CommandError(404, f"type: unknown command type {kind!r} (allowed: {', '.join(COMMANDS)})")
+
+    twin_api, twin_helper = twin_router(engine)     # A/B twin exports and the thesis run (issue 7)
+    app.include_router(twin_api)
 
     @app.get("/api/viser", tags=["server"])
     async def viser_info(request: Request):

@@ -12,6 +12,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from sim.config import F, format_validation_error
+from sim.twin import TwinConfig
 
 GROUPS = ("observer", "controller", "reference", "allocation")
 MODES = ("standby", "joystick", "joystick_heading", "auto_heading", "auto_position")
@@ -154,6 +155,8 @@ class SubscribeMsg(Cmd):
 class CreateSession(Cmd):
     scenario: str | None = Field(None, description="scenario name (GET /api/scenarios); the server default if omitted")
     seed: int = F(1, 0, 2**63 - 1, "", "seed of all random streams")
+    twin: TwinConfig | None = Field(None, description="A/B twin: two runs of this scenario and seed that differ "
+                                                      "only in the allocation (server/twin.py)")
 
 
 def validation_message(err: ValidationError, model: type[BaseModel]) -> str:

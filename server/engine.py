@@ -231,7 +231,7 @@ class Engine:
             raise CommandError(404, f"session: no session {sid!r}")
         return rec
 
-    async def create(self, scenario: str, seed: int) -> SessionRecord:
+    async def create(self, scenario: str, seed: int, twin: dict | None = None) -> SessionRecord:
         if len(self.sessions) >= self.max_sessions:
             raise CommandError(429, f"session limit reached: {len(self.sessions)} of {self.max_sessions} sessions "
                                     "are running; delete one (DELETE /api/sessions/{id}) or start the server "
@@ -248,7 +248,7 @@ class Engine:
         self.sessions[sid] = rec
         w.sessions.add(sid)
         try:
-            await self.request(w, "create", sid=sid, scenario=scenario, seed=seed)
+            await self.request(w, "create", sid=sid, scenario=scenario, seed=seed, twin=twin)
         except BaseException:
             self.sessions.pop(sid, None)
             w.sessions.discard(sid)
@@ -307,7 +307,7 @@ class Engine:
                 "t": info.get("t"), "step": info.get("step"), "mode": info.get("mode"),
                 "paused": info.get("paused"), "speed": info.get("speed"), "clients": len(rec.clients),
                 "behind_s": info.get("behind_s"), "dp": info.get("dp"), "error": info.get("error"),
-                "worker": rec.worker.index}
+                "worker": rec.worker.index, "twin": info.get("twin")}
 
     # ------------------------------------------------------------------ streaming
     def attach(self, rec: SessionRecord, client: ClientStream) -> None:

@@ -81,7 +81,7 @@ class RunningSession:
         return {"id": self.s.id, "scenario": self.s.scenario, "seed": self.s.seed, "t": sim.t,
                 "step": sim.step_count, "mode": self.s.mode, "paused": self.paused, "speed": self.speed,
                 "behind_s": self.behind(now), "dp": self.s.dp is not None, "error": self.s.error,
-                "events": len(self.s.events)}
+                "events": len(self.s.events), "twin": self.s.twin}
 
 
 class Host:
@@ -244,9 +244,9 @@ class Host:
     def op_stop(self) -> None:
         self.running = False
 
-    def op_create(self, sid: str, scenario: str, seed: int) -> dict:
+    def op_create(self, sid: str, scenario: str, seed: int, twin: dict | None = None) -> dict:
         now = self.clock()
-        rs = RunningSession(Session(sid, scenario, seed, self.use_dp), now)
+        rs = RunningSession(Session(sid, scenario, seed, self.use_dp, twin), now)
         self.sessions[sid] = rs
         return rs.info(now)
 
@@ -279,6 +279,10 @@ class Host:
             raise CommandError(503, f"gains: not available: {rs.s.dp_reason}")
         from server.session import _jsonable
         return _jsonable({"values": dp.gains(), "schema": dp.gain_schema(), "presets": list(dp.presets())})
+
+    def op_twin_log(self, sid: str, every_s: float = 0.1) -> dict:
+        from server.twin import twin_log
+        return twin_log(self._get(sid).s, every_s)
 
     def op_summary(self) -> dict:
         now = self.clock()

@@ -26,7 +26,11 @@ def replay(events: list[dict], until_step: int | None = None) -> Simulation:
     head = events[0]["command"]
     if head.get("type") != "session":
         raise ValueError("events: the first event must be the session's creation {type: session, scenario, seed}")
-    sim, dp, reason = new_simulation(head["scenario"], head["seed"], use_dp=head.get("dp", True))
+    if head.get("twin") is not None:      # an A/B twin session (server/twin.py)
+        from server.twin import new_twin
+        sim, dp, reason = new_twin(head["scenario"], head["seed"], head["twin"], head.get("dp", True))
+    else:
+        sim, dp, reason = new_simulation(head["scenario"], head["seed"], use_dp=head.get("dp", True))
     if head.get("dp", True) and dp is None:
         raise ValueError(f"events: the log was made with the DP system, which is not available: {reason}")
     cmds = [e for e in events[1:] if e["command"]["type"] not in REALTIME_ONLY | {"error"}]

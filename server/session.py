@@ -159,14 +159,20 @@ def _apply_gain_set(dp: Any, gains: dict) -> dict:
 class Session:
     """The simulation of one session plus its log. Owned by one worker (server/host.py)."""
 
-    def __init__(self, sid: str, scenario: str, seed: int, use_dp: bool = True):
+    def __init__(self, sid: str, scenario: str, seed: int, use_dp: bool = True, twin: dict | None = None):
         self.id = sid
-        self.sim, self.dp, self.dp_reason = new_simulation(scenario, seed, use_dp)
+        self.twin = twin
+        if twin is not None:          # an A/B twin: one clock, two runs (server/twin.py)
+            from server.twin import new_twin
+            self.sim, self.dp, self.dp_reason = new_twin(scenario, seed, twin, use_dp)
+        else:
+            self.sim, self.dp, self.dp_reason = new_simulation(scenario, seed, use_dp)
         self.scenario = self.sim.scenario.name
         self.seed = int(seed)
         self.events: list[dict] = [{
             "step": 0, "t": 0.0,
-            "command": {"type": "session", "scenario": scenario, "seed": self.seed, "dp": self.dp is not None},
+            "command": {"type": "session", "scenario": scenario, "seed": self.seed, "dp": self.dp is not None,
+                        **({"twin": twin} if twin is not None else {})},
             "result": {"ok": True}}]
         self.error: str | None = None
 

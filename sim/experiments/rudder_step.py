@@ -50,8 +50,9 @@ class Run:
 
 
 def run(alpha_max_deg: float, seed: int = 1, duration: float = 60.0, noise: bool = True,
-        lag: bool = False, alloc: dict | None = None) -> Run:
-    """One closed-loop run; `alloc` are allocation parameters (e.g. {"r0_x": 0.0})."""
+        lag: bool = False, alloc: dict | None = None, progress=None) -> Run:
+    """One closed-loop run; `alloc` are allocation parameters (e.g. {"r0_x": 0.0}); `progress(fraction)`,
+    if given, is called every 250 steps (it only observes: the numbers do not depend on it)."""
     from sim.modes import DPSystem
     over = {"control": {"alpha_max_deg": float(alpha_max_deg), "allocation": "rudder"},
             "simulation": {"duration": duration, "ideal_actuators": not lag}}
@@ -72,6 +73,8 @@ def run(alpha_max_deg: float, seed: int = 1, duration: float = 60.0, noise: bool
     for k in range(n + 1):
         if k:
             sim.step()
+        if progress is not None and k % 250 == 0:
+            progress(k / n if n else 1.0)
         st = sim.actuators.state
         t[k], eta[k], omega[k], delta[k], delta_cmd[k] = sim.t, sim.eta, st.omega, st.delta, st.delta_cmd
         tau[k] = dp.tau_cmd
@@ -205,8 +208,15 @@ def plot(runs: list[Run], ref: np.ndarray, path: str | Path) -> None:
     plt.close(fig)
 
 
-def experiment(alphas, seed=1, duration=60.0, noise=True, lag=False, alloc=None) -> tuple[list[Run], dict]:
-    runs = [run(a, seed, duration, noise, lag, alloc) for a in alphas]
+def experiment(alphas, seed=1, duration=60.0, noise=True, lag=False, alloc=None,
+               progress=None) -> tuple[list[Run], dict]:
+    """All runs, their summaries, ratios to α_max = 0 and the acceptance checks (the CLI's JSON).
+    `progress(fraction)` over the whole experiment, if given (the browser's thesis-run button)."""
+    alphas = list(alphas)
+    runs = []
+    for i, a in enumerate(alphas):
+        step = None if progress is None else (lambda f, i=i: progress((i + f) / len(alphas)))
+        runs.append(run(a, seed, duration, noise, lag, alloc, progress=step))
     from sim.config import load_vessel
     ref = omega_ref(load_vessel("cybership2"))
     summaries = [summarise(r, ref) for r in runs]
