@@ -178,6 +178,8 @@ class Waves(Strict):
     rao_surge: float = F(0.5, 0.0, 5.0, "m/m", "WF surge motion per wave amplitude [A]")
     rao_sway: float = F(0.5, 0.0, 5.0, "m/m", "WF sway motion per wave amplitude [A]")
     rao_yaw: float = F(0.02, 0.0, 5.0, "rad/m", "WF yaw per wave amplitude [A]")
+    rao_rolloff: float = F(4.0, 0.0, 8.0, "-", "RAO shape 2/(1+(ω/ω_p)^n): the rao_* values hold at ω_p, waves much shorter "
+                           "than the hull move it less [A]; 0 = flat")
     drift_coefficient: float = F(700.0, 0.0, 1e9, "N/m^2", "H_W: mean drift force per squared wave amplitude [A] (≈ ½ρgB·R², R² = 0.5)")
 
 
@@ -216,7 +218,9 @@ class ImuSensor(Strict):
     # transparent below 2 Hz at this output rate; accel_noise is the noise after it. An optional causal
     # first-order low-pass is offered for experiments (it adds phase lag at the wave frequency).
     lowpass_hz: float = F(0.0, 0.0, 100.0, "Hz", "optional first-order low-pass on the IMU output; 0 = none")
-    gravity_leak: bool = True    # tilt (roll/pitch) leaks g into the horizontal accelerometers
+    # False: the VRU (3.32-3.33) follows roll/pitch through its gyros, so gravity is removed exactly;
+    # True: it follows only the LF attitude and WF roll/pitch leaks g·φ into the horizontal accelerometers.
+    gravity_leak: bool = False
     fault: FaultSettings = FaultSettings()
 
 

@@ -91,3 +91,27 @@ def test_phasor_stepping_matches_direct_evaluation():
     b.update(5000 * 0.02)
     assert a.elevation == pytest.approx(b.elevation, abs=1e-12)
     assert a.acc == pytest.approx(b.acc, abs=1e-10)
+
+
+def test_wf_velocity_and_acceleration_are_derivatives_of_displacement():
+    cfg = WavesConfig(hs=0.02, tp=0.75)
+    w = Waves(cfg, rng(2))
+    h, t0 = 1e-4, 12.3
+    vals = []
+    for t in (t0 - h, t0, t0 + h):
+        w.update(t)
+        vals.append((w.disp, w.vel, w.acc))
+    (d0, _, _), (d1, v1, a1), (d2, _, _) = vals
+    assert (d2 - d0) / (2 * h) == pytest.approx(v1, rel=1e-6)
+    assert (d2 - 2 * d1 + d0) / h ** 2 == pytest.approx(a1, rel=1e-4)
+
+
+def test_rao_rolloff_keeps_peak_and_cuts_short_waves():
+    cfg = WavesConfig(hs=0.02, tp=0.75, rao_rolloff=4.0)
+    w = Waves(cfg, rng(3))
+    shape = w._w[1] / w.amp
+    wp = 2 * math.pi / 0.75
+    assert np.interp(wp, w.omega, shape) == pytest.approx(1.0, rel=0.01)
+    assert shape[w.omega > 2.5 * wp].max() < 0.06
+    flat = Waves(WavesConfig(hs=0.02, tp=0.75, rao_rolloff=0.0), rng(3))
+    assert np.array_equal(flat._w[1], flat.amp)

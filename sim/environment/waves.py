@@ -5,7 +5,8 @@
 - First-order (WF) motion is superposed on the LF states (3.37-3.38, 4.25-4.27): along the
   propagation direction a body displacement a_k·RAO·sin θ_k, so WF velocity and acceleration are
   its exact time derivatives. Surge/sway/yaw RAO gains are [A] (the thesis models WF motion, not
-  forces, and gives no RAO).
+  forces, and gives no RAO); they hold at ω_p and roll off as 2/(1+(ω/ω_p)^n), since waves much
+  shorter than the hull move it little.
 - Slowly varying drift (2.82) in the form the spec recommends, f = H_W |Σ a_k e^{jθ_k}|²
   with a constant H_W [A]: mean H_W Σ a_k², difference-frequency content only.
 """
@@ -59,10 +60,15 @@ class Waves:
         self.direction = math.radians(cfg.direction_deg)
         g = 9.81
         k = self.omega ** 2 / g  # deep-water wave number
-        a, w = self.amp, self.omega
-        # Σ w_k e^{jθ_k}: real parts give ζ (a) and WF velocity (aω), imaginary parts the displacement (a),
-        # acceleration (−aω²) and slope (ak). One complex matrix-vector product per step.
-        self._w = np.vstack([a, a * w + 1j * (-a * w ** 2), 1j * a * k]).astype(complex)
+        w = self.omega
+        wp = 2.0 * math.pi / cfg.tp
+        n = cfg.rao_rolloff
+        shape = 2.0 / (1.0 + (w / wp) ** n) if n > 0 else np.ones_like(w)
+        # Motion rows use the rolled-off amplitudes; elevation and slope the wave itself.
+        a_m = self.amp * shape
+        a = self.amp
+        # One real (5 × N) by complex (N) product per step gives every wave quantity.
+        self._w = np.vstack([a, a_m, a_m * w, a_m * w ** 2, a * k])
         self.active = cfg.hs > 0.0
         self._z = np.ones(len(self.omega), dtype=complex)
         self._dt, self._rot = None, None
@@ -89,11 +95,13 @@ class Waves:
 
     def _set(self, z: np.ndarray) -> None:
         self._z = z
-        e, va, sl = (self._w @ z).tolist()
-        self.elevation, self.disp = e.real, e.imag
-        self.vel, self.acc, self.slope = va.real, va.imag, sl.imag
-        # |Σ a_k e^{jθ_k}|² = (Σ a cos θ)² + (Σ a sin θ)²: the elevation and the displacement sums.
-        self.drift = self.cfg.drift_coefficient * (self.elevation ** 2 + self.disp ** 2) if self.cfg.drift else 0.0
+        zeta, disp, vel, acc, slope = (self._w @ z).tolist()
+        # Rows against e^{jθ}: ζ = Re Σa, displacement Im Σa_m (a_m: rolled-off motion amplitude),
+        # its derivatives Re Σa_mω and −Im Σa_mω², slope Im Σak.
+        self.elevation, self.disp, self.vel, self.acc, self.slope = (
+            zeta.real, disp.imag, vel.real, -acc.imag, slope.imag)
+        # Drift: |Σ a_k e^{jθ_k}|², the squared envelope of the elevation.
+        self.drift = self.cfg.drift_coefficient * (zeta.real ** 2 + zeta.imag ** 2) if self.cfg.drift else 0.0
 
     def wf_motion(self, psi: float) -> tuple[tuple, tuple, tuple]:
         """WF position (Earth: N, E, ψ), velocity and acceleration (body: u, v, r) at heading ψ."""
