@@ -1,11 +1,10 @@
 // The allocation page (console.md §4): method (pseudo-inverse, constrained QP, rudder-assisted with
-// α_max), live power per actuator, energy since a reset, and an A/B comparison that runs two copies
-// of the scenario (same seed) in Auto position with different methods and compares their energy.
+// α_max), live power per actuator, energy since a reset, and the A/B comparison: a button that starts
+// a twin session (same scenario and seed, lock-step) in the A/B view (ab.html, issue 7).
 
-import { get, request } from './api.js';
+import { get } from './api.js';
 import { boot } from './boot.js';
 import { message } from './chrome.js';
-import { SessionLink } from './link.js';
 import { Trend } from './trends.js';
 import { el, fmt, isNum, parseNumber } from './util.js';
 
@@ -84,59 +83,12 @@ link.addEventListener('state', (e) => {
 });
 
 // ------------------------------------------------------------------ A/B comparison
-const ab = { links: [], methods: [], started: 0 };
-const abTrend = new Trend($('trend-ab'), {
-  series: [{ label: 'A energy J', colour: '--s1' }, { label: 'B energy J', colour: '--s2' }], axes: { y: 'energy J' }, window: 120, every: 0.25, span: { y: 0.5 },
+// A twin session (issue 7) on this scenario and seed, in the A/B view (ab.html), started there at once.
+$('ab-start').addEventListener('click', () => {
+  const alpha = parseNumber($('ab-alpha').value);
+  $('ab-alpha').classList.toggle('invalid', !isNum(alpha));
+  if (!isNum(alpha)) { $('ab-err').textContent = 'α_max must be a number (deg)'; return; }
+  const q = new URLSearchParams({ scenario: link.scenario || 'training', seed: String(link.seed ?? 1),
+    a: $('ab-a').value, b: $('ab-b').value, a_alpha: String(alpha), b_alpha: String(alpha), start: '1' });
+  location.href = `ab.html?${q}`;
 });
-setInterval(() => abTrend.redraw(), 500);
-$('ab-start').addEventListener('click', startAB);
-
-async function startAB() {
-  $('ab-err').textContent = '';
-  stopAB();
-  const methods = [$('ab-a').value, $('ab-b').value];
-  ab.methods = methods;
-  abTrend.clear();
-  try {
-    for (const m of methods) {
-      const l = new SessionLink({ rate: 4 });
-      await l.start(link.scenario || 'training', link.seed ?? 1);
-      await l.command('allocation', { method: m });
-      await l.command('mode', { mode: 'auto_position' });
-      ab.links.push(l);
-    }
-  } catch (e) {
-    $('ab-err').textContent = `A/B: ${e.detail || e.message}`;
-    stopAB();
-    return;
-  }
-  const last = [null, null];
-  ab.links.forEach((l, i) => l.addEventListener('state', (e) => {
-    last[i] = e.detail;
-    if (last[0] && last[1]) {
-      const t = Math.min(last[0].t, last[1].t);
-      abTrend.push(t, [last[0].energy.total, last[1].energy.total]);
-      renderAB(last);
-    }
-  }));
-  $('ab-start').textContent = 'Restart A/B';
-}
-
-function renderAB(last) {
-  const [a, b] = last;
-  const ratio = a.energy.total > 1e-9 ? b.energy.total / a.energy.total : NaN;
-  $('ab-kv').replaceChildren(
-    el('dt', { text: `A ${ab.methods[0]} power / energy` }), el('dd', { text: `${fmt(a.power_total, 3, 'W')} · ${fmt(a.energy.total, 2, 'J')}` }), el('dd', { class: 'unit', text: `t ${fmt(a.t, 0, 's')}` }),
-    el('dt', { text: `B ${ab.methods[1]} power / energy` }), el('dd', { text: `${fmt(b.power_total, 3, 'W')} · ${fmt(b.energy.total, 2, 'J')}` }), el('dd', { class: 'unit', text: `t ${fmt(b.t, 0, 's')}` }),
-    el('dt', { text: 'energy B / A' }), el('dd', { text: fmt(ratio, 2) }), el('dd', { class: 'unit', text: '' }),
-  );
-}
-
-function stopAB() {
-  for (const l of ab.links) {
-    l.close();
-    request('DELETE', `/api/sessions/${encodeURIComponent(l.id)}`, undefined, { token: l.token }).catch(() => {});
-  }
-  ab.links = [];
-}
-window.addEventListener('pagehide', stopAB);

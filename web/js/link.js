@@ -29,6 +29,7 @@ export class SessionLink extends EventTarget {
     this.token = null;
     this.scenario = null;
     this.seed = 1;
+    this.extra = null;          // more of the session's creation body (e.g. {twin}), kept for a restart
     this.state = null;
     this.connected = false;
     this.ws = null;
@@ -43,9 +44,10 @@ export class SessionLink extends EventTarget {
     return !!this.token;
   }
 
-  // Start a new session on `scenario` (seed) and connect to it.
-  async start(scenario, seed = 1) {
-    const r = await post('/api/sessions', { scenario, seed });
+  // Start a new session on `scenario` (seed) and connect to it; `extra` adds to the body (e.g. {twin}).
+  async start(scenario, seed = 1, extra = null) {
+    const r = await post('/api/sessions', { scenario, seed, ...(extra || {}) });
+    this.extra = extra;
     this._adopt(r.id, r.control_token, scenario, seed, false);
     this._connect();
     return r.id;
@@ -54,6 +56,7 @@ export class SessionLink extends EventTarget {
   // Join an existing session; control is possible only when this browser created it (token stored).
   async join(id) {
     const info = await get(`/api/sessions/${encodeURIComponent(id)}`);
+    this.extra = info.twin ? { twin: info.twin } : null;
     this._adopt(id, loadTokens()[id] || null, info.scenario, info.seed ?? 1, false);
     this._connect();
     return info;
@@ -149,7 +152,7 @@ export class SessionLink extends EventTarget {
     } catch (e) {
       if (!(e instanceof ApiError) || e.status !== 404) throw e;
       // The server restarted and forgot the session: start a fresh one on the same scenario.
-      const r = await post('/api/sessions', { scenario: this.scenario, seed: this.seed });
+      const r = await post('/api/sessions', { scenario: this.scenario, seed: this.seed, ...(this.extra || {}) });
       this._adopt(r.id, r.control_token, this.scenario, this.seed, true);
     }
     this._connect();

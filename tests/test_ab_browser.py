@@ -1,0 +1,148 @@
+"""The A/B view (web/ab.html, issue 7) in headless Debian Chromium against the real server: start the
+twin, move the setpoint, read the energy ratio off the page and check it against the server's; the
+CSV export; the thesis-run button with its progress bar, table and plot.
+
+    python tests/test_ab_browser.py docs/screenshots      # writes ab.png
+"""
+from __future__ import annotations
+
+import csv
+import io
+import sys
+import time
+from pathlib import Path
+
+import httpx
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from browser import Server, launch, wait_until  # noqa: E402
+
+pytestmark = pytest.mark.browser
+playwright_api = pytest.importorskip("playwright.sync_api")
+pytest.importorskip("sim.modes")
+
+VIEW = {"width": 1024, "height": 640}
+START = "ab.html?scenario=training&seed=2&a=pinv&b=rudder&b_alpha=32&start=1"
+
+
+@pytest.fixture(scope="module")
+def server():
+    with Server(args=["--workers", "1", "--no-viser"]) as srv:
+        yield srv
+
+
+@pytest.fixture(scope="module")
+def browser():
+    with playwright_api.sync_playwright() as p:
+        b = launch(p)
+        yield b
+        b.close()
+
+
+@pytest.fixture
+def page(browser):
+    ctx = browser.new_context(viewport=VIEW, accept_downloads=True)
+    pg = ctx.new_page()
+    errors: list[str] = []
+    pg.on("pageerror", lambda e: errors.append(str(e)))
+    pg.set_default_timeout(15000)
+    yield pg
+    ctx.close()
+    assert not errors, f"page errors: {errors}"
+
+
+def start_twin(page, server) -> str:
+    page.goto(f"{server.url}/{START}")
+    page.wait_for_function("window.dpLink && dpLink.connected && dpLink.state && dpLink.state.twin", timeout=20000)
+    return page.evaluate("dpLink.id")
+
+
+def auto_position(page) -> None:
+    def pressed():
+        if page.get_attribute("[data-mode=auto_position]", "aria-pressed") == "true":
+            return True
+        page.click("[data-mode=auto_position]")       # refused until the observer has its first fix
+        return False
+    wait_until(pressed, timeout=10, interval=0.3, what="Auto position on both runs")
+
+
+def test_twin_setpoint_moves_both_and_the_page_shows_the_servers_ratio(page, server):
+    sid = start_twin(page, server)
+    info = httpx.get(f"{server.url}/api/sessions/{sid}").json()
+    assert info["twin"] == {"a": {"allocation": "pinv", "alpha_max_deg": None},
+                            "b": {"allocation": "rudder", "alpha_max_deg": 32.0}}
+    auto_position(page)
+    page.fill("#sp-n", "0")
+    page.fill("#sp-e", "0.3")
+    page.fill("#sp-h", "0")
+    page.click("#sp-apply")
+    st = wait_until(lambda: (s := server.state(sid))["gnc"]["setpoint"][1] == 0.3 and s, what="setpoint on A")
+    assert st["b"]["gnc"]["setpoint"][:2] == [0.0, 0.3]              # the same command reached B
+    t_set = st["t"]
+    wait_until(lambda: server.state(sid)["t"] > t_set + 3.0, timeout=10, what="3 s of the step")
+    # Freeze the twin, then the number on the page must be the server's ratio of the frozen frame.
+    page.evaluate("dpLink.command('pause')")
+    frozen = server.state(sid)
+    wait_until(lambda: page.get_attribute("#ratio-total", "data-t") == repr(frozen["t"]) or
+               float(page.get_attribute("#ratio-total", "data-t") or -1) == frozen["t"], what="the paused frame")
+    ratio = frozen["twin"]["ratio"]["total"]
+    assert page.inner_text("#ratio-total") == f"{ratio:.3f}"
+    assert ratio < 0.6                                 # the rudders save energy during the step
+    assert page.inner_text("[data-ratio=mains]") == f"{frozen['twin']['ratio']['mains']:.3f}"
+    wait_until(lambda: "mWh" in page.inner_text("#e-a") and "kWh" in page.inner_text("#ef-b"), what="energy table")
+    assert "λ = 70" in page.inner_text("#froude") and "2.4010·10^7" in page.inner_text("#froude")
+    assert "A: pseudo-inverse" in page.inner_text("#th-a") and "rudder α 32°" in page.inner_text("#th-b")
+    # both vessels are on the plot's readout, with their errors from the setpoint
+    assert page.inner_text("#ab-err [data-run=a]").startswith("A: ") and "mm" in page.inner_text("#ab-err [data-run=b]")
+    # the CSV download is the same comparison
+    with page.expect_download() as dl:
+        page.click("#export-csv")
+    rows = list(csv.DictReader(io.StringIO(Path(dl.value.path()).read_text())))
+    assert float(rows[-1]["t_s"]) == frozen["t"]
+    assert float(rows[-1]["ratio_energy_total_b_over_a"]) == ratio
+    assert dl.value.suggested_filename.endswith(".csv")
+
+
+def test_thesis_run_button_shows_progress_table_and_plot(page, server):
+    page.goto(f"{server.url}/ab.html")
+    page.click("#thesis-run")
+    seen = set()
+
+    def done():
+        seen.add(page.get_attribute("#thesis-progress", "aria-valuenow"))
+        return page.evaluate("!!window.thesisResult")
+    wait_until(done, timeout=60, interval=0.2, what="the thesis run")
+    assert len(seen) >= 2                          # the bar moved on the way
+    st = page.evaluate("window.thesisResult")
+    r32 = st["result"]["ratios_to_alpha0"]["32"]
+    cell = page.inner_text("#thesis-table tr[data-alpha='32'] td[data-key=peak_main] b")
+    assert cell == f"{r32['peak_main']:.3f}" and 0.11 <= r32["peak_main"] <= 0.19
+    assert page.inner_text("#thesis-table tr[data-alpha='32'] td[data-key=peak_bow] b") == f"{r32['peak_bow']:.3f}"
+    assert "15 %" in page.inner_text("#thesis-table .thesis-row")
+    assert page.inner_text("#thesis-progress b").startswith("done in")
+    page.wait_for_function("document.getElementById('thesis-plot').naturalWidth > 1000")
+    assert page.inner_text("#thesis-checks").startswith("acceptance")
+    assert "--alpha-max 0 10 20 32" in page.inner_text("#thesis-cmd")
+
+
+# ---------------------------------------------------------------------- screenshot
+def screenshot(out: Path) -> None:
+    from playwright.sync_api import sync_playwright
+    out.mkdir(parents=True, exist_ok=True)
+    with Server(args=["--workers", "1", "--no-viser"]) as srv, sync_playwright() as p:
+        browser = launch(p)
+        page = browser.new_page(viewport={"width": 1366, "height": 768})
+        start_twin(page, srv)
+        auto_position(page)
+        time.sleep(1.0)
+        page.click("#sway-step")
+        page.click("#thesis-run")
+        page.wait_for_function("window.thesisResult", timeout=90000)
+        time.sleep(8)
+        page.screenshot(path=str(out / "ab.png"), full_page=True)
+        browser.close()
+
+
+if __name__ == "__main__":
+    screenshot(Path(sys.argv[1] if len(sys.argv) > 1 else Path(__file__).resolve().parent.parent / "docs" / "screenshots"))

@@ -1,0 +1,162 @@
+// The A/B view's position plot: both runs of a twin at true scale, north up, their trails and the
+// setpoint. Canvas 2D, drawn from one twin frame (run A at the top level, run B under "b"); the view
+// re-centres only when something nears its edge, so the picture holds still while the vessels hold.
+
+import { outline } from './vessel.js';
+import { cssVar, isNum } from './util.js';
+
+const HULL = outline();
+const TRAIL_S = 90;
+
+export class TwinPlot {
+  constructor(canvas) {
+    this.canvas = canvas;
+    this.ctx = canvas.getContext('2d');
+    this.trails = { a: [], b: [] };
+    this.centre = null;
+    this.range = 0.6;          // m from the centre to the nearest edge
+    this.frame = null;
+    this.readColours();
+    new ResizeObserver(() => this.resize()).observe(canvas);
+    document.addEventListener('palette', () => { this.readColours(); this.draw(); });
+  }
+
+  readColours() {
+    this.c = {};
+    for (const k of ['fg', 'fg2', 'grid', 'line', 'setpoint', 'panel', 'ab-a', 'ab-b']) this.c[k] = cssVar(`--${k}`);
+  }
+
+  resize() {
+    const dpr = window.devicePixelRatio || 1;
+    const w = this.canvas.clientWidth;
+    const h = this.canvas.clientHeight;
+    if (!w || !h) return;
+    this.canvas.width = Math.round(w * dpr);
+    this.canvas.height = Math.round(h * dpr);
+    this.ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
+    this.draw();
+  }
+
+  clear() {
+    this.trails = { a: [], b: [] };
+    this.centre = null;
+    this.range = 0.6;
+  }
+
+  update(frame) {
+    this.frame = frame;
+    const runs = { a: frame, b: frame.b };
+    for (const k of ['a', 'b']) {
+      const eta = runs[k]?.eta;
+      if (!eta) continue;
+      const tr = this.trails[k];
+      if (tr.length && frame.t < tr[tr.length - 1][0]) tr.length = 0;       // a new twin
+      if (!tr.length || frame.t - tr[tr.length - 1][0] >= 0.2) tr.push([frame.t, eta[0], eta[1]]);
+      while (tr.length && tr[0][0] < frame.t - TRAIL_S) tr.shift();
+    }
+    this.fitView(runs);
+  }
+
+  fitView(runs) {
+    const pts = [];
+    for (const k of ['a', 'b']) if (runs[k]?.eta) pts.push(runs[k].eta);
+    const sp = runs.a?.gnc?.setpoint;
+    if (Array.isArray(sp) && runs.a?.mode !== 'standby') pts.push(sp);
+    if (!pts.length) return;
+    const ns = pts.map((p) => p[0]);
+    const es = pts.map((p) => p[1]);
+    const mid = [(Math.min(...ns) + Math.max(...ns)) / 2, (Math.min(...es) + Math.max(...es)) / 2];
+    const need = Math.max(Math.max(...ns) - Math.min(...ns), Math.max(...es) - Math.min(...es)) / 2 + 0.8;
+    if (!this.centre) this.centre = mid;
+    const off = Math.max(Math.abs(mid[0] - this.centre[0]), Math.abs(mid[1] - this.centre[1]));
+    if (need > this.range || off + need > 1.25 * this.range || need < 0.5 * this.range) {
+      this.centre = mid;
+      this.range = Math.max(0.6, need * 1.15);
+    }
+  }
+
+  // (north, east) → canvas pixels
+  toXY(n, e) {
+    const w = this.canvas.clientWidth;
+    const h = this.canvas.clientHeight;
+    const s = Math.min(w, h) / (2 * this.range);
+    return [w / 2 + (e - this.centre[1]) * s, h / 2 - (n - this.centre[0]) * s, s];
+  }
+
+  draw() {
+    const ctx = this.ctx;
+    const w = this.canvas.clientWidth;
+    const h = this.canvas.clientHeight;
+    ctx.clearRect(0, 0, w, h);
+    if (!this.frame || !this.centre) return;
+    const c = this.c;
+    const [, , s] = this.toXY(0, 0);
+    // grid: 0.1 m lines, 0.5 m bold, labelled in metres
+    const step = this.range > 2 ? 0.5 : 0.1;
+    const span = Math.max(w, h) / s / 2 + step;
+    ctx.lineWidth = 1;
+    ctx.font = '10px sans-serif';
+    ctx.fillStyle = c.fg2;
+    for (let k = Math.floor((this.centre[1] - span) / step); k <= Math.ceil((this.centre[1] + span) / step); k++) {
+      const e = k * step;
+      const [x] = this.toXY(0, e);
+      ctx.strokeStyle = Math.abs(e / 0.5 - Math.round(e / 0.5)) < 1e-6 ? c.line : c.grid;
+      ctx.beginPath(); ctx.moveTo(x, 0); ctx.lineTo(x, h); ctx.stroke();
+      if (Math.abs(e / 0.5 - Math.round(e / 0.5)) < 1e-6) ctx.fillText(`E ${e.toFixed(1)}`, x + 2, h - 4);
+    }
+    for (let k = Math.floor((this.centre[0] - span) / step); k <= Math.ceil((this.centre[0] + span) / step); k++) {
+      const n = k * step;
+      const [, y] = this.toXY(n, 0);
+      ctx.strokeStyle = Math.abs(n / 0.5 - Math.round(n / 0.5)) < 1e-6 ? c.line : c.grid;
+      ctx.beginPath(); ctx.moveTo(0, y); ctx.lineTo(w, y); ctx.stroke();
+      if (Math.abs(n / 0.5 - Math.round(n / 0.5)) < 1e-6) ctx.fillText(`N ${n.toFixed(1)}`, 2, y - 2);
+    }
+    // setpoint
+    const f = this.frame;
+    const sp = f.gnc?.setpoint;
+    if (Array.isArray(sp) && f.mode !== 'standby' && sp.every(isNum)) {
+      const [x, y] = this.toXY(sp[0], sp[1]);
+      ctx.strokeStyle = c.setpoint;
+      ctx.lineWidth = 2;
+      ctx.beginPath(); ctx.arc(x, y, 7, 0, 2 * Math.PI); ctx.stroke();
+      ctx.beginPath(); ctx.moveTo(x - 11, y); ctx.lineTo(x + 11, y); ctx.moveTo(x, y - 11); ctx.lineTo(x, y + 11); ctx.stroke();
+      ctx.beginPath(); ctx.moveTo(x, y);
+      ctx.lineTo(x + 22 * Math.sin(sp[2]), y - 22 * Math.cos(sp[2])); ctx.stroke();
+    }
+    // trails and hulls: B first, A on top, A drawn as an outline so B shows through where they overlap
+    for (const [k, col, fill] of [['b', c['ab-b'], true], ['a', c['ab-a'], false]]) {
+      const tr = this.trails[k];
+      ctx.strokeStyle = col;
+      ctx.globalAlpha = 0.55;
+      ctx.lineWidth = 1.5;
+      ctx.beginPath();
+      tr.forEach(([, n, e], i) => { const [x, y] = this.toXY(n, e); if (i) ctx.lineTo(x, y); else ctx.moveTo(x, y); });
+      ctx.stroke();
+      ctx.globalAlpha = 1;
+      const eta = k === 'a' ? f.eta : f.b?.eta;
+      if (!eta) continue;
+      const [cx, cy] = this.toXY(eta[0], eta[1]);
+      const cs = Math.cos(eta[2]);
+      const sn = Math.sin(eta[2]);
+      ctx.beginPath();
+      HULL.forEach(([bx, by], i) => {
+        const x = cx + (bx * sn + by * cs) * s;     // east = x sin ψ + y cos ψ
+        const y = cy - (bx * cs - by * sn) * s;     // north = x cos ψ − y sin ψ
+        if (i) ctx.lineTo(x, y); else ctx.moveTo(x, y);
+      });
+      ctx.closePath();
+      if (fill) {
+        ctx.globalAlpha = 0.35;
+        ctx.fillStyle = col;
+        ctx.fill();
+        ctx.globalAlpha = 1;
+      }
+      ctx.strokeStyle = col;
+      ctx.lineWidth = 2;
+      ctx.stroke();
+      ctx.fillStyle = col;
+      ctx.font = 'bold 12px sans-serif';
+      ctx.fillText(k.toUpperCase(), cx + 8, cy + (k === 'a' ? -8 : 16));
+    }
+  }
+}
