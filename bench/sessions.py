@@ -42,6 +42,13 @@ N_PROBES = 5
 RATE = 20
 
 
+def machine_busy() -> float:
+    """CPU seconds the whole machine has been busy (all processes), from /proc/stat."""
+    f = [int(x) for x in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+    idle = f[3] + (f[4] if len(f) > 4 else 0)
+    return (sum(f[:8]) - idle) / os.sysconf("SC_CLK_TCK")
+
+
 def parse_metrics(text: str) -> dict[str, float]:
     out = {}
     for ln in text.splitlines():
@@ -184,12 +191,13 @@ async def level(base: str, pid: int, n: int, seconds: float, warmup: float) -> d
         f0 = sum(c.frames for c in clients)
         for c in clients:
             c.latencies.clear()
-        t0, cpu_b0, cpu_s0 = time.monotonic(), time.process_time(), proc_cpu(pid)
+        t0, cpu_b0, cpu_s0, busy0 = time.monotonic(), time.process_time(), proc_cpu(pid), machine_busy()
         flips = [asyncio.create_task(c.flip_joystick(capacity, t0 + seconds)) for c in clients if c.probe]
         await asyncio.sleep(seconds)
         m1 = parse_metrics((await http.get("/metrics")).text)
         f1 = sum(c.frames for c in clients)
         wall, cpu_b, cpu_s = time.monotonic() - t0, time.process_time() - cpu_b0, proc_cpu(pid) - cpu_s0
+        busy = machine_busy() - busy0
         for c in clients:
             c.stop = True
         for t in flips + tasks:
@@ -210,6 +218,7 @@ async def level(base: str, pid: int, n: int, seconds: float, warmup: float) -> d
         "dropped": m1.get("dp_frames_dropped_total", 0) - m0.get("dp_frames_dropped_total", 0),
         "server_cpu_cores": cpu, "cpu_per_session_pct": 100.0 * cpu / n,
         "bench_client_cpu_cores": cpu_b / wall,
+        "other_load_cores": max(0.0, (busy - cpu_s - cpu_b) / wall),   # other people's processes on the machine
         "joystick_samples": len(lat), "joystick_p50_ms": 1e3 * pct(lat, 0.5), "joystick_p99_ms": 1e3 * pct(lat, 0.99),
     }
 
@@ -243,6 +252,7 @@ def main() -> int:
                   f"frames/s {r['frames_per_s']:7.1f} ({r['frames_per_s_per_client']:.1f}/client, dropped {r['dropped']:.0f})  "
                   f"server CPU {r['server_cpu_cores']:.2f} cores = {r['cpu_per_session_pct']:.2f} %/session "
                   f"(x{r['overhead_ratio']:.2f} baseline)  clients CPU {r['bench_client_cpu_cores']:.2f} cores  "
+                  f"other load {r['other_load_cores']:.2f} cores  "
                   f"joystick->frame p50 {r['joystick_p50_ms']:.0f} ms p99 {r['joystick_p99_ms']:.0f} ms "
                   f"(n={r['joystick_samples']})", flush=True)
     top = rows[-1]
