@@ -20,7 +20,7 @@ import json
 import logging
 import secrets
 import time
-from typing import Annotated, Any
+from typing import Annotated
 
 from fastapi import APIRouter, Request
 from fastapi.responses import JSONResponse, Response
@@ -215,8 +215,3 @@ def router(engine, helper: Helper | None = None) -> tuple[APIRouter, Helper]:
 
     return api, helper
 
-
-def twin_summary(session) -> Any:
-    """What GET /api/sessions shows of a twin: its runs' allocations (None for a plain session)."""
-    sim = session.sim
-    return sim.run_config() if hasattr(sim, "run_config") else None

@@ -104,6 +104,25 @@ def test_twin_setpoint_moves_both_and_the_page_shows_the_servers_ratio(page, ser
     assert dl.value.suggested_filename.endswith(".csv")
 
 
+def test_allocation_page_button_starts_a_twin_in_one_action(page, server):
+    page.goto(f"{server.url}/allocation.html?scenario=calm&seed=7")
+    page.wait_for_function("window.dpLink && dpLink.connected && dpLink.state", timeout=20000)
+    single = page.evaluate("dpLink.id")
+    page.select_option("#ab-a", "pinv")
+    page.select_option("#ab-b", "rudder")
+    page.fill("#ab-alpha", "20")
+    page.click("#ab-start")
+    page.wait_for_url("**/ab.html?*")
+    page.wait_for_function("window.dpLink && dpLink.state && dpLink.state.twin", timeout=20000)
+    sid = page.evaluate("dpLink.id")
+    assert sid != single
+    info = httpx.get(f"{server.url}/api/sessions/{sid}").json()
+    assert (info["scenario"], info["seed"]) == ("calm", 7)
+    assert info["twin"]["b"] == {"allocation": "rudder", "alpha_max_deg": 20.0}
+    assert "session=" + sid in page.url                      # a reload joins the twin instead of starting another
+    wait_until(lambda: "rudder α 20°" in page.inner_text("#th-b"), what="the runs' labels")
+
+
 def test_thesis_run_button_shows_progress_table_and_plot(page, server):
     page.goto(f"{server.url}/ab.html")
     page.click("#thesis-run")
