@@ -32,7 +32,6 @@ import httpx
 import websockets
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from server.host import LATENESS_BUCKETS  # noqa: E402
 from server.testing import ServerProcess  # noqa: E402
@@ -230,19 +229,12 @@ def main() -> int:
     p.add_argument("--warmup", type=float, default=3.0)
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--json", type=Path, default=None)
-    p.add_argument("--what-if-stability-cache", action="store_true",
-                   help="run the server with Observer.stability() cached (bench/_whatif_stability_cache.py)")
     a = p.parse_args()
-    launcher = None
-    if a.what_if_stability_cache:
-        launcher = [str(Path(__file__).resolve().parent / "_whatif_stability_cache.py")]
-        import _whatif_stability_cache  # noqa: F401  (the baseline gets the same patch)
-        print("WHAT-IF: Observer.stability() cached per gain set (not the code in the tree)")
     bare = bare_session_cost()
     print(f"baseline: one real-time session in-process (50 steps/s DP + 20 frames/s) = {100 * bare:.2f} % of a core")
     rows = []
     with ServerProcess(["--workers", str(a.workers), "--max-sessions", str(max(a.levels)),
-                        "--idle-timeout", "0"], launcher=launcher) as srv:
+                        "--idle-timeout", "0"]) as srv:
         for n in a.levels:
             r = asyncio.run(level(srv.url, srv.proc.pid, n, a.seconds, a.warmup))
             r["overhead_ratio"] = r["cpu_per_session_pct"] / (100 * bare)
