@@ -466,3 +466,58 @@ def log_plot_png(data: np.ndarray, froude: dict, runs: dict) -> bytes:
     fig.savefig(buf, format="png", dpi=100)
     plt.close(fig)
     return buf.getvalue()
+
+
+# ---------------------------------------------------------------------- command line
+def _run_spec(text: str) -> dict:
+    """'pinv', 'rudder:32', 'qp:20' → a TwinRun dict."""
+    method, _, alpha = text.partition(":")
+    return {"allocation": method, **({"alpha_max_deg": float(alpha)} if alpha else {})}
+
+
+def main(argv=None) -> int:
+    """The A/B view's sway step offline: twin, Auto position once the observer has a fix, setpoint
+    `--step` m to starboard at t = 2 s, `--duration` s; prints the energies and ratios."""
+    import argparse
+    ap = argparse.ArgumentParser(prog="python -m sim.twin", description=main.__doc__.split("\n")[0])
+    ap.add_argument("--scenario", default="training")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--a", default="pinv", help="run A: method[:alpha_max_deg]")
+    ap.add_argument("--b", default="rudder:32", help="run B: method[:alpha_max_deg]")
+    ap.add_argument("--step", type=float, default=0.30, help="m to starboard at t = 2 s")
+    ap.add_argument("--duration", type=float, default=60.0, help="s")
+    ap.add_argument("--csv", type=Path)
+    ap.add_argument("--png", type=Path)
+    a = ap.parse_args(argv)
+    twin = TwinSimulation(a.scenario, a.seed, _run_spec(a.a), _run_spec(a.b))
+    while twin.t < 2.0 - 1e-9:
+        if twin.dp.mode != "auto_position":
+            twin.dp.request_mode("auto_position")
+        twin.step()
+    if twin.dp.mode != "auto_position":
+        raise SystemExit("auto_position was not accepted within 2 s (no observer fix)")
+    twin.dp.set_setpoint(0.0, a.step, 0.0)
+    twin.run(a.duration - twin.t)
+    s = twin.twin_summary()
+    print(f"scenario {a.scenario}, seed {a.seed}, {twin.t:g} s; sway step {a.step:g} m at t = 2 s")
+    for r in RUNS:
+        e, ef, er = s["energy_wh"][r], s["energy_wh_full"][r], s["error"][r]
+        print(f"  {r.upper()} {s['runs'][r]['label']:<28} E = {e['total'] * 1e3:8.4f} mWh model, "
+              f"{ef['total'] / 1e3:7.2f} kWh full scale (mains {e['mains'] * 1e3:.4f}, bow {e['bow'] * 1e3:.4f} mWh); "
+              f"final error {er['position'] * 1e3:.1f} mm")
+    rat = s["ratio"]
+    print("  E_B/E_A: " + ", ".join(f"{k} {v:.3f}" for k, v in rat.items() if v is not None)
+          + f"   (Froude: energy x{s['froude']['energy']:.4g}, power x{s['froude']['power']:.4g}, "
+            f"time x{s['froude']['time']:.4g})")
+    if a.csv:
+        a.csv.parent.mkdir(parents=True, exist_ok=True)
+        a.csv.write_text(log_csv(twin.log.array(max(1, int(round(0.1 / twin.dt)))), twin.froude))
+    if a.png:
+        a.png.parent.mkdir(parents=True, exist_ok=True)
+        a.png.write_bytes(log_plot_png(twin.log.array(5), twin.froude, twin.run_config()))
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+    sys.exit(main())

@@ -202,3 +202,18 @@ def test_csv_export_columns_and_ratio(sway_step):
     names, table = log_table(data, twin.froude)
     i = names.index("b_energy_total_Wh_fullscale")
     assert table[-1, i] == pytest.approx(twin.snapshot()["twin"]["energy_wh_full"]["b"]["total"], rel=1e-12)
+
+
+def test_twin_on_the_thesis_scenario_gives_the_ch7_experiments_energy_ratios():
+    # Scenario events (DP on, the 0.30 m step at t = 2 s) drive both runs; A = pinv is the thesis' α_max = 0
+    # baseline. The shaft power is c·|ω|³ with one c for both mains, so the ratios of the twin's energies (J)
+    # are the experiment's ratios of ∫(|ω|/ω_max)³ dt (sim.experiments.rudder_step, same loop).
+    from sim.experiments import rudder_step as rs
+    twin = TwinSimulation("thesis-ch7-sway-step", seed=1, a=PINV, b=RUDDER32)
+    twin.run(8.0)
+    _, result = rs.experiment([0.0, 32.0], seed=1, duration=8.0)
+    ref = result["ratios_to_alpha0"]["32"]
+    got = twin.ratios()
+    assert got["mains"] == pytest.approx(ref["energy_main"], rel=1e-12)
+    assert got["bow"] == pytest.approx(ref["energy_bow"], rel=1e-12)
+    assert twin.dp.mode == "auto_position" and twin.snapshot()["twin"]["error"]["b"]["position"] < 0.3
