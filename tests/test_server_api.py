@@ -375,3 +375,29 @@ def test_a_crashed_worker_is_replaced_and_its_sessions_end_cleanly(srv, http):
     assert http.get("/api/health").json()["ok"] is True
     assert http.get(f"/api/sessions/{r.json()['id']}/state").json()["seed"] == 1
     delete(http, r.json())
+
+
+def test_pause_step_and_speed_over_the_websocket(srv, http):
+    s = new_session(http)
+    with ws_for(srv, s) as ws:
+        wait_for(ws, lambda m: m["type"] == "state")
+        ws.send(json.dumps({"type": "pause"}))
+        wait_for(ws, lambda m: m["type"] == "ack" and m["command"] == "pause")
+        paused, _ = read(ws, 2.3)
+        # A paused session keeps a frame a second coming (liveness), all at the same step.
+        assert len(paused) >= 2 and len({f["step"] for f in paused}) == 1 and paused[-1]["session"]["paused"]
+        k = paused[-1]["step"]
+        ws.send(json.dumps({"type": "step", "n": 7}))
+        ack = wait_for(ws, lambda m: m["type"] in ("ack", "error") and m.get("command") == "step")
+        assert ack["result"]["step"] == k + 7
+        f = wait_for(ws, lambda m: m["type"] == "state" and m["step"] == k + 7, timeout=2.0)
+        ws.send(json.dumps({"type": "speed", "factor": 3.0}))
+        ws.send(json.dumps({"type": "resume"}))
+        wait_for(ws, lambda m: m["type"] == "ack" and m["command"] == "resume")
+        t0 = time.monotonic()
+        states, _ = read(ws, 1.5)
+        wall = time.monotonic() - t0
+    assert f["session"]["paused"] is True
+    ts = [x["t"] for x in states]
+    assert ts[-1] - ts[0] == pytest.approx(3.0 * wall, rel=0.15)    # three simulated seconds per second
+    delete(http, s)
