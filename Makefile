@@ -49,7 +49,7 @@ experiments: install
 
 bench: install-test
 	$(PY) bench/step.py
-	@set -e; for b in bench/allocation.py bench/sessions.py; do if [ -f $$b ]; then $(PY) $$b; fi; done
+	@set -e; for b in bench/allocation.py bench/thesis_run.py bench/sessions.py; do if [ -f $$b ]; then $(PY) $$b; fi; done
 
 clean:
 	rm -rf $(VENV) web/node_modules
