@@ -19,13 +19,6 @@ from server.replay import replay
 from server.testing import ROOT, ServerProcess
 
 MAX_SESSIONS = 8
-# Until sim/modes.py (issue 3) is in the tree, the commands that need the DP system answer 503.
-try:
-    import sim.modes  # noqa: F401
-    HAVE_DP = True
-except ImportError:
-    HAVE_DP = False
-needs_dp = pytest.mark.skipif(not HAVE_DP, reason="sim.modes (the DP system) is not in this tree yet")
 
 
 @pytest.fixture(scope="module")
@@ -100,7 +93,6 @@ def test_stream_at_least_15_frames_per_second_for_5_s(srv, http):
     delete(http, s)
 
 
-@needs_dp
 def test_joystick_changes_commanded_thrust_within_200_ms(srv, http):
     s = new_session(http)
     with ws_for(srv, s) as ws:
@@ -120,7 +112,6 @@ def test_joystick_changes_commanded_thrust_within_200_ms(srv, http):
     delete(http, s)
 
 
-@needs_dp
 def test_bad_messages_get_clear_errors_and_the_session_runs_on(srv, http):
     s = new_session(http)
     with ws_for(srv, s) as ws, ws_for(srv, s, token=False) as watcher:
@@ -213,7 +204,6 @@ def test_stalled_client_drops_frames_without_slowing_others(srv, http):
 
 
 # ---------------------------------------------------------------------- REST
-@needs_dp
 def test_rest_contract(srv, http):
     assert http.get("/api/health").json()["ok"] is True
     assert http.get("/docs").status_code == 200
@@ -291,7 +281,6 @@ def test_websocket_origin_is_checked(srv, http):
     delete(http, s)
 
 
-@needs_dp
 def test_event_log_replays_the_live_run_bit_for_bit(srv, http):
     s = new_session(http, "training", 3)
     h = {"X-Control-Token": s["control_token"]}

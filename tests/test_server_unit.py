@@ -15,12 +15,6 @@ from server.replay import ReplayMismatch, replay
 from server.session import Session, apply_command, joystick_capacity, new_simulation
 from server.streaming import ClientStream
 
-try:
-    import sim.modes  # noqa: F401
-    HAVE_DP = True
-except ImportError:
-    HAVE_DP = False
-needs_dp = pytest.mark.skipif(not HAVE_DP, reason="sim.modes (the DP system) is not in this tree yet")
 
 
 def err(kind, data):
@@ -50,7 +44,6 @@ def test_commands_name_the_field_and_range():
     assert parse_command("environment", {"waves": {"hs": 0.02}}) == {"type": "environment", "waves": {"hs": 0.02}}
 
 
-@needs_dp
 def test_apply_checks_vessel_limits_and_environment_ranges():
     sim, dp, _ = new_simulation("calm", 1)
     with pytest.raises(CommandError) as e:
@@ -144,7 +137,6 @@ class _NullConn:
 
 
 # ---------------------------------------------------------------------- replay
-@needs_dp
 def test_replay_reproduces_the_session_bit_for_bit():
     s = Session("x", "training", 7)
     script = {10: {"type": "mode", "mode": "joystick"},
