@@ -123,12 +123,12 @@ class ObserverGains(BaseModel):
     wave_period: float = _f(0.75, 0.2, 30.0, "s", "wave peak period T_p the notch is centred on (ω = 2π/T_p)")
     zeta: float = _f(0.1, 0.01, 1.0, "-", "relative damping ζ of the wave model (4.98)")
     delta: float = _f(10.0, 1.0, 100.0, "-", "notch damping δ ≥ 1: depth −20·p·log10(δ) dB at ω, p = 2 (4.101)")
-    cutoff_ratio: float = _f(0.2, 0.02, 10.0, "-", "LF cut-off ω_c/ω = k21/ω (4.101); the thesis asks ω_c ≥ ω (decisions.md)")
-    accel_cutoff_ratio: float = _f(0.2, 0.05, 10.0, "-", "accelerometer filter cut-off T_f⁻¹/ω (4.109 uses ω_c/ω; lower cuts the WF tail)")
-    accel_filter_order: int = _f(2, 1, 2, "-", "order of the accelerometer filter a_f: 1 = (4.76), 2 = two cascaded stages")
+    cutoff_ratio: float = _f(0.1, 0.02, 10.0, "-", "LF cut-off ω_c/ω = k21/ω (4.101); the thesis asks ω_c ≥ ω (decisions.md)")
+    accel_cutoff_ratio: float = _f(0.5, 0.05, 10.0, "-", "accelerometer filter cut-off T_f⁻¹/ω (4.109 uses ω_c/ω; lower cuts the WF tail)")
+    accel_filter_order: int = _f(1, 1, 2, "-", "order of the accelerometer filter a_f: 1 = (4.76), 2 = two cascaded stages")
     lf_bandwidth: float = _f(0.1, 0.02, 2.0, "rad/s", "bandwidth ω_o of the LF velocity/bias loop (sets K61, K31)")
     bias_inv_time: float = _f(0.0, 0.0, 1.0, "1/s", "T_b⁻¹ of the bias model; 0 = pure integral action")
-    accel_weight: float = _f(0.8, 0.0, 0.95, "-", "K_a: 0 = model only, → 1 = accelerometer at LF (4.80); 1 leaves the bias unobservable")
+    accel_weight: float = _f(0.95, 0.0, 0.95, "-", "K_a: 0 = model only, → 1 = accelerometer at LF (4.80); 1 leaves the bias unobservable")
     recovery_time: float = _f(5.0, 0.0, 60.0, "s", "blend-in time of a returning position reference")
     wave_filter: bool = Field(True, description="notch out wave-frequency motion (K11, K42, K53 on)")
     use_accel: bool = Field(True, description="use the IMU surge/sway accelerations (y3)")
@@ -145,7 +145,7 @@ class ObserverGains(BaseModel):
 
 def position_only_gains(**kw) -> ObserverGains:
     """§4.3 variant: position and heading only (velocity from the model, so a faster LF loop)."""
-    return ObserverGains(**{"use_accel": False, "use_yaw_rate": False, "lf_bandwidth": 0.2, **kw})
+    return ObserverGains(**{"use_accel": False, "use_yaw_rate": False, "lf_bandwidth": 0.2, "cutoff_ratio": 0.2, **kw})
 
 
 # ------------------------------------------------------------------ the linear model

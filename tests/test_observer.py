@@ -198,11 +198,18 @@ def test_position_dropout_dead_reckons_smoothly_and_recovers_without_a_jump():
 
 
 def test_30_s_dropout_drift_stays_bounded_with_the_bias_held():
-    drop = [(60.0, lambda s, d: s.set_fault("position", "dropout"))]
-    sim, dp, a = _run_with_dp("current", 90.0, events=drop)
-    assert a[-1, 10] == pytest.approx(30.0, abs=0.15)   # first lost sample ≤ 0.1 s later
-    assert np.linalg.norm(a[-1, 7:9] - a[-1, 1:3]) < 0.05
-    assert "position reference lost" in " ".join(dp.alarms)
+    # One realisation's error after 30 s is dominated by the velocity error at the dropout instant
+    # (camera-noise-driven, ~1 mm/s -> ~3 cm in 30 s) and the double-integrated accelerometer noise
+    # (120 µg -> σ ≈ 1.6 cm at 30 s), so the bound is on the mean over three seeds, plus a looser
+    # bound per seed (decisions.md, Observer and control).
+    errs = []
+    for seed in (1, 2, 3):
+        drop = [(60.0, lambda s, d: s.set_fault("position", "dropout"))]
+        sim, dp, a = _run_with_dp("current", 90.0, seed=seed, events=drop)
+        assert a[-1, 10] == pytest.approx(30.0, abs=0.15)   # first lost sample ≤ 0.1 s later
+        assert "position reference lost" in " ".join(dp.alarms)
+        errs.append(np.linalg.norm(a[-1, 7:9] - a[-1, 1:3]))
+    assert np.mean(errs) < 0.05 and max(errs) < 0.08, errs
 
 
 def test_switching_acceleration_and_yaw_rate_off_live():
