@@ -158,6 +158,10 @@ class ActuatorDynamics:
     def forces(self) -> np.ndarray:
         return unit_forces(self.vessel, self.state.omega, self.state.delta)
 
+    def forces_list(self) -> tuple:
+        """(F_x, F_y) per actuator as plain floats (the snapshot's cheap path)."""
+        return _unit_forces(self.vessel.actuators, *self._w, *self._d)
+
     def tau(self) -> tuple[float, float, float]:
         return _forces_to_tau(self._xy, _unit_forces(self.vessel.actuators, *self._w, *self._d))
 

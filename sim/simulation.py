@@ -223,12 +223,12 @@ class Simulation:
     def snapshot(self) -> dict:
         """The full state as a plain JSON-serialisable dict."""
         a = self.actuators.state
-        forces = self.actuators.forces()
+        forces = self.actuators.forces_list()
         actuators = {}
         for i, name in enumerate(NAMES):
             d = {"omega": float(a.omega[i]), "omega_cmd": float(a.omega_cmd[i]),
-                 "force": [float(forces[i, 0]), float(forces[i, 1])],
-                 "thrust": float(math.hypot(forces[i, 0], forces[i, 1])),
+                 "force": list(forces[i]),
+                 "thrust": math.hypot(*forces[i]),
                  "power": float(self.power[i]),
                  "utilisation": float(abs(a.omega[i]) / self._omega_max[i]),
                  "tripped": bool(self.actuators.tripped[i])}
