@@ -283,6 +283,7 @@ class Controller:
         self.K = synthesise(self.gains, self.M, self.D)
         self.report = validate_gains(self.K, self.M, self.D, h)
         self._last: dict = {}
+        self._ki_for, self._ki = None, None
 
     # -------------------------------------------------------------- gains
     def set_gains(self, values: dict, psi: float = 0.0) -> ControllerGains:
@@ -337,6 +338,14 @@ class Controller:
                           f_i=f_i, tau_rff=tau_rff)
         return tau
 
+    def _ki_terms(self) -> tuple[np.ndarray, np.ndarray]:
+        """diag(K_i) and its safe inverse, cached per synthesised gain set (advance runs every period)."""
+        if self._ki_for is not self.K:
+            ki = np.diag(self.K.Ki).copy()
+            self._ki = (ki, np.where(ki > 0, 1.0 / np.where(ki > 0, ki, 1.0), 0.0))
+            self._ki_for = self.K
+        return self._ki
+
     def advance(self, tau_sat: np.ndarray | None = None, dofs=(True, True, True), afb: bool = True) -> None:
         """Integrator (with back-calculation) and AFB filter after the allocation reported τ_sat."""
         if not self._last:
@@ -344,25 +353,22 @@ class Controller:
         h, K, st = self.h, self.K, self.state
         L = self._last
         R = rot(L["psi"])
-        ki = np.diag(K.Ki)
-        ki_inv = np.where(ki > 0, 1.0 / np.where(ki > 0, ki, 1.0), 0.0)
-        aw = np.zeros(3)
+        ki, ki_inv = self._ki_terms()
+        xi_dot = L["eta_e"]
         if tau_sat is not None:
-            aw = (1.0 / self.gains.t_aw) * (R @ (ki_inv * (np.asarray(tau_sat, float) - L["tau"])))
-        xi_dot = L["eta_e"] - aw
+            xi_dot = xi_dot - (1.0 / self.gains.t_aw) * (R @ (ki_inv * (np.asarray(tau_sat, float) - L["tau"])))
         # freeze ξ where K_i = 0 (body axes) and for DOFs out of control
         active = np.asarray(dofs, bool) & (ki > 0)
-        xb_dot = R.T @ xi_dot
-        xb_dot = np.where(active, xb_dot, 0.0)
+        xb_dot = np.where(active, R.T @ xi_dot, 0.0)
         st.xi = st.xi + h * (R @ xb_dot)
-        # clamp the integral force to its share of the thrust capacity
-        f_i = self.integral_force(L["psi"])
+        # clamp the integral force −K_i Rᵀ ξ to its share of the thrust capacity
+        f_i = -K.Ki @ (R.T @ st.xi)
         lim = self.gains.integral_limit * self.capacity
         if np.any(np.abs(f_i) > lim):
             self.set_integral_force(np.clip(f_i, -lim, lim), L["psi"])
         if afb and dofs[0] and dofs[1]:
             a = math.exp(-h / K.t_f)
-            st.af = a * st.af + (1.0 - a) * (PI_SURGE_SWAY @ L["nu_dot_e"])
+            st.af = a * st.af + (1.0 - a) * L["nu_dot_e"][:2]
 
     def reset_filter(self, nu_dot_e: np.ndarray) -> None:
         self.state.af = PI_SURGE_SWAY @ np.asarray(nu_dot_e, float)

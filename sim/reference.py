@@ -116,28 +116,33 @@ class ReferenceModel:
             self.acc[:] = 0.0
             return
         g = self.gains
-        w, z = g.omega, g.zeta
-        e = self.error()
-        jerk = w ** 3 * e - (2 * z + 1) * w ** 2 * self.vel - (2 * z + 1) * w * self.acc
-        acc = np.clip(self.acc + h * jerk, -g.a_max, g.a_max)
-        at_limit = (np.abs(self.vel) >= g.v_max - 1e-12) & (np.sign(acc) == np.sign(self.vel))
-        acc = np.where(at_limit, 0.0, acc)
-        vel = np.clip(self.vel + h * acc, -g.v_max, g.v_max)
-        self.pos = self.pos + h * vel
-        self.vel, self.acc = vel, acc
+        e = self.error().tolist()
+        pos, vel, acc = self.pos.tolist(), self.vel.tolist(), self.acc.tolist()
+        # Per DOF on floats: this runs every control period and numpy costs ~1 µs per call on 3-vectors.
+        z = g.zeta
+        for i, (w, vmax, amax) in enumerate(zip(g.omega.tolist(), g.v_max.tolist(), g.a_max.tolist())):
+            jerk = w ** 3 * e[i] - (2 * z + 1) * w ** 2 * vel[i] - (2 * z + 1) * w * acc[i]
+            a = min(max(acc[i] + h * jerk, -amax), amax)
+            if abs(vel[i]) >= vmax - 1e-12 and (a > 0) - (a < 0) == (vel[i] > 0) - (vel[i] < 0):
+                a = 0.0
+            v = min(max(vel[i] + h * a, -vmax), vmax)
+            pos[i] += h * v
+            vel[i], acc[i] = v, a
+        self.pos, self.vel, self.acc = np.array(pos), np.array(vel), np.array(acc)
 
     def outputs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Vessel-origin η_d (Earth), ν_d and ν̇_d (d-frame), (5.8)-(5.10); heading wrapped."""
-        r_br = self.gains.cor
-        psi_d = self.pos[2]
-        R = rot(psi_d)
-        r_d = self.vel[2]
-        rdot_d = self.acc[2]
-        eta_d = self.pos - R @ r_br                                       # (5.8)
-        nu_d = R.T @ self.vel - r_d * (S @ r_br)                          # (5.9)
-        nu_dot_d = R.T @ self.acc - r_d * (R.T @ S @ self.vel) - rdot_d * (S @ r_br)   # (5.10)
-        eta_d = eta_d.copy()
-        eta_d[2] = wrap(eta_d[2])
+        rx, ry, _ = self.gains.cor
+        x, y, psi_d = self.pos.tolist()
+        vx, vy, r_d = self.vel.tolist()
+        ax, ay, rdot_d = self.acc.tolist()
+        c, s = math.cos(psi_d), math.sin(psi_d)
+        # S r_br = [−r_y, r_x, 0], S v = [−v_y, v_x, 0]; Rᵀ a = [c a_x + s a_y, −s a_x + c a_y, a_ψ].
+        eta_d = np.array([x - (c * rx - s * ry), y - (s * rx + c * ry), wrap(psi_d)])       # (5.8)
+        nu_d = np.array([c * vx + s * vy + r_d * ry, -s * vx + c * vy - r_d * rx, r_d])    # (5.9)
+        nu_dot_d = np.array([c * ax + s * ay - r_d * (-c * vy + s * vx) + rdot_d * ry,     # (5.10)
+                             -s * ax + c * ay - r_d * (s * vy + c * vx) - rdot_d * rx,
+                             rdot_d])
         return eta_d, nu_d, nu_dot_d
 
     def snapshot(self) -> dict:
