@@ -5,7 +5,8 @@
 Ours: vessel (RK4) + actuators + environment (current, wind, 100-component JONSWAP waves with WF
 motion and drift) + sensors (position, heading, IMU), scenario thesis-ch6 with the actuators
 running. Peer: PythonVehicleSimulator `supply('DPcontrol')`: DP PID + pseudo-inverse allocation +
-Euler dynamics + 6-DOF kinematics, h = 0.02 s. Both measured interleaved in one run; medians.
+Euler dynamics + 6-DOF kinematics, h = 0.02 s. Both measured interleaved in one run; the ratio uses
+the minimum over repeats of each (least disturbed by other load), the medians are printed beside it.
 """
 from __future__ import annotations
 
@@ -72,13 +73,16 @@ def main() -> None:
         g = ours_with_gnc(args.steps // 4)
         if g is not None:
             c.append(g)
-    ma, mb = statistics.median(a), statistics.median(b)
+    # The minimum over repeats is the least-disturbed measurement of each (the machine is shared);
+    # the medians are printed too.
+    ma, mb = min(a), min(b)
+    da, db = statistics.median(a), statistics.median(b)
     print(f"peer: PythonVehicleSimulator supply DP loop ({origin})")
     print(f"ours, physics step (vessel+actuators+environment+sensors): {ma * 1e6:8.1f} us")
     print(f"peer, supply DP loop step:                                 {mb * 1e6:8.1f} us")
-    print(f"ratio ours/peer: {ma / mb:.2f}  (goal <= 0.50)")
+    print(f"ratio ours/peer: {ma / mb:.2f}  (goal <= 0.50)   [medians: {da * 1e6:.1f} / {db * 1e6:.1f} us = {da / db:.2f}]")
     if c:
-        mc = statistics.median(c)
+        mc = min(c)
         print(f"ours incl. DP system (observer+controller+allocation at 25 Hz): {mc * 1e6:8.1f} us/step, "
               f"ratio {mc / mb:.2f}")
 

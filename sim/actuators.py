@@ -153,7 +153,7 @@ class ActuatorDynamics:
             if not self.rudder_stuck[i]:
                 d[i] += min(max(d_cmd[i] - d[i], -lim), lim)
         self._w, self._d = w, d
-        s.omega, s.delta = np.array(w), np.array(d)
+        s.omega, s.delta = np.array(w), np.array(d)   # arrays for readers; the loop uses the lists
 
     def forces(self) -> np.ndarray:
         return unit_forces(self.vessel, self.state.omega, self.state.delta)

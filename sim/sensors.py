@@ -136,7 +136,8 @@ class Imu(_Sampled):
         cfg, f = self.cfg, self.fault
         r = gyro_true[2]
         x, y, _ = self.lever
-        g, gc = _gravity(self.g, *tilt), _gravity(self.g, *tilt_comp)
+        g = _gravity(self.g, *tilt)
+        gc = g if tilt_comp == tilt else _gravity(self.g, *tilt_comp)
         na, ng = cfg.accel_noise * f.noise_factor(), cfg.gyro_noise * f.noise_factor()
         bx = self.bias[0] + f.offset(t)
         # Lever arm (3.13) in the plane: a_I = a + (S²(ω) + S(ω̇)) p_bI; specific force f = a − g^b (3.16).

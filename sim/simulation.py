@@ -70,6 +70,7 @@ class Simulation:
         self._events = sorted(scenario.events, key=lambda e: e.t)
         self._next_event = 0
         self._omega_max = omega_limits(self.vessel)
+        self._gravity_leak = scenario.sensors.imu.gravity_leak
         self.waves.update(0.0)
         self.eta_wf, self.nu_wf, self.acc_wf = self.waves.wf_motion(self.x[2])
         self._sample_sensors()
@@ -163,7 +164,8 @@ class Simulation:
                 self.gnc.request_mode(v["mode"])
 
     def step(self) -> None:
-        self._apply_events()
+        if self._next_event < len(self._events):
+            self._apply_events()
         if self.gnc is not None and self.step_count % self.control_every == 0:
             cmd = self.gnc.update(self.sensors.measurements(self.t), self.control_period)
             if cmd is not None:
@@ -194,8 +196,8 @@ class Simulation:
         self.eta_wf, self.nu_wf, self.acc_wf = self.waves.wf_motion(self.x[2])
         self.attitude.step(self.tau_thr, self.waves.elevation, self.waves.slope, self.waves.direction - self.x[2])
         p = self.actuators.power() if self._ideal_tau is None else (0.0, 0.0, 0.0)
-        h = 0.5 * self.dt
-        self.energy = [e + h * (a + b) for e, a, b in zip(self.energy, self.power, p)]   # trapezoid
+        h, e, q = 0.5 * self.dt, self.energy, self.power
+        self.energy = [e[0] + h * (q[0] + p[0]), e[1] + h * (q[1] + p[1]), e[2] + h * (q[2] + p[2])]  # trapezoid
         self.power = p
         self._sample_sensors()
 
@@ -209,7 +211,7 @@ class Simulation:
         acc_b = (nd[0] - r * v + aw[0], nd[1] + r * u + aw[1], 0.0)   # a^b = ν̇ + r S ν (3.15, 4.75) + WF
         att = self.attitude
         tilt = (att.roll, att.pitch)
-        tilt_comp = (att.lf[1], att.lf[2]) if self.scenario.sensors.imu.gravity_leak else tilt
+        tilt_comp = (att.lf[1], att.lf[2]) if self._gravity_leak else tilt
         gyro = (att.rates[1], att.rates[2], r + self.nu_wf[2])
         self.sensors.imu.sample(k, t, acc_b, gyro, nd[2] + aw[2], tilt, tilt_comp)
 

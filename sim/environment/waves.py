@@ -68,7 +68,7 @@ class Waves:
         a_m = self.amp * shape
         a = self.amp
         # One real (5 × N) by complex (N) product per step gives every wave quantity.
-        self._w = np.vstack([a, a_m, a_m * w, a_m * w ** 2, a * k])
+        self._w = np.vstack([a, a_m, a_m * w, a_m * w ** 2, a * k]).astype(complex)  # complex: no cast per step
         self.active = cfg.hs > 0.0
         self._z = np.ones(len(self.omega), dtype=complex)
         self._dt, self._rot = None, None
