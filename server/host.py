@@ -35,6 +35,10 @@ MAX_CATCHUP_STEPS = 5      # per session per pass: passes stay short, so command
 MAX_BEHIND_S = 1.0         # further behind than this and the session is re-anchored (an overrun)
 STATS_PERIOD_S = 1.0
 IDLE_FRAME_S = 1.0         # a paused session still sends a frame this often (clients' liveness watchdogs)
+# Shortest sleep between passes. Sessions' step times are staggered, so without a floor the loop would wake
+# for every single step and pay an O(sessions) pass each time (O(N²) per second); a 4 ms floor batches the
+# due steps of many sessions into one pass and adds at most 4 ms of lateness (one control period is 40 ms).
+MIN_SLEEP_S = 0.004
 
 
 def dumps(obj) -> str:
@@ -120,7 +124,7 @@ class Host:
                       [rs.next_pub for rs in self.sessions.values() if rs.dirty and rs.pub_rate > 0] +
                       [rs.last_pub_wall + IDLE_FRAME_S for rs in self.sessions.values()
                        if rs.paused and rs.pub_rate > 0])
-            timeout = min(nxt - self.clock(), 0.5)
+            timeout = min(max(nxt - self.clock(), MIN_SLEEP_S), 0.5)
 
     def _drain(self) -> None:
         while self.running and self.conn.poll(0):

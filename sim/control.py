@@ -31,6 +31,16 @@ def rot(psi: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
+def to_body(c: float, s: float, v) -> np.ndarray:
+    """Rᵀ(ψ) v for c = cos ψ, s = sin ψ, on floats (the control period's hot path)."""
+    return np.array([c * v[0] + s * v[1], -s * v[0] + c * v[1], v[2]])
+
+
+def to_earth(c: float, s: float, v) -> np.ndarray:
+    """R(ψ) v."""
+    return np.array([c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]])
+
+
 def _f(default, lo, hi, unit, desc):
     return Field(default, ge=lo, le=hi, description=desc, json_schema_extra={"unit": unit})
 
@@ -324,16 +334,22 @@ class Controller:
         """τ̂ of (5.71) for the current estimate and reference (all 3 DOF, body frame)."""
         K, M, D = self.K, self.M, self.D
         psi = float(eta_hat[2])
-        R = rot(psi)
         eta_e = np.asarray(eta_hat, float) - eta_d
         eta_e[2] = wrap(eta_e[2])
-        Re = rot(eta_e[2])
-        r_e = float(nu_hat[2] - nu_d[2])
-        nu_e = np.asarray(nu_hat, float) - Re.T @ nu_d
-        ff_acc = r_e * (S.T @ Re.T @ nu_d) + Re.T @ nu_dot_d
-        tau_rff = D @ Re.T @ nu_d + M @ ff_acc
-        f_i = self.integral_force(psi)
-        tau = f_i - K.Kp @ R.T @ eta_e - K.Kd @ nu_e - K.Ka @ self.state.af + tau_rff
+        # The rotations on floats (this runs every control period): R_eᵀ ν_d, R_eᵀ ν̇_d, Rᵀ η_e, Rᵀ ξ.
+        ce, se = math.cos(eta_e[2]), math.sin(eta_e[2])
+        vx, vy, vr = (float(v) for v in nu_d)
+        ax, ay, ar = (float(v) for v in nu_dot_d)
+        rvx, rvy = ce * vx + se * vy, -se * vx + ce * vy
+        r_e = float(nu_hat[2]) - vr
+        rv = np.array([rvx, rvy, vr])
+        nu_e = np.asarray(nu_hat, float) - rv
+        # r_e Sᵀ R_eᵀ ν_d + R_eᵀ ν̇_d, with Sᵀ x = [x₂, −x₁, 0]
+        ff_acc = np.array([r_e * rvy + ce * ax + se * ay, -r_e * rvx - se * ax + ce * ay, ar])
+        tau_rff = D @ rv + M @ ff_acc
+        c, s = math.cos(psi), math.sin(psi)
+        f_i = -K.Ki @ to_body(c, s, self.state.xi)
+        tau = f_i - K.Kp @ to_body(c, s, eta_e) - K.Kd @ nu_e - K.Ka @ self.state.af + tau_rff
         self._last = dict(psi=psi, eta_e=eta_e, nu_dot_e=np.asarray(nu_dot_hat, float) - ff_acc, tau=tau,
                           f_i=f_i, tau_rff=tau_rff)
         return tau
@@ -352,17 +368,17 @@ class Controller:
             return
         h, K, st = self.h, self.K, self.state
         L = self._last
-        R = rot(L["psi"])
+        c, s = math.cos(L["psi"]), math.sin(L["psi"])
         ki, ki_inv = self._ki_terms()
         xi_dot = L["eta_e"]
         if tau_sat is not None:
-            xi_dot = xi_dot - (1.0 / self.gains.t_aw) * (R @ (ki_inv * (np.asarray(tau_sat, float) - L["tau"])))
+            xi_dot = xi_dot - (1.0 / self.gains.t_aw) * to_earth(c, s, ki_inv * (np.asarray(tau_sat, float) - L["tau"]))
         # freeze ξ where K_i = 0 (body axes) and for DOFs out of control
         active = np.asarray(dofs, bool) & (ki > 0)
-        xb_dot = np.where(active, R.T @ xi_dot, 0.0)
-        st.xi = st.xi + h * (R @ xb_dot)
+        xb_dot = np.where(active, to_body(c, s, xi_dot), 0.0)
+        st.xi = st.xi + h * to_earth(c, s, xb_dot)
         # clamp the integral force −K_i Rᵀ ξ to its share of the thrust capacity
-        f_i = -K.Ki @ (R.T @ st.xi)
+        f_i = -K.Ki @ to_body(c, s, st.xi)
         lim = self.gains.integral_limit * self.capacity
         if np.any(np.abs(f_i) > lim):
             self.set_integral_force(np.clip(f_i, -lim, lim), L["psi"])

@@ -359,7 +359,7 @@ class Observer:
         g = self.gains
         pos_ok = bool(meas.position_valid)
         head_ok = bool(meas.heading_valid)
-        imu_ok = bool(meas.imu_valid) and np.all(np.isfinite(meas.accel_comp)) and np.all(np.isfinite(meas.gyro))
+        imu_ok = bool(meas.imu_valid) and all(map(math.isfinite, (*meas.accel_comp, *meas.gyro)))
         if not self.initialised:
             if pos_ok and head_ok:
                 self.reset(meas)
