@@ -36,9 +36,9 @@ MAX_BEHIND_S = 1.0         # further behind than this and the session is re-anch
 STATS_PERIOD_S = 1.0
 IDLE_FRAME_S = 1.0         # a paused session still sends a frame this often (clients' liveness watchdogs)
 # Shortest sleep between passes. Sessions' step times are staggered, so without a floor the loop would wake
-# for every single step and pay an O(sessions) pass each time (O(N²) per second); a 4 ms floor batches the
-# due steps of many sessions into one pass and adds at most 4 ms of lateness (one control period is 40 ms).
-MIN_SLEEP_S = 0.004
+# for every single step and pay an O(sessions) pass each time (O(N²) per second); a 2 ms floor batches the
+# due steps of many sessions into one pass and adds at most 2 ms of lateness (one control period is 40 ms).
+MIN_SLEEP_S = 0.002
 
 
 def dumps(obj) -> str:
