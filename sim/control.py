@@ -18,27 +18,9 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 from scipy.linalg import expm, solve_continuous_lyapunov
 
-S = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+from sim.frames import S, rot, to_body, to_earth, wrap  # noqa: F401 (re-exported for callers)
+
 PI_SURGE_SWAY = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])   # Π (5.52): surge and sway accelerations
-
-
-def wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
-def rot(psi: float) -> np.ndarray:
-    c, s = math.cos(psi), math.sin(psi)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def to_body(c: float, s: float, v) -> np.ndarray:
-    """Rᵀ(ψ) v for c = cos ψ, s = sin ψ, on floats (the control period's hot path)."""
-    return np.array([c * v[0] + s * v[1], -s * v[0] + c * v[1], v[2]])
-
-
-def to_earth(c: float, s: float, v) -> np.ndarray:
-    """R(ψ) v."""
-    return np.array([c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]])
 
 
 def _f(default, lo, hi, unit, desc):

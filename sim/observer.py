@@ -23,9 +23,9 @@ from pydantic import BaseModel, ConfigDict, Field
 from scipy.linalg import expm
 
 from sim.config import Vessel
+from sim.frames import TWO_PI, rot, wrap
 from sim.interfaces import Measurements
 
-TWO_PI = 2.0 * math.pi
 
 # ------------------------------------------------------------------ state layout
 PW = slice(0, 12)        # p_w: N(0:4), E(4:8), ψ(8:12)
@@ -41,16 +41,6 @@ NX = 37
 NU_IN = 9
 # Earth-fixed N/E index pairs rotated by T(ψ): (p_w rows j of N and E), η, b.
 NE_PAIRS = np.array([(j, 4 + j) for j in range(4)] + [(12, 13), (15, 16)])
-
-
-def wrap(a):
-    """Angle to [−π, π)."""
-    return (a + math.pi) % TWO_PI - math.pi
-
-
-def rot(psi: float) -> np.ndarray:
-    c, s = math.cos(psi), math.sin(psi)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 # ------------------------------------------------------------------ tuning (4.98)-(4.110)

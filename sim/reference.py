@@ -13,16 +13,8 @@ import math
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-S = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+from sim.frames import S, rot, wrap  # noqa: F401 (re-exported for callers)
 
-
-def wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
-def rot(psi: float) -> np.ndarray:
-    c, s = math.cos(psi), math.sin(psi)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def _f(default, lo, hi, unit, desc):
