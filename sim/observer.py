@@ -41,6 +41,7 @@ NX = 37
 NU_IN = 9
 # Earth-fixed N/E index pairs rotated by T(ψ): (p_w rows j of N and E), η, b.
 NE_PAIRS = np.array([(j, 4 + j) for j in range(4)] + [(12, 13), (15, 16)])
+_NE_PAIRS = tuple((int(a), int(b)) for a, b in NE_PAIRS)
 
 
 # ------------------------------------------------------------------ tuning (4.98)-(4.110)
@@ -280,6 +281,7 @@ class Observer:
     def __init__(self, vessel: Vessel, gains: ObserverGains | None = None):
         self.M, self.D = vessel_matrices(vessel)
         self.Minv = np.linalg.inv(self.M)
+        self._D, self._Minv = self.D.tolist(), self.Minv.tolist()     # plain floats for update()
         self.gains = gains or ObserverGains()
         self.x = np.zeros(NX)
         self.initialised = False
@@ -355,68 +357,72 @@ class Observer:
                 self.reset(meas)
             else:
                 return self.estimate(valid=False)
-        x = self.x
-        psi_y = float(meas.heading) if head_ok else float(x[14] + x[8])
+        xl = self.x.tolist()       # plain floats: numpy costs ~1 µs per call on 3-vectors
+        psi_y = float(meas.heading) if head_ok else xl[14] + xl[8]
 
         # heading measurement unwrapped next to the prediction ŷψ
-        y_psi_hat = x[14] + (x[8] if g.wave_filter else 0.0)
-        y1 = np.array([meas.position[0], meas.position[1], y_psi_hat + wrap(psi_y - y_psi_hat)])
-        if not pos_ok:
-            y1[:2] = x[12:14]
+        y_psi_hat = xl[14] + (xl[8] if g.wave_filter else 0.0)
+        pos = (float(meas.position[0]), float(meas.position[1])) if pos_ok else (xl[12], xl[13])
+        y1 = [pos[0], pos[1], y_psi_hat + wrap(psi_y - y_psi_hat)]
         # a returning reference is blended in: feed y1 − Δ·s(t), s: 1 → 0 (raised cosine)
         if (pos_ok and not self._pos_ok_prev) or (head_ok and not self._head_ok_prev):
+            x = self.x
             yhat = x[ETA] + (x[[0, 4, 8]] if g.wave_filter else 0.0)
-            d = y1 - yhat
+            d = np.array(y1) - yhat
             mask = np.array([pos_ok and not self._pos_ok_prev] * 2 + [head_ok and not self._head_ok_prev])
             self._blend = np.where(mask, d, self._blend)
             self._blend_t, self._blend_T = 0.0, g.recovery_time
         if self._blend_T > 0 and self._blend_t < self._blend_T:
             s = 0.5 * (1 + math.cos(math.pi * self._blend_t / self._blend_T))
-            y1 = y1 - self._blend * s
+            y1 = (np.array(y1) - self._blend * s).tolist()
             self._blend_t += h
         self._pos_ok_prev, self._head_ok_prev = pos_ok, head_ok
         self.dr_time = 0.0 if pos_ok else self.dr_time + h
 
-        r_meas = float(meas.gyro[2]) if imu_ok else float(x[32])
+        r_meas = float(meas.gyro[2]) if imu_ok else xl[32]
         # (4.75): the accelerometer measures ν̇ + r S ν; remove r S ν = [−r v, r u] (Sec. 3.3)
-        acc = np.asarray(meas.accel_comp, dtype=float)[:2] if imu_ok else np.zeros(2)
-        y3 = acc - r_meas * np.array([-x[31], x[30]])
+        ax, ay = (float(meas.accel_comp[0]), float(meas.accel_comp[1])) if imu_ok else (0.0, 0.0)
+        u_, v_ = xl[30], xl[31]
+        y3 = (ax - r_meas * -v_, ay - r_meas * u_)
 
-        R = rot(psi_y)
-        y1b = y1.copy()
-        y1b[:2] = R[:2, :2].T @ y1[:2]
-        u = np.concatenate([y1b, [r_meas], y3, np.asarray(tau, dtype=float)])
+        # The rotations T(ψ_y) on floats too; the 37-state products stay in numpy.
+        c, s = math.cos(psi_y), math.sin(psi_y)
+        y1n, y1e = y1[0], y1[1]
+        tx, ty, tn = (float(v) for v in tau)
+        u = np.array([c * y1n + s * y1e, -s * y1n + c * y1e, y1[2], r_meas, y3[0], y3[1], tx, ty, tn])
         Phi, Gam, C, Dy = self._matrices(h, pos_ok, head_ok, imu_ok)
-        z = self._rotate(x, psi_y, inverse=False)
-        z = Phi @ z + Gam @ u
-        self.x = self._rotate(z, psi_y, inverse=True)
-        # LF acceleration estimate: model + K_a a_f (observer.md §7 suggestion)
-        xb = z
+        z = Phi @ np.array(self._rotate(xl, c, s)) + Gam @ u
+        zl = z.tolist()
+        self.x = np.array(self._rotate(zl, c, -s))
+        # LF acceleration estimate: model + K_a a_f (observer.md §7 suggestion), body frame
         ka = g.accel_weight if (g.use_accel and imu_ok) else 0.0
-        nd = self.Minv @ (-self.D @ xb[NU] + xb[B] + tau)
-        nd[:2] += ka * xb[AF2 if g.accel_filter_order == 2 else AF]
-        self._nu_dot = nd
+        nu = zl[30:33]
+        D, Mi = self._D, self._Minv
+        b = zl[15:18]
+        rhs = [-(D[i][0] * nu[0] + D[i][1] * nu[1] + D[i][2] * nu[2]) + b[i] + t for i, t in enumerate((tx, ty, tn))]
+        nd = [Mi[i][0] * rhs[0] + Mi[i][1] * rhs[1] + Mi[i][2] * rhs[2] for i in range(3)]
+        af = zl[35:37] if g.accel_filter_order == 2 else zl[33:35]
+        nd[0] += ka * af[0]
+        nd[1] += ka * af[1]
+        self._nu_dot = np.array(nd)
         return self.estimate()
 
     @staticmethod
-    def _rotate(x: np.ndarray, psi: float, inverse: bool) -> np.ndarray:
-        """z = T(ψ) x (Rᵀ on N/E pairs) or x = Tᵀ z."""
-        c, s = math.cos(psi), math.sin(psi)
-        if inverse:
-            s = -s
-        out = x.copy()
-        a, b = NE_PAIRS[:, 0], NE_PAIRS[:, 1]
-        out[a] = c * x[a] + s * x[b]
-        out[b] = -s * x[a] + c * x[b]
+    def _rotate(xl: list, c: float, s: float) -> list:
+        """z = T(ψ) x (Rᵀ on the N/E pairs) for (c, s) = (cos ψ, sin ψ); x = Tᵀ z with s → −s."""
+        out = list(xl)
+        for a, b in _NE_PAIRS:
+            xa, xb = xl[a], xl[b]
+            out[a] = c * xa + s * xb
+            out[b] = -s * xa + c * xb
         return out
 
     def estimate(self, valid: bool = True) -> Estimate:
-        x = self.x
-        eta = x[ETA].copy()
-        eta[2] = wrap(eta[2])
-        wf = x[[0, 4, 8]].copy() if self.gains.wave_filter else np.zeros(3)
-        return Estimate(eta=eta, nu=x[NU].copy(), nu_dot=self._nu_dot.copy(), bias=x[B].copy(),
-                        eta_wf=wf, dead_reckoning_s=self.dr_time, valid=valid and self.initialised)
+        x = self.x.tolist()
+        wf = [x[0], x[4], x[8]] if self.gains.wave_filter else [0.0, 0.0, 0.0]
+        return Estimate(eta=np.array([x[12], x[13], wrap(x[14])]), nu=np.array(x[30:33]),
+                        nu_dot=self._nu_dot.copy(), bias=np.array(x[15:18]), eta_wf=np.array(wf),
+                        dead_reckoning_s=self.dr_time, valid=valid and self.initialised)
 
 
 class PassThrough:
