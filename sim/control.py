@@ -312,37 +312,43 @@ class Controller:
         return np.asarray(f) - self.integral_force(psi)
 
     # -------------------------------------------------------------- stepping
+    # compute and advance run every control period on 3-vectors, where numpy costs ~1 µs per call:
+    # they work on plain floats (gain matrices as nested lists, cached per synthesised gain set).
+    def _floats(self) -> dict:
+        K = self.K
+        if self._ki_for is not K:
+            ki = np.diag(K.Ki).tolist()
+            self._ki = dict(Kp=K.Kp.tolist(), Kd=K.Kd.tolist(), Ki=K.Ki.tolist(), Ka=K.Ka.tolist(),
+                            M=self.M.tolist(), D=self.D.tolist(), ki=ki,
+                            ki_inv=[1.0 / k if k > 0 else 0.0 for k in ki])
+            self._ki_for = K
+        return self._ki
+
     def compute(self, eta_hat, nu_hat, nu_dot_hat, eta_d, nu_d, nu_dot_d) -> np.ndarray:
         """τ̂ of (5.71) for the current estimate and reference (all 3 DOF, body frame)."""
-        K, M, D = self.K, self.M, self.D
+        F = self._floats()
+        ex, ey, epsi = (float(a) - float(b) for a, b in zip(eta_hat, eta_d))
         psi = float(eta_hat[2])
-        eta_e = np.asarray(eta_hat, float) - eta_d
-        eta_e[2] = wrap(eta_e[2])
-        # The rotations on floats (this runs every control period): R_eᵀ ν_d, R_eᵀ ν̇_d, Rᵀ η_e, Rᵀ ξ.
-        ce, se = math.cos(eta_e[2]), math.sin(eta_e[2])
+        epsi = wrap(epsi)
+        # R_eᵀ ν_d, R_eᵀ ν̇_d, Rᵀ η_e, Rᵀ ξ
+        ce, se = math.cos(epsi), math.sin(epsi)
         vx, vy, vr = (float(v) for v in nu_d)
         ax, ay, ar = (float(v) for v in nu_dot_d)
-        rvx, rvy = ce * vx + se * vy, -se * vx + ce * vy
-        r_e = float(nu_hat[2]) - vr
-        rv = np.array([rvx, rvy, vr])
-        nu_e = np.asarray(nu_hat, float) - rv
+        rv = (ce * vx + se * vy, -se * vx + ce * vy, vr)
+        nu_e = [float(n) - v for n, v in zip(nu_hat, rv)]
         # r_e Sᵀ R_eᵀ ν_d + R_eᵀ ν̇_d, with Sᵀ x = [x₂, −x₁, 0]
-        ff_acc = np.array([r_e * rvy + ce * ax + se * ay, -r_e * rvx - se * ax + ce * ay, ar])
-        tau_rff = D @ rv + M @ ff_acc
+        r_e = float(nu_hat[2]) - vr
+        ff_acc = (r_e * rv[1] + ce * ax + se * ay, -r_e * rv[0] - se * ax + ce * ay, ar)
+        tau_rff = _add(_mv(F["D"], rv), _mv(F["M"], ff_acc))
         c, s = math.cos(psi), math.sin(psi)
-        f_i = -K.Ki @ to_body(c, s, self.state.xi)
-        tau = f_i - K.Kp @ to_body(c, s, eta_e) - K.Kd @ nu_e - K.Ka @ self.state.af + tau_rff
-        self._last = dict(psi=psi, eta_e=eta_e, nu_dot_e=np.asarray(nu_dot_hat, float) - ff_acc, tau=tau,
-                          f_i=f_i, tau_rff=tau_rff)
-        return tau
-
-    def _ki_terms(self) -> tuple[np.ndarray, np.ndarray]:
-        """diag(K_i) and its safe inverse, cached per synthesised gain set (advance runs every period)."""
-        if self._ki_for is not self.K:
-            ki = np.diag(self.K.Ki).copy()
-            self._ki = (ki, np.where(ki > 0, 1.0 / np.where(ki > 0, ki, 1.0), 0.0))
-            self._ki_for = self.K
-        return self._ki
+        f_i = [-v for v in _mv(F["Ki"], _body(c, s, self.state.xi.tolist()))]
+        kp_e = _mv(F["Kp"], _body(c, s, (ex, ey, epsi)))
+        kd_e = _mv(F["Kd"], nu_e)
+        ka_a = _mv2(F["Ka"], self.state.af.tolist())
+        tau = [f_i[i] - kp_e[i] - kd_e[i] - ka_a[i] + tau_rff[i] for i in range(3)]
+        self._last = dict(psi=psi, eta_e=(ex, ey, epsi), tau=tau,
+                          nu_dot_e=[float(n) - f for n, f in zip(nu_dot_hat, ff_acc)])
+        return np.array(tau)
 
     def advance(self, tau_sat: np.ndarray | None = None, dofs=(True, True, True), afb: bool = True) -> None:
         """Integrator (with back-calculation) and AFB filter after the allocation reported τ_sat."""
@@ -350,23 +356,28 @@ class Controller:
             return
         h, K, st = self.h, self.K, self.state
         L = self._last
+        F = self._floats()
         c, s = math.cos(L["psi"]), math.sin(L["psi"])
-        ki, ki_inv = self._ki_terms()
+        ki, ki_inv = F["ki"], F["ki_inv"]
         xi_dot = L["eta_e"]
         if tau_sat is not None:
-            xi_dot = xi_dot - (1.0 / self.gains.t_aw) * to_earth(c, s, ki_inv * (np.asarray(tau_sat, float) - L["tau"]))
+            k = 1.0 / self.gains.t_aw
+            e = _earth(c, s, [ki_inv[i] * (float(tau_sat[i]) - L["tau"][i]) for i in range(3)])
+            xi_dot = [xi_dot[i] - k * e[i] for i in range(3)]
         # freeze ξ where K_i = 0 (body axes) and for DOFs out of control
-        active = np.asarray(dofs, bool) & (ki > 0)
-        xb_dot = np.where(active, to_body(c, s, xi_dot), 0.0)
-        st.xi = st.xi + h * to_earth(c, s, xb_dot)
+        xb_dot = [v if (dofs[i] and ki[i] > 0) else 0.0 for i, v in enumerate(_body(c, s, xi_dot))]
+        step = _earth(c, s, xb_dot)
+        xi = [x + h * d for x, d in zip(st.xi.tolist(), step)]
+        st.xi = np.array(xi)
         # clamp the integral force −K_i Rᵀ ξ to its share of the thrust capacity
-        f_i = -K.Ki @ to_body(c, s, st.xi)
-        lim = self.gains.integral_limit * self.capacity
-        if np.any(np.abs(f_i) > lim):
-            self.set_integral_force(np.clip(f_i, -lim, lim), L["psi"])
+        f_i = [-v for v in _mv(F["Ki"], _body(c, s, xi))]
+        lim = [self.gains.integral_limit * cap for cap in self.capacity.tolist()]
+        if any(abs(f) > m for f, m in zip(f_i, lim)):
+            self.set_integral_force(np.clip(f_i, [-m for m in lim], lim), L["psi"])
         if afb and dofs[0] and dofs[1]:
             a = math.exp(-h / K.t_f)
-            st.af = a * st.af + (1.0 - a) * L["nu_dot_e"][:2]
+            af = st.af.tolist()
+            st.af = np.array([a * af[0] + (1.0 - a) * L["nu_dot_e"][0], a * af[1] + (1.0 - a) * L["nu_dot_e"][1]])
 
     def reset_filter(self, nu_dot_e: np.ndarray) -> None:
         self.state.af = PI_SURGE_SWAY @ np.asarray(nu_dot_e, float)
@@ -375,3 +386,29 @@ class Controller:
         K = self.K
         return {"Kp": K.Kp.tolist(), "Kd": K.Kd.tolist(), "Ki": K.Ki.tolist(), "Ka": K.Ka.tolist(),
                 "xi": self.state.xi.tolist(), "af": self.state.af.tolist(), "validation": self.report}
+
+
+# ------------------------------------------------------------------ float helpers (hot path)
+
+def _mv(A: list, v) -> list:
+    """A v for a 3×3 nested-list matrix."""
+    return [r[0] * v[0] + r[1] * v[1] + r[2] * v[2] for r in A]
+
+
+def _mv2(A: list, v) -> list:
+    """A v for a 3×2 nested-list matrix (K_a)."""
+    return [r[0] * v[0] + r[1] * v[1] for r in A]
+
+
+def _add(a, b) -> list:
+    return [x + y for x, y in zip(a, b)]
+
+
+def _body(c: float, s: float, v) -> tuple:
+    """Rᵀ(ψ) v, c = cos ψ, s = sin ψ."""
+    return (c * v[0] + s * v[1], -s * v[0] + c * v[1], v[2])
+
+
+def _earth(c: float, s: float, v) -> tuple:
+    """R(ψ) v."""
+    return (c * v[0] - s * v[1], s * v[0] + c * v[1], v[2])
