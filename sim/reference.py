@@ -108,11 +108,16 @@ class ReferenceModel:
             self.acc[:] = 0.0
             return
         g = self.gains
-        e = self.error().tolist()
         pos, vel, acc = self.pos.tolist(), self.vel.tolist(), self.acc.tolist()
-        # Per DOF on floats: this runs every control period and numpy costs ~1 µs per call on 3-vectors.
+        sp = self.setpoint.tolist()
+        e = [sp[0] - pos[0], sp[1] - pos[1], wrap(sp[2] - pos[2])]     # error(), the short way round
+        # Per DOF on floats: this runs every control period and numpy costs ~1 µs per call on 3-vectors
+        # (so the limits are read from the fields, not the array properties).
         z = g.zeta
-        for i, (w, vmax, amax) in enumerate(zip(g.omega.tolist(), g.v_max.tolist(), g.a_max.tolist())):
+        omega = (g.omega_x, g.omega_y, g.omega_psi)
+        v_max = (g.v_max_x, g.v_max_y, math.radians(g.r_max_deg))
+        a_max = (g.a_max_x, g.a_max_y, math.radians(g.rdot_max_deg))
+        for i, (w, vmax, amax) in enumerate(zip(omega, v_max, a_max)):
             jerk = w ** 3 * e[i] - (2 * z + 1) * w ** 2 * vel[i] - (2 * z + 1) * w * acc[i]
             a = min(max(acc[i] + h * jerk, -amax), amax)
             if abs(vel[i]) >= vmax - 1e-12 and (a > 0) - (a < 0) == (vel[i] > 0) - (vel[i] < 0):
@@ -124,7 +129,7 @@ class ReferenceModel:
 
     def outputs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Vessel-origin η_d (Earth), ν_d and ν̇_d (d-frame), (5.8)-(5.10); heading wrapped."""
-        rx, ry, _ = self.gains.cor
+        rx, ry = self.gains.cor_x, self.gains.cor_y
         x, y, psi_d = self.pos.tolist()
         vx, vy, r_d = self.vel.tolist()
         ax, ay, rdot_d = self.acc.tolist()
