@@ -252,13 +252,16 @@ class DPSystem:
             self.tau_ctrl = np.zeros(3)
         else:
             tau_raw = self._raw_tau(est, axes)
-            tau = tau_raw + self._blend_offset(tau_raw)
+            off = self._blend_offset(tau_raw)
+            tau = tau_raw + off if off is not None else tau_raw
             cmd = self.allocator.allocate(tau)
             if any(axes):
                 # anti-windup sees what the allocation could not give on the controller's share
-                self.controller.advance(self.tau_ctrl + (cmd.tau - tau), dofs=axes, afb=axes[0])
+                # (on floats: numpy costs ~1 µs per call on 3-vectors)
+                tc, ta, tr = self.tau_ctrl.tolist(), cmd.tau.tolist(), tau.tolist()
+                self.controller.advance([c + (a - r) for c, a, r in zip(tc, ta, tr)], dofs=axes, afb=axes[0])
         self.tau_cmd = tau
-        self.tau_achieved = np.asarray(cmd.tau, dtype=float).copy()
+        self.tau_achieved = np.array(cmd.tau, dtype=float)
         self.saturated = np.asarray(cmd.saturated, dtype=bool)
         self.last_command = cmd
         self._alarms(meas, est)
@@ -266,10 +269,9 @@ class DPSystem:
 
     # ------------------------------------------------------------------ pieces
     def _raw_tau(self, est, axes) -> np.ndarray:
-        joy = self.joystick * self.capacity
         if not any(axes):
-            return joy
-        if self.mode == "auto_position" and np.any(self.joystick != 0.0):
+            return self.joystick * self.capacity
+        if self.mode == "auto_position" and any(v != 0.0 for v in self.joystick.tolist()):
             self._nudge(est)
         self.reference.step(self.h)
         if not axes[0]:
@@ -278,6 +280,7 @@ class DPSystem:
         tau_c = self.controller.compute(est.eta, est.nu, est.nu_dot, eta_d, nu_d, nu_dot_d)
         self.tau_ctrl = tau_c
         if self.mode == "joystick_heading":
+            joy = self.joystick * self.capacity
             return np.array([joy[0], joy[1], tau_c[2]])
         if self.mode == "auto_heading":
             return np.array([0.0, 0.0, tau_c[2]])
@@ -363,13 +366,18 @@ class DPSystem:
         self._blend_t = 0.0
 
     def _blend_value(self) -> np.ndarray:
+        off = self._blend_active()
+        return np.zeros(3) if off is None else off
+
+    def _blend_active(self) -> np.ndarray | None:
+        """The force difference still being blended out, None once the transfer is over."""
         T = self.transfer_time
         if T <= 0 or self._blend_t >= T:
-            return np.zeros(3)
+            return None
         return self._blend * 0.5 * (1.0 + math.cos(math.pi * self._blend_t / T))
 
-    def _blend_offset(self, tau_raw: np.ndarray) -> np.ndarray:
-        off = self._blend_value()
+    def _blend_offset(self, tau_raw: np.ndarray) -> np.ndarray | None:
+        off = self._blend_active()
         self._blend_t += self.h
         return off
 
@@ -386,7 +394,7 @@ class DPSystem:
             a.append("heading reference lost")
         if not meas.imu_valid:
             a.append("IMU lost")
-        if self.mode != "standby" and np.any(self.saturated):
+        if self.mode != "standby" and any(self.saturated.tolist()):
             a.append("thrust saturated")
         self.alarms = a
 

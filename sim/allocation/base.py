@@ -29,7 +29,7 @@ def check_tau(tau) -> np.ndarray:
     t = np.asarray(tau, dtype=float)
     if t.shape != (3,):
         raise ValueError(f"tau: expected shape (3,) [N, N, N·m], got {t.shape}")
-    if not np.isfinite(t).all():
+    if not all(map(math.isfinite, t.tolist())):      # on floats: runs every control period
         raise ValueError("tau: every component must be a finite number")
     return t
 
