@@ -327,17 +327,18 @@ class Controller:
     def compute(self, eta_hat, nu_hat, nu_dot_hat, eta_d, nu_d, nu_dot_d) -> np.ndarray:
         """τ̂ of (5.71) for the current estimate and reference (all 3 DOF, body frame)."""
         F = self._floats()
-        ex, ey, epsi = (float(a) - float(b) for a, b in zip(eta_hat, eta_d))
-        psi = float(eta_hat[2])
+        eta_hat, nu_hat = _fl(eta_hat), _fl(nu_hat)
+        ex, ey, epsi = (a - b for a, b in zip(eta_hat, _fl(eta_d)))
+        psi = eta_hat[2]
         epsi = wrap(epsi)
         # R_eᵀ ν_d, R_eᵀ ν̇_d, Rᵀ η_e, Rᵀ ξ
         ce, se = math.cos(epsi), math.sin(epsi)
-        vx, vy, vr = (float(v) for v in nu_d)
-        ax, ay, ar = (float(v) for v in nu_dot_d)
+        vx, vy, vr = _fl(nu_d)
+        ax, ay, ar = _fl(nu_dot_d)
         rv = (ce * vx + se * vy, -se * vx + ce * vy, vr)
-        nu_e = [float(n) - v for n, v in zip(nu_hat, rv)]
+        nu_e = [n - v for n, v in zip(nu_hat, rv)]
         # r_e Sᵀ R_eᵀ ν_d + R_eᵀ ν̇_d, with Sᵀ x = [x₂, −x₁, 0]
-        r_e = float(nu_hat[2]) - vr
+        r_e = nu_hat[2] - vr
         ff_acc = (r_e * rv[1] + ce * ax + se * ay, -r_e * rv[0] - se * ax + ce * ay, ar)
         tau_rff = _add(_mv(F["D"], rv), _mv(F["M"], ff_acc))
         c, s = math.cos(psi), math.sin(psi)
@@ -347,7 +348,7 @@ class Controller:
         ka_a = _mv2(F["Ka"], self.state.af.tolist())
         tau = [f_i[i] - kp_e[i] - kd_e[i] - ka_a[i] + tau_rff[i] for i in range(3)]
         self._last = dict(psi=psi, eta_e=(ex, ey, epsi), tau=tau,
-                          nu_dot_e=[float(n) - f for n, f in zip(nu_dot_hat, ff_acc)])
+                          nu_dot_e=[n - f for n, f in zip(_fl(nu_dot_hat), ff_acc)])
         return np.array(tau)
 
     def advance(self, tau_sat: np.ndarray | None = None, dofs=(True, True, True), afb: bool = True) -> None:
@@ -362,7 +363,8 @@ class Controller:
         xi_dot = L["eta_e"]
         if tau_sat is not None:
             k = 1.0 / self.gains.t_aw
-            e = _earth(c, s, [ki_inv[i] * (float(tau_sat[i]) - L["tau"][i]) for i in range(3)])
+            ts = _fl(tau_sat)
+            e = _earth(c, s, [ki_inv[i] * (ts[i] - L["tau"][i]) for i in range(3)])
             xi_dot = [xi_dot[i] - k * e[i] for i in range(3)]
         # freeze ξ where K_i = 0 (body axes) and for DOFs out of control
         xb_dot = [v if (dofs[i] and ki[i] > 0) else 0.0 for i, v in enumerate(_body(c, s, xi_dot))]
@@ -389,6 +391,11 @@ class Controller:
 
 
 # ------------------------------------------------------------------ float helpers (hot path)
+
+def _fl(v) -> list:
+    """A 3-vector (array or sequence) as a list of floats."""
+    return v.tolist() if isinstance(v, np.ndarray) else [float(x) for x in v]
+
 
 def _mv(A: list, v) -> list:
     """A v for a 3×3 nested-list matrix."""
