@@ -388,7 +388,7 @@ class Observer:
         # The rotations T(ψ_y) on floats too; the 37-state products stay in numpy.
         c, s = math.cos(psi_y), math.sin(psi_y)
         y1n, y1e = y1[0], y1[1]
-        tx, ty, tn = (float(v) for v in tau)
+        tx, ty, tn = np.asarray(tau, dtype=float).tolist()
         u = np.array([c * y1n + s * y1e, -s * y1n + c * y1e, y1[2], r_meas, y3[0], y3[1], tx, ty, tn])
         Phi, Gam, C, Dy = self._matrices(h, pos_ok, head_ok, imu_ok)
         z = Phi @ np.array(self._rotate(xl, c, s)) + Gam @ u
