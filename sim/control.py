@@ -275,7 +275,7 @@ class Controller:
         self.K = synthesise(self.gains, self.M, self.D)
         self.report = validate_gains(self.K, self.M, self.D, h)
         self._last: dict = {}
-        self._ki_for, self._ki = None, None
+        self._floats_for, self._floats_of = None, None   # float copies of K (see _floats)
 
     # -------------------------------------------------------------- gains
     def set_gains(self, values: dict, psi: float = 0.0) -> ControllerGains:
@@ -316,13 +316,13 @@ class Controller:
     # they work on plain floats (gain matrices as nested lists, cached per synthesised gain set).
     def _floats(self) -> dict:
         K = self.K
-        if self._ki_for is not K:
+        if self._floats_for is not K:
             ki = np.diag(K.Ki).tolist()
-            self._ki = dict(Kp=K.Kp.tolist(), Kd=K.Kd.tolist(), Ki=K.Ki.tolist(), Ka=K.Ka.tolist(),
+            self._floats_of = dict(Kp=K.Kp.tolist(), Kd=K.Kd.tolist(), Ki=K.Ki.tolist(), Ka=K.Ka.tolist(),
                             M=self.M.tolist(), D=self.D.tolist(), ki=ki,
                             ki_inv=[1.0 / k if k > 0 else 0.0 for k in ki])
-            self._ki_for = K
-        return self._ki
+            self._floats_for = K
+        return self._floats_of
 
     def compute(self, eta_hat, nu_hat, nu_dot_hat, eta_d, nu_d, nu_dot_d) -> np.ndarray:
         """τ̂ of (5.71) for the current estimate and reference (all 3 DOF, body frame)."""
