@@ -155,11 +155,8 @@ class ActuatorDynamics:
         self._w, self._d = w, d
         s.omega, s.delta = np.array(w), np.array(d)   # arrays for readers; the loop uses the lists
 
-    def forces(self) -> np.ndarray:
-        return unit_forces(self.vessel, self.state.omega, self.state.delta)
-
-    def forces_list(self) -> tuple:
-        """(F_x, F_y) per actuator as plain floats (the snapshot's cheap path)."""
+    def forces(self) -> tuple:
+        """(F_x, F_y) per actuator as plain floats, for the actual (ω, δ)."""
         return _unit_forces(self.vessel.actuators, *self._w, *self._d)
 
     def tau(self) -> tuple[float, float, float]:

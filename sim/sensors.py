@@ -43,11 +43,6 @@ def steps_per_sample(rate: float, dt: float) -> int:
     return max(1, int(round(1.0 / (rate * dt))))
 
 
-def gravity_body(g: float, roll: float, pitch: float) -> np.ndarray:
-    """g^b = g [−sin θ, sin φ cos θ, cos φ cos θ] (3.17)."""
-    return np.array(_gravity(g, roll, pitch))
-
-
 class _Sampled:
     """Common sample-and-hold and fault logic."""
 
@@ -169,6 +164,7 @@ class Imu(_Sampled):
 
 
 def _gravity(g: float, roll: float, pitch: float) -> tuple[float, float, float]:
+    """g^b = g [−sin θ, sin φ cos θ, cos φ cos θ] (3.17)."""
     cp = math.cos(pitch)
     return -g * math.sin(pitch), g * math.sin(roll) * cp, g * math.cos(roll) * cp
 

@@ -225,7 +225,7 @@ class Simulation:
     def snapshot(self) -> dict:
         """The full state as a plain JSON-serialisable dict."""
         a = self.actuators.state
-        forces = self.actuators.forces_list()
+        forces = self.actuators.forces()
         actuators = {}
         for i, name in enumerate(NAMES):
             d = {"omega": float(a.omega[i]), "omega_cmd": float(a.omega_cmd[i]),
