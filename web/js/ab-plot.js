@@ -3,7 +3,7 @@
 // re-centres only when something nears its edge, so the picture holds still while the vessels hold.
 
 import { outline } from './vessel.js';
-import { cssVar, isNum } from './util.js';
+import { cssVar, fitCanvas, isNum } from './util.js';
 
 const HULL = outline();
 const TRAIL_S = 90;
@@ -27,13 +27,9 @@ export class TwinPlot {
   }
 
   resize() {
-    const dpr = window.devicePixelRatio || 1;
-    const w = this.canvas.clientWidth;
-    const h = this.canvas.clientHeight;
-    if (!w || !h) return;
-    this.canvas.width = Math.round(w * dpr);
-    this.canvas.height = Math.round(h * dpr);
-    this.ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
+    const size = fitCanvas(this.canvas);
+    if (!size) return;
+    this.ctx.setTransform(size.dpr, 0, 0, size.dpr, 0, 0);
     this.draw();
   }
 

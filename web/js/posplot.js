@@ -4,7 +4,7 @@
 // library for this view; everything is drawn from one snapshot so a frame costs well under 1 ms.
 
 import { outline } from './vessel.js';
-import { cssVar, estimate, fmt, isNum, measured, setpoint } from './util.js';
+import { cssVar, estimate, fitCanvas, fmt, isNum, measured, setpoint } from './util.js';
 
 const HULL = outline();
 
@@ -33,15 +33,9 @@ export class PositionPlot {
   }
 
   resize() {
-    const dpr = window.devicePixelRatio || 1;
-    const w = this.canvas.clientWidth;
-    const h = this.canvas.clientHeight;
-    if (!w || !h) return;
-    this.canvas.width = Math.round(w * dpr);
-    this.canvas.height = Math.round(h * dpr);
-    this.w = w;
-    this.h = h;
-    this.dpr = dpr;
+    const size = fitCanvas(this.canvas);
+    if (!size) return;
+    ({ w: this.w, h: this.h, dpr: this.dpr } = size);
     if (this.last) this.draw(this.last.snap, this.last.opts);
   }
 
