@@ -12,6 +12,8 @@ from typing import Any, Literal
 import annotated_types
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from sim.names import AllocationMethod, Mode, SensorFaultMode
+
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
 VESSEL_DIR = CONFIG_DIR / "vessels"
 SCENARIO_DIR = CONFIG_DIR / "scenarios"
@@ -191,7 +193,7 @@ class Environment(Strict):
 
 class FaultSettings(Strict):
     """Initial fault state of one sensor (later changed live)."""
-    mode: Literal["none", "dropout", "freeze", "jump", "drift", "noisy"] = "none"
+    mode: SensorFaultMode = "none"
     magnitude: float = F(0.0, -1e3, 1e3, "", "jump offset / drift rate / noise factor")
 
 
@@ -233,10 +235,6 @@ class SensorSettings(Strict):
 class InitialState(Strict):
     eta: Vec3 = (0.0, 0.0, 0.0)   # x N [m], y E [m], ψ [rad]
     nu: Vec3 = (0.0, 0.0, 0.0)    # u, v [m/s], r [rad/s]
-
-
-Mode = Literal["standby", "joystick", "joystick_heading", "auto_heading", "auto_position"]
-AllocationMethod = Literal["pinv", "qp", "rudder"]
 
 
 class ControlSettings(Strict):

@@ -26,7 +26,7 @@ from sim.interfaces import ActuatorCommand, Measurements
 from sim.observer import ObserverGains, make_observer, position_only_gains, rot, vessel_matrices
 from sim.reference import ReferenceGains, ReferenceModel, wrap
 
-MODES = ("standby", "joystick", "joystick_heading", "auto_heading", "auto_position")
+from sim.names import MODES
 # controller axes per mode (surge, sway, yaw)
 AUTO_AXES = {"standby": (False, False, False), "joystick": (False, False, False),
              "joystick_heading": (False, False, True), "auto_heading": (False, False, True),

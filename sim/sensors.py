@@ -19,7 +19,7 @@ import numpy as np
 from sim.config import SensorSettings
 from sim.interfaces import Measurements
 
-FAULT_MODES = ("none", "dropout", "freeze", "jump", "drift", "noisy")
+from sim.names import SENSOR_FAULT_MODES as FAULT_MODES
 
 
 @dataclass

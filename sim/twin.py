@@ -18,13 +18,13 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
 from sim.actuators import NAMES
 from sim.config import F, Scenario, format_validation_error
+from sim.names import AllocationMethod
 from sim.simulation import Simulation
 
 RUNS = ("a", "b")
@@ -35,7 +35,7 @@ J_PER_WH = 3600.0
 class TwinRun(BaseModel):
     """How one run of the twin allocates thrust (the only thing that differs between the runs)."""
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
-    allocation: Literal["pinv", "qp", "rudder"]
+    allocation: AllocationMethod
     alpha_max_deg: float | None = F(None, 0.0, 45.0, "deg",
                                     "rudder force-direction sector α_max (7.55); the scenario's when omitted")
 

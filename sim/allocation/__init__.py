@@ -10,7 +10,7 @@ from sim.allocation.base import Allocator
 from sim.allocation.params import AllocationParams, load_params
 from sim.config import Vessel
 
-METHODS = ("pinv", "qp", "rudder")
+from sim.names import ALLOCATION_METHODS as METHODS
 
 
 def make_allocator(method: str, vessel: Vessel, alpha_max_deg: float = 32.0, **params) -> Allocator:
