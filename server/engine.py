@@ -1,14 +1,13 @@
 """The web process's side of the workers: sessions, requests, and the fan-out of frames to clients.
 
 Sessions run in worker processes (server/host.py), spread over the cores, so the event loop here
-only moves bytes: it never steps a simulation. Each worker has one Pipe; a reader thread per worker
-hands its messages to the event loop.
+only moves bytes: it never steps a simulation. Each worker is reached over one server.rpc.Channel.
 """
 from __future__ import annotations
 
 import asyncio
+import functools
 import hmac
-import itertools
 import logging
 import multiprocessing as mp
 import secrets
@@ -17,13 +16,17 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
-from server.commands import MAX_RATE, CommandError
+from server.commands import MAX_RATE
+from server.errors import CommandError
 from server.host import LATENESS_BUCKETS, Host, worker_main
+from server.rpc import Channel
 from server.streaming import ClientStream
+from server.tasks import spawn
 
 log = logging.getLogger("server.engine")
 REQUEST_TIMEOUT_S = 15.0
 VIEWER_RATE = 50.0   # Hz, the 3D view's frame rate
+REAP_PERIOD_S = 30.0
 
 
 @dataclass
@@ -47,55 +50,37 @@ class SessionRecord:
 
 
 class Worker:
+    """One session worker: a spawned process (a thread with mode="thread", for debugging) and its channel."""
+
     def __init__(self, index: int, engine: "Engine", mode: str):
         self.index = index
-        self.engine = engine
         self.mode = mode
         self.sessions: set[str] = set()
         self.stats: dict = {}
-        self.alive = True
         self.ready: asyncio.Future = engine.loop.create_future()
-        self.lock = threading.Lock()
         if mode == "process":
             ctx = mp.get_context("spawn")   # never fork a process that already runs threads
-            self.conn, child = ctx.Pipe(duplex=True)
+            conn, child = ctx.Pipe(duplex=True)
             self.proc: Any = ctx.Process(target=worker_main, args=(child, index, engine.use_dp, engine.log_level),
                                          name=f"dp-worker-{index}", daemon=True)
             self.proc.start()
             child.close()
         else:
-            self.conn, child = mp.Pipe(duplex=True)
+            conn, child = mp.Pipe(duplex=True)
             self.proc = threading.Thread(target=_thread_worker, args=(child, index, engine.use_dp),
                                          name=f"dp-worker-{index}", daemon=True)
             self.proc.start()
-        self.reader = threading.Thread(target=self._read, name=f"dp-reader-{index}", daemon=True)
-        self.reader.start()
+        self.channel = Channel(conn, f"session worker {index}", engine.loop,
+                               on_event=functools.partial(engine._on_event, self),
+                               on_exit=functools.partial(engine._on_worker_exit, self))
+
+    @property
+    def alive(self) -> bool:
+        return self.channel.alive
 
     @property
     def pid(self) -> int | None:
         return getattr(self.proc, "pid", None)
-
-    def _read(self) -> None:
-        loop = self.engine.loop
-        while True:
-            try:
-                msg = self.conn.recv()
-            except (EOFError, OSError):
-                break
-            try:
-                loop.call_soon_threadsafe(self.engine._on_message, self, msg)
-            except RuntimeError:      # loop closed at shutdown
-                return
-        try:
-            loop.call_soon_threadsafe(self.engine._on_worker_exit, self)
-        except RuntimeError:
-            pass
-
-    def send(self, msg: tuple) -> None:
-        if not self.alive:
-            raise CommandError(503, f"session worker {self.index} is not running")
-        with self.lock:
-            self.conn.send(msg)
 
 
 def _thread_worker(conn, index: int, use_dp: bool) -> None:
@@ -103,22 +88,24 @@ def _thread_worker(conn, index: int, use_dp: bool) -> None:
         Host(conn, index, use_dp).run()
     except (EOFError, OSError):
         pass
+    finally:
+        conn.close()
 
 
 class Engine:
     def __init__(self, workers: int = 2, max_sessions: int = 100, mode: str = "process",
-                 use_dp: bool = True, log_level: str = "INFO", max_clients_per_session: int = 32):
+                 use_dp: bool = True, log_level: str = "INFO", max_clients_per_session: int = 32,
+                 request_timeout: float = REQUEST_TIMEOUT_S):
         self.n_workers = max(1, workers)
         self.max_sessions = max_sessions
         self.max_clients = max_clients_per_session
         self.mode = mode
         self.use_dp = use_dp
         self.log_level = log_level
+        self.request_timeout = request_timeout
         self.loop: asyncio.AbstractEventLoop = None   # type: ignore[assignment]
         self.workers: list[Worker] = []
         self.sessions: dict[str, SessionRecord] = {}
-        self._pending: dict[int, tuple[asyncio.Future, Worker]] = {}
-        self._ids = itertools.count(1)
         self.dp_available = False
         self.dp_reason = ""
         self.viewer_session: str | None = None
@@ -127,7 +114,6 @@ class Engine:
                          "sessions_created": 0, "clients_total": 0}
         self.started = time.monotonic()
         self.stopping = False
-        self.cpu_main0 = time.process_time()
 
     # ------------------------------------------------------------------ life cycle
     async def start(self) -> None:
@@ -144,29 +130,18 @@ class Engine:
         self.stopping = True
         for w in self.workers:
             try:
-                w.send(("stop", None, {}))
-            except Exception:
+                w.channel.notify("stop")
+            except CommandError:
                 pass
         deadline = time.monotonic() + 3.0
         for w in self.workers:
-            w.proc.join(max(0.0, deadline - time.monotonic()))
+            await asyncio.to_thread(w.proc.join, max(0.0, deadline - time.monotonic()))
             if self.mode == "process" and w.proc.is_alive():
                 w.proc.terminate()
-        for w in self.workers:
-            w.alive = False
-            try:
-                w.conn.close()
-            except OSError:
-                pass
+            w.channel.close("was stopped")
 
     def _on_worker_exit(self, w: Worker) -> None:
-        was_alive, w.alive = w.alive, False
-        for req_id, (fut, owner) in list(self._pending.items()):
-            if owner is w:
-                self._pending.pop(req_id, None)
-                if not fut.done():
-                    fut.set_exception(CommandError(503, f"session worker {w.index} is not running"))
-        if self.stopping or not was_alive:
+        if self.stopping or self.workers[w.index] is not w:
             return
         # A crashed worker takes its sessions with it; tell their clients and start a fresh worker.
         log.error("session worker %d exited; its %d sessions are lost; starting a new worker",
@@ -177,7 +152,7 @@ class Engine:
                 for c in list(rec.clients.values()):
                     c.close_session("its worker process exited")
         w.sessions.clear()
-        self.loop.create_task(self._respawn(w.index))
+        spawn(self._respawn(w.index), name=f"respawn-worker-{w.index}")
 
     async def _respawn(self, index: int) -> None:
         w = Worker(index, self, self.mode)
@@ -188,17 +163,9 @@ class Engine:
         except Exception:
             log.exception("session worker %d did not restart", index)
 
-    def _on_message(self, w: Worker, msg: tuple) -> None:
-        kind, req_id, ok, payload = msg
+    def _on_event(self, w: Worker, kind: str, payload: Any) -> None:
         if kind == "frames":
             self._on_frames(payload)
-        elif kind == "reply":
-            fut, _ = self._pending.pop(req_id, (None, None))
-            if fut is not None and not fut.done():
-                if ok:
-                    fut.set_result(payload)
-                else:
-                    fut.set_exception(CommandError(payload["status"], payload["detail"]))
         elif kind == "stats":
             w.stats = payload
         elif kind == "ready":
@@ -208,22 +175,10 @@ class Engine:
     # ------------------------------------------------------------------ requests
     def submit(self, w: Worker, op: str, **args) -> asyncio.Future:
         """Send a request now (so requests keep their order); the future resolves with the reply."""
-        req_id = next(self._ids)
-        fut = self.loop.create_future()
-        self._pending[req_id] = (fut, w)
-        try:
-            w.send((op, req_id, args))
-        except Exception:
-            self._pending.pop(req_id, None)
-            raise
-        return fut
+        return w.channel.submit(op, args)[1]
 
     async def request(self, w: Worker, op: str, **args) -> Any:
-        fut = self.submit(w, op, **args)
-        try:
-            return await asyncio.wait_for(fut, REQUEST_TIMEOUT_S)
-        except asyncio.TimeoutError:
-            raise CommandError(504, f"{op}: the session worker did not answer within {REQUEST_TIMEOUT_S:g} s") from None
+        return await w.channel.call(op, args, timeout=self.request_timeout)
 
     def get(self, sid: str) -> SessionRecord:
         rec = self.sessions.get(sid)
@@ -252,14 +207,23 @@ class Engine:
         except BaseException:
             self.sessions.pop(sid, None)
             w.sessions.discard(sid)
+            # The worker may still create it (a timeout, a cancelled request): the delete queued behind
+            # the create removes it there too, so no orphan session steps on unseen.
+            if w.alive:
+                try:
+                    w.channel.notify("delete", {"sid": sid})
+                except CommandError:
+                    pass
             raise
         self.counters["sessions_created"] += 1
         log.info("session %s created: scenario %s, seed %d, worker %d", sid, scenario, seed, w.index)
         return rec
 
-    async def delete(self, sid: str) -> None:
-        rec = self.get(sid)
-        self.sessions.pop(sid, None)
+    async def delete(self, sid: str) -> bool:
+        """Remove a session; False when it is already gone (a concurrent delete, the reaper, a worker exit)."""
+        rec = self.sessions.pop(sid, None)
+        if rec is None:
+            return False
         rec.worker.sessions.discard(sid)
         self.counters["frames_sent"] += rec.frames_sent
         self.counters["frames_dropped"] += rec.frames_dropped
@@ -272,6 +236,30 @@ class Engine:
         except CommandError:
             pass
         log.info("session %s deleted", sid)
+        return True
+
+    async def reap_idle(self, idle_timeout: float) -> list[str]:
+        """One pass: remove the sessions without clients or commands for longer than idle_timeout s."""
+        removed = []
+        now = time.monotonic()
+        for sid, rec in list(self.sessions.items()):
+            if not rec.clients and now - rec.last_active > idle_timeout:
+                if await self.delete(sid):
+                    log.info("session %s idle for %.0f s: removed", sid, now - rec.last_active)
+                    removed.append(sid)
+        return removed
+
+    async def run_reaper(self, idle_timeout: float, period: float | None = None) -> None:
+        """Reap idle sessions for ever (idle_timeout 0 = never); a failed pass is logged, the next one runs."""
+        period = period or min(REAP_PERIOD_S, idle_timeout or REAP_PERIOD_S)
+        while True:
+            await asyncio.sleep(period)
+            if idle_timeout <= 0:
+                continue
+            try:
+                await self.reap_idle(idle_timeout)
+            except Exception:
+                log.exception("idle-session reaper: pass failed")
 
     def submit_command(self, rec: SessionRecord, cmd: dict) -> asyncio.Future:
         rec.last_active = time.monotonic()
@@ -286,11 +274,7 @@ class Engine:
             self.counters["command_errors"] += 1
 
     async def command(self, rec: SessionRecord, cmd: dict) -> dict:
-        fut = self.submit_command(rec, cmd)
-        try:
-            return await asyncio.wait_for(fut, REQUEST_TIMEOUT_S)
-        except asyncio.TimeoutError:
-            raise CommandError(504, f"{cmd['type']}: the session worker did not answer in time") from None
+        return await rec.worker.channel.wait(cmd["type"], self.submit_command(rec, cmd), self.request_timeout)
 
     async def summaries(self) -> dict[str, dict]:
         out: dict[str, dict] = {}
@@ -316,7 +300,7 @@ class Engine:
         rec.clients[client.id] = client
         rec.last_active = time.monotonic()
         self.counters["clients_total"] += 1
-        self._update_rate(rec)
+        self.update_rate(rec)
         self.set_viewer_session(rec.id)    # the 3D view follows the session a browser opened last
         if rec.latest is not None:
             client.offer(rec.latest, rec.latest_wall, VIEWER_RATE, True)
@@ -331,12 +315,12 @@ class Engine:
                 self.counters["frames_dropped"] += client.dropped
         rec.last_active = time.monotonic()
         if rec.id in self.sessions:
-            self._update_rate(rec)
+            self.update_rate(rec)
 
     def set_viewer_active(self, active: bool) -> None:
         self.viewer_active = active
         if self.viewer_session in self.sessions:
-            self._update_rate(self.sessions[self.viewer_session])
+            self.update_rate(self.sessions[self.viewer_session])
 
     def _desired_rate(self, rec: SessionRecord) -> float:
         rate = max([c.rate for c in rec.clients.values()], default=0.0)
@@ -344,14 +328,14 @@ class Engine:
             rate = max(rate, VIEWER_RATE)
         return min(rate, MAX_RATE)
 
-    def _update_rate(self, rec: SessionRecord) -> None:
+    def update_rate(self, rec: SessionRecord) -> None:
         self._set_rate(rec, self._desired_rate(rec))
 
     def set_viewer_session(self, sid: str | None) -> None:
         old, self.viewer_session = self.viewer_session, sid
         for s in {old, sid}:
             if s in self.sessions:
-                self._update_rate(self.sessions[s])
+                self.update_rate(self.sessions[s])
 
     def _set_rate(self, rec: SessionRecord, rate: float) -> None:
         if rate != rec.rate:
@@ -359,7 +343,7 @@ class Engine:
             if rate == 0:
                 rec.latest = None     # no frames flow now: this one will go stale
             try:
-                rec.worker.send(("rate", None, {"sid": rec.id, "rate": rate}))
+                rec.worker.channel.notify("rate", {"sid": rec.id, "rate": rate})
             except CommandError:
                 pass
 

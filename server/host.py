@@ -7,9 +7,8 @@ so the simulated time never drifts from wall-clock time however long it runs; th
 *when* Simulation.step() runs, never what it computes. Lateness of a step = the wall time it
 finished − the time it was due.
 
-Messages in:  (op, req_id, args)   op ∈ create, delete, command, state, events, gains, summary, rate, stop
-Messages out: ("reply", req_id, ok, payload) · ("frames", [(sid, wall, text, pub_rate, force)]) ·
-              ("stats", {...}) once a second · ("ready", {...}) at start.
+Requests (server/rpc.py): op ∈ create, delete, command, state, events, gains, twin_log, summary, rate, stop.
+Events out: "frames" [(sid, wall, text, pub_rate, force)] · "stats" {...} once a second · "ready" {...} at start.
 """
 from __future__ import annotations
 
@@ -18,12 +17,12 @@ import json
 import logging
 import math
 import time
-import traceback
 from typing import Any
 
 import orjson
 
-from server.commands import CommandError
+from server.errors import CommandError
+from server.rpc import answer, event
 from server.session import Session, load_dp_class
 
 log = logging.getLogger("server.host")
@@ -108,7 +107,7 @@ class Host:
     # ------------------------------------------------------------------ main loop
     def run(self) -> None:
         cls, reason = load_dp_class()
-        self.conn.send(("ready", None, True, {"index": self.index, "dp": cls is not None, "dp_reason": reason}))
+        event(self.conn, "ready", {"index": self.index, "dp": cls is not None, "dp_reason": reason})
         timeout = 0.0
         while self.running:
             if self.conn.poll(max(0.0, timeout)):
@@ -133,7 +132,11 @@ class Host:
             except (EOFError, OSError):
                 self.running = False
                 return
-            self._handle(*msg)
+            op, req_id, args = msg
+            answer(self.conn, req_id, f"worker {self.index}: {op}", self._dispatch, op, args)
+
+    def _dispatch(self, op: str, args: dict) -> Any:
+        return getattr(self, "op_" + op)(**args)
 
     def _step_due(self, now: float) -> None:
         for rs in list(self.sessions.values()):
@@ -211,34 +214,19 @@ class Host:
                 if rs.next_pub < now - period:       # fell behind (paused, idle): restart the schedule
                     rs.next_pub = now + period
         if self.out_frames:
-            self.conn.send(("frames", None, True, self.out_frames))
+            event(self.conn, "frames", self.out_frames)
             self.out_frames = []
 
     def _send_stats(self, now: float) -> None:
         self.next_stats = now + STATS_PERIOD_S
-        self.conn.send(("stats", None, True, {
+        event(self.conn, "stats", {
             "index": self.index, "sessions": len(self.sessions), "steps": self.steps, "overruns": self.overruns,
             "buckets": list(self.buckets), "lat_sum": self.lat_sum, "lat_count": self.lat_count,
             "lat_max": self.lat_max, "cpu": time.process_time(), "wall": now,
-            "session_steps": {sid: rs.s.sim.step_count for sid, rs in self.sessions.items()}}))
+            "session_steps": {sid: rs.s.sim.step_count for sid, rs in self.sessions.items()}})
         self.lat_max = 0.0
 
     # ------------------------------------------------------------------ requests
-    def _reply(self, req_id, ok: bool, payload: Any) -> None:
-        if req_id is not None:
-            self.conn.send(("reply", req_id, ok, payload))
-
-    def _handle(self, op: str, req_id, args: dict) -> None:
-        try:
-            payload = getattr(self, "op_" + op)(**args)
-        except CommandError as err:
-            self._reply(req_id, False, {"status": err.status, "detail": err.message})
-        except Exception as err:
-            log.error("worker %d: %s failed:\n%s", self.index, op, traceback.format_exc())
-            self._reply(req_id, False, {"status": 500, "detail": f"{op}: internal error: {type(err).__name__}: {err}"})
-        else:
-            self._reply(req_id, True, payload)
-
     def _get(self, sid: str) -> RunningSession:
         rs = self.sessions.get(sid)
         if rs is None:

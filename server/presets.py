@@ -8,7 +8,8 @@ import re
 import threading
 from pathlib import Path
 
-from server.commands import GROUPS, CommandError
+from server.errors import CommandError
+from sim.names import GAIN_GROUPS
 
 log = logging.getLogger("server.presets")
 NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9 _.\-]{0,63}$")
@@ -19,8 +20,8 @@ def check_gain_set(gains: object, schema: dict | None) -> dict:
     if not isinstance(gains, dict) or not gains:
         raise CommandError(422, "gains: must be a non-empty object {group: {name: value}}")
     for group, values in gains.items():
-        if group not in GROUPS:
-            raise CommandError(422, f"gains.{group}: unknown group (allowed: {', '.join(GROUPS)})")
+        if group not in GAIN_GROUPS:
+            raise CommandError(422, f"gains.{group}: unknown group (allowed: {', '.join(GAIN_GROUPS)})")
         if not isinstance(values, dict):
             raise CommandError(422, f"gains.{group}: must be an object {{name: value}}")
         props = (schema or {}).get(group, {}).get("properties") if schema else None
@@ -61,6 +62,13 @@ class PresetStore:
 
     def get(self, name: str) -> dict | None:
         return self.presets.get(name)
+
+    def resolve(self, cmd: dict) -> dict:
+        """A preset command naming a set saved here carries its values into the event log, so the
+        log alone replays the run (the DP system's own presets are named only)."""
+        if cmd["type"] == "preset" and cmd["name"] in self.presets:
+            return {**cmd, "gains": self.presets[cmd["name"]]}
+        return cmd
 
     def save(self, name: object, gains: object, schema: dict | None) -> dict:
         if not isinstance(name, str) or not NAME.match(name):

@@ -12,7 +12,8 @@ import argparse
 import json
 import sys
 
-from server.commands import REALTIME_ONLY, CommandError
+from server.commands import REALTIME_ONLY
+from server.errors import CommandError
 from server.session import apply_command, new_simulation
 from sim.simulation import Simulation
 

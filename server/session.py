@@ -12,7 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from server.commands import NEEDS_DP, REALTIME_ONLY, CommandError
+from server.commands import NEEDS_DP, REALTIME_ONLY
+from server.errors import CommandError
 from sim.config import ConfigError
 from sim.simulation import Simulation
 

@@ -1,13 +1,11 @@
-"""Background jobs of the A/B view (issue 7) in one helper process: the thesis' Ch. 7 run and the
-CSV/PNG exports.
+"""Background jobs of the A/B view in one helper process: the thesis' Ch. 7 run and the CSV/PNG exports.
 
 The web process's event loop only moves bytes and the session workers keep their real-time clocks,
 so anything that takes CPU for more than a few milliseconds runs here: a spawned process (never
 fork a process that already runs threads), started on first use, niced so the real-time sessions
-win the cores, talking over one Pipe. Jobs run one at a time, in order.
+win the cores, reached over one server.rpc.Channel. Jobs run one at a time, in order.
 
-Messages in:  (op, job_id, args)          op ∈ thesis, twin_csv, twin_png, stop
-Messages out: ("progress", job_id, fraction) · ("done", job_id, payload) · ("error", job_id, message)
+Requests: op ∈ thesis, twin_csv, twin_png (answers with "progress" on the way), stop.
 """
 from __future__ import annotations
 
@@ -17,12 +15,17 @@ import logging
 import multiprocessing as mp
 import os
 import tempfile
-import threading
 from pathlib import Path
 from typing import Any, Callable
 
+from server.rpc import Channel, answer
+from server.rpc import progress as send_progress
+
 log = logging.getLogger("server.twin_jobs")
 NICE = 10
+# Longest wait for a job's answer [s]: the thesis run at its largest (6 runs of 120 s, niced) takes a few
+# minutes on a busy machine; an export of the longest log a few seconds.
+TIMEOUTS = {"thesis": 1800.0, "twin_csv": 120.0, "twin_png": 120.0}
 
 
 # ---------------------------------------------------------------------- in the helper process
@@ -87,6 +90,7 @@ def helper_main(conn) -> None:
     import signal
     signal.signal(signal.SIGINT, signal.SIG_IGN)      # the web process stops us (or its pipe closes)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    logging.basicConfig(level="INFO", format="%(levelname)s jobs: %(message)s")
     try:
         os.nice(NICE)
     except OSError:
@@ -98,115 +102,58 @@ def helper_main(conn) -> None:
             return
         if op == "stop":
             return
-        last = [-1.0]
+        answer(conn, job_id, f"job {op}", _run, conn, op, job_id, args)
 
-        def progress(f: float, job_id=job_id) -> None:
-            if f - last[0] >= 0.01 or f >= 1.0:
-                last[0] = f
-                conn.send(("progress", job_id, float(f)))
-        try:
-            payload = OPS[op](args, progress)
-        except Exception as err:   # reported to the caller; the helper goes on
-            import traceback
-            traceback.print_exc()
-            conn.send(("error", job_id, f"{op}: {type(err).__name__}: {err}"))
-        else:
-            conn.send(("done", job_id, payload))
+
+def _run(conn, op: str, job_id: int, args: dict) -> Any:
+    last = [-1.0]
+
+    def progress(f: float) -> None:         # at most a hundred messages a job
+        if f - last[0] >= 0.01 or f >= 1.0:
+            last[0] = f
+            send_progress(conn, job_id, float(f))
+    return OPS[op](args, progress)
 
 
 # ---------------------------------------------------------------------- in the web process
-class JobError(Exception):
-    pass
-
-
 class Helper:
-    """The web process's handle on the helper: `await call(op, args, progress)`; started on first use,
-    restarted if it died."""
+    """The web process's handle on the helper: `await call(op, args, progress)`; the process is started
+    on first use and again after it died. Requests sent to a process that died fail (503) at once."""
 
-    def __init__(self):
+    def __init__(self, target: Callable = helper_main):
+        self.target = target
         self.proc = None
-        self.conn = None
-        self.loop: asyncio.AbstractEventLoop | None = None
-        self.pending: dict[int, tuple[asyncio.Future, Callable | None]] = {}
-        self.ids = 0
-        self.lock = threading.Lock()
+        self.channel: Channel | None = None
 
-    def _ensure(self) -> None:
-        if self.proc is not None and self.proc.is_alive():
-            return
-        self.loop = asyncio.get_running_loop()
+    def _ensure(self) -> Channel:
+        if self.channel is not None and self.channel.alive and self.proc.is_alive():
+            return self.channel
+        if self.channel is not None:          # died: whatever it still owed fails now, not never
+            self.channel.close("exited")
         ctx = mp.get_context("spawn")
-        self.conn, child = ctx.Pipe(duplex=True)
-        self.proc = ctx.Process(target=helper_main, args=(child,), name="dp-jobs", daemon=True)
+        conn, child = ctx.Pipe(duplex=True)
+        self.proc = ctx.Process(target=self.target, args=(child,), name="dp-jobs", daemon=True)
         self.proc.start()
         child.close()
-        threading.Thread(target=self._read, args=(self.conn,), name="dp-jobs-reader", daemon=True).start()
+        self.channel = Channel(conn, "the job helper", asyncio.get_running_loop())
+        return self.channel
 
-    def _read(self, conn) -> None:
-        while True:
-            try:
-                msg = conn.recv()
-            except (EOFError, OSError):
-                break
-            try:
-                self.loop.call_soon_threadsafe(self._on_message, msg)
-            except RuntimeError:
-                return
-        try:
-            self.loop.call_soon_threadsafe(self._on_exit, conn)
-        except RuntimeError:
-            pass
-
-    def _on_message(self, msg) -> None:
-        kind, job_id, payload = msg
-        fut, progress = self.pending.get(job_id, (None, None))
-        if fut is None:
-            return
-        if kind == "progress":
-            if progress is not None:
-                progress(payload)
-            return
-        self.pending.pop(job_id, None)
-        if fut.done():
-            return
-        if kind == "done":
-            fut.set_result(payload)
-        else:
-            fut.set_exception(JobError(payload))
-
-    def _on_exit(self, conn) -> None:
-        if conn is not self.conn:
-            return
-        for job_id, (fut, _) in list(self.pending.items()):
-            if not fut.done():
-                fut.set_exception(JobError("the job process exited"))
-        self.pending.clear()
-        self.proc = None
-
-    async def call(self, op: str, args: dict, progress: Callable[[float], None] | None = None) -> Any:
-        self._ensure()
-        self.ids += 1
-        job_id = self.ids
-        fut = asyncio.get_running_loop().create_future()
-        self.pending[job_id] = (fut, progress)
-        conn = self.conn
-
-        def send() -> None:
-            with self.lock:
-                conn.send((op, job_id, args))
-        await asyncio.to_thread(send)      # a large export must not hold up the event loop while it is piped
-        return await fut
+    async def call(self, op: str, args: dict, progress: Callable[[float], None] | None = None,
+                   timeout: float | None = None) -> Any:
+        channel = self._ensure()
+        # Piped from a thread: a large export must not hold up the event loop.
+        return await channel.call(op, args, timeout or TIMEOUTS.get(op, 120.0), progress, in_thread=True)
 
     def stop(self) -> None:
         if self.proc is None:
             return
         try:
-            with self.lock:
-                self.conn.send(("stop", None, {}))
-        except (OSError, BrokenPipeError):
+            self.channel.notify("stop")
+        except Exception:
             pass
         self.proc.join(3.0)
         if self.proc.is_alive():
             self.proc.terminate()
             self.proc.join(2.0)
+        self.channel.close("was stopped")
         self.proc = None

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from server.app import origin_allowed
+from server.routes.stream import origin_allowed
 from server.commands import CommandError, parse_command
 from server.host import Host
 from server.hull import hull_mesh, quat_from_euler, rotate, vessel_pose

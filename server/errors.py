@@ -1,0 +1,66 @@
+"""Refusals and their messages: `CommandError` (HTTP status + a message naming the field and the
+allowed range) and the text of a pydantic validation error in the API's one error format,
+    {"detail": "<field>: <message> (allowed range [lo, hi] unit)"}.
+
+No web framework here: the session workers raise CommandError too (server/app.py turns it into
+the JSON answer).
+"""
+from __future__ import annotations
+
+from typing import Annotated, get_args, get_origin
+
+import annotated_types
+from pydantic import BaseModel, Field, ValidationError
+
+from sim.config import format_validation_error
+
+
+class ErrorDetail(BaseModel):
+    """The body of every error answer (documented in the OpenAPI schema for 4XX/5XX)."""
+    detail: str = Field(description="<field>: <message> (allowed range [lo, hi] unit)",
+                        examples=["north: Input should be less than or equal to 1000 (allowed range [-1000, 1000] m)"])
+
+
+ERROR_RESPONSES: dict = {code: {"model": ErrorDetail} for code in ("422", "4XX", "5XX")}
+
+
+class CommandError(Exception):
+    """A refused request: HTTP status + a message naming the field and the allowed range."""
+
+    def __init__(self, status: int, message: str):
+        super().__init__(message)
+        self.status = status
+        self.message = message
+
+
+def validation_detail(err: ValidationError, model: type[BaseModel]) -> str:
+    """"<field>: <message> (allowed range ...)" per error, joined by "; "."""
+    parts = []
+    for e in err.errors():
+        one = ValidationError.from_exception_data(err.title, [_line_error(e)])
+        parts.append(format_validation_error(one, model).replace("Value error, ", "") + _item_range(model, e["loc"]))
+    return "; ".join(parts)
+
+
+def _line_error(e: dict) -> dict:
+    out = {"type": e["type"], "loc": e["loc"], "input": e.get("input")}
+    if e.get("ctx"):
+        out["ctx"] = e["ctx"]
+    return out
+
+
+def _item_range(model: type[BaseModel], loc: tuple) -> str:
+    """The range of an item of a list field (loc = (field, index)), which format_validation_error
+    does not look into: from the item type's Annotated ge/le, unit from the list field."""
+    if len(loc) != 2 or not isinstance(loc[1], int) or loc[0] not in model.model_fields:
+        return ""
+    info = model.model_fields[loc[0]]
+    args = get_args(info.annotation) if get_origin(info.annotation) in (list, tuple) else ()
+    item = args[0] if args else None
+    meta = get_args(item)[1:] if get_origin(item) is Annotated else ()
+    lo = next((m.ge for f in meta for m in getattr(f, "metadata", [f]) if isinstance(m, annotated_types.Ge)), None)
+    hi = next((m.le for f in meta for m in getattr(f, "metadata", [f]) if isinstance(m, annotated_types.Le)), None)
+    if lo is None or hi is None:
+        return ""
+    unit = (info.json_schema_extra or {}).get("unit", "") if isinstance(info.json_schema_extra, dict) else ""
+    return f" (allowed range [{lo:g}, {hi:g}]{' ' + unit if unit else ''})"
