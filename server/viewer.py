@@ -5,7 +5,7 @@ dimensions), rudders turning with δ, propellers and the bow tunnel, an arrow pe
 force, the setpoint and the sea surface. The view is vessel-centred: the hull stays above the origin and
 the world (grid, setpoint) moves by −(N, E) under it. A thread updates the poses at up to 50 Hz from the latest
 state frame of the session the browser watches, and only while a viser client is connected.
-The environment map is off by default: it stalls software WebGL for seconds (shared/spec/stack.md).
+The environment map is off by default: it stalls software WebGL for seconds.
 """
 from __future__ import annotations
 
@@ -32,6 +32,8 @@ class HullView:
         self.engine = engine
         self.updates = 0
         self._clients = 0
+        self._ids: set[int] = set()
+        self._lock = threading.Lock()
         self._stop = threading.Event()
         self.server = viser.ViserServer(host=host, port=port, verbose=False)
         self.port = self.server.get_port()     # viser silently moves on when the port is busy: read it back
@@ -109,13 +111,20 @@ class HullView:
     def client_count(self) -> int:
         return self._clients
 
+    # Our own set of client ids, not len(get_clients()): viser removes a client from get_clients()
+    # before its disconnect callback runs, so counting there was one short (two viewers open, one
+    # closed -> 0 -> the other froze).
     def _on_connect(self, client) -> None:
         # Never touch client.camera here: it waits for the browser's camera report and would block.
-        self._clients = len(self.server.get_clients())
+        with self._lock:
+            self._ids.add(client.client_id)
+            self._clients = len(self._ids)
         self._tell_engine(True)
 
     def _on_disconnect(self, client) -> None:
-        self._clients = max(0, len(self.server.get_clients()) - 1)
+        with self._lock:
+            self._ids.discard(client.client_id)
+            self._clients = len(self._ids)
         self._tell_engine(self._clients > 0)
 
     def _tell_engine(self, active: bool) -> None:

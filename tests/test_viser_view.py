@@ -98,3 +98,42 @@ def test_viser_client_receives_the_hull_and_its_pose(srv):
     yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
     assert yaw == pytest.approx(state["eta"][2], abs=0.01)
     http.close()
+
+
+def viser_client(port: int):
+    vs = connect(f"ws://127.0.0.1:{port}", subprotocols=[f"viser-v{viser.__version__}"], max_size=None,
+                 open_timeout=10)
+    vs.send(msgspec.msgpack.encode(CAMERA))       # counts as connected from its first camera report
+    return vs
+
+
+def world_poses(vs, seconds: float) -> list:
+    """The /world positions (the pose updates) a viser client receives within `seconds`."""
+    out = []
+    end = time.monotonic() + seconds
+    while (left := end - time.monotonic()) > 0:
+        try:
+            msgs, _ = decode(vs.recv(timeout=left))
+        except TimeoutError:
+            break
+        out += [m["position"] for m in msgs if m["type"] == "SetPositionMessage" and m["name"] == "/world"]
+    return out
+
+
+def test_closing_one_of_two_3d_views_leaves_the_other_moving(srv):
+    http = httpx.Client(base_url=srv.url, timeout=10.0)
+    s = http.post("/api/sessions", json={"scenario": "current", "seed": 3}).json()
+    port = http.get("/api/viser").json()["port"]
+    with connect(f"{srv.ws_url}/ws/sessions/{s['id']}", open_timeout=10, max_queue=None) as console, \
+            viser_client(port) as a, viser_client(port) as b:
+        json.loads(console.recv(timeout=5))
+        assert world_poses(a, 1.0) and world_poses(b, 0.2)
+        assert http.get("/api/viser").json()["clients"] == 2
+        a.close()
+        time.sleep(0.5)
+        world_poses(b, 0.2)                           # what was queued before the close
+        assert http.get("/api/viser").json()["clients"] == 1
+        after = world_poses(b, 1.5)
+    assert len(after) >= 20, f"the remaining 3D view froze: {len(after)} pose updates in 1.5 s"
+    http.delete(f"/api/sessions/{s['id']}", headers={"X-Control-Token": s["control_token"]})
+    http.close()
