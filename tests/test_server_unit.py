@@ -3,6 +3,9 @@ from __future__ import annotations
 
 import json
 import math
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,6 +18,7 @@ from server.replay import ReplayMismatch, replay
 from server.session import Session, apply_command, joystick_capacity, new_simulation
 from server.streaming import ClientStream
 
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def err(kind, data):
@@ -226,3 +230,75 @@ def test_quaternion_is_the_zyx_rotation():
     assert sum(x * x for x in q) == pytest.approx(1.0)
     pos, q = vessel_pose({"eta": [1.0, 2.0, 0.5], "attitude": {"heave": 0.01, "roll": 0.0, "pitch": 0.0}})
     assert pos == (1.0, 2.0, 0.01) and q == pytest.approx(quat_from_euler(0, 0, 0.5))
+
+
+# ---------------------------------------------------------------------- structure
+def test_openapi_describes_every_body_and_response():
+    from server.app import create_app
+    from server.settings import Settings
+    spec = create_app(Settings(viser=False, workers=1, worker_mode="thread")).openapi()   # no lifespan needed
+    schemas = spec["components"]["schemas"]
+    posts = 0
+    for path, ops in spec["paths"].items():
+        for method, op in ops.items():
+            where = f"{method.upper()} {path}"
+            if method == "post":
+                posts += 1
+                body = op.get("requestBody", {}).get("content", {}).get("application/json", {}).get("schema")
+                assert body and body["$ref"].split("/")[-1] in schemas, f"{where}: no request-body schema"
+            ok = [c for code, c in op["responses"].items() if code.startswith("2")]
+            assert ok and all(c.get("content") for c in ok), f"{where}: success answer not described"
+            for code in ("422", "4XX"):   # errors are {"detail": "<field>: ..."}, not FastAPI's list
+                ref = op["responses"][code]["content"]["application/json"]["schema"]["$ref"]
+                assert ref.endswith("/ErrorDetail"), f"{where}: {code} is {ref}"
+    assert posts >= 16        # sessions, 13 commands, presets, thesis run
+    assert "HTTPValidationError" not in schemas
+    mode = spec["paths"]["/api/sessions/{sid}/commands/mode"]["post"]
+    assert mode["security"] == [{"ControlToken": []}]
+    assert schemas["ModeCmd"]["properties"]["mode"]["enum"][0] == "standby"
+
+
+def test_session_workers_and_the_job_helper_never_import_the_web_framework():
+    # What a worker process runs (server/host.py), a twin session and its log export included, and the
+    # job helper's module: none may pull in FastAPI/Starlette (startup time and memory per process).
+    code = """
+import sys
+from server.host import Host
+import server.twin_jobs
+class Conn:
+    def send(self, msg): pass
+h = Host(Conn())
+h.op_create(sid="a", scenario="calm", seed=1)
+h.op_create(sid="b", scenario="calm", seed=1, twin={"a": {"allocation": "pinv"}, "b": {"allocation": "rudder"}})
+h._step_due(h.clock() + 0.1)
+h.op_twin_log(sid="b"); h.op_gains(sid="a"); h.op_command(sid="a", cmd={"type": "pause"})
+bad = sorted(m for m in sys.modules if m.split(".")[0] in ("fastapi", "starlette", "uvicorn"))
+assert not bad, bad
+"""
+    p = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+
+
+def test_settings_from_flags_over_environment_over_defaults(monkeypatch):
+    from server.__main__ import load_settings
+    monkeypatch.setenv("PORT", "8010")
+    monkeypatch.setenv("VISER_PORT", "8011")
+    monkeypatch.setenv("DP_MAX_SESSIONS", "7")
+    s = load_settings([])
+    assert (s.port, s.viser_port, s.max_sessions, s.viser, s.scenario) == (8010, 8011, 7, True, "training")
+    s = load_settings(["--port", "9000", "--no-viser", "--allow-origin", "http://a", "--allow-origin", "http://b",
+                       "--hdri", "city", "--idle-timeout", "0", "--no-dp", "--worker-mode", "thread"])
+    assert (s.port, s.viser, s.allow_origin, s.hdri, s.idle_timeout, s.dp, s.worker_mode) == \
+        (9000, False, ["http://a", "http://b"], "city", 0.0, False, "thread")
+
+
+def test_a_bad_setting_is_one_line_naming_it():
+    for args, expect in ((["--port", "70000"], "port:"), (["--scenario", "atlantis"], "unknown scenario"),
+                         (["--max-sessions", "0"], "max_sessions:")):
+        p = subprocess.run([sys.executable, "-m", "server", *args], cwd=ROOT, capture_output=True, text=True,
+                           timeout=60)
+        lines = p.stderr.strip().splitlines()
+        assert p.returncode == 2 and len(lines) == 1 and expect in lines[0] and "Traceback" not in p.stderr, p.stderr
+    p = subprocess.run([sys.executable, "-m", "server", "--port", "70000"], cwd=ROOT, capture_output=True, text=True,
+                       timeout=60)
+    assert "allowed range [0, 65535]" in p.stderr
