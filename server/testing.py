@@ -1,10 +1,12 @@
-"""Start the real server as a subprocess on free ports (tests and bench/sessions.py).
+"""Start the real server as a subprocess (tests, bench/sessions.py, the screenshot scripts).
 
     with ServerProcess(["--workers", "1"]) as srv:
         httpx.get(srv.url + "/api/health")
+    srv.kill(); srv.start()        # a crash and a restart, on the same port
 
-Readiness is the "DP console: http://HOST:PORT/" line (the real port, --port 0) followed by a
-successful GET /api/health; the server's output goes to a log file for post-mortems.
+The first start takes any free port (--port 0) unless one is given; restarts keep the port.
+Readiness is the "DP console: http://HOST:PORT/" line (the real port) followed by a successful
+GET /api/health; the server's output goes to a log file for post-mortems.
 """
 from __future__ import annotations
 
@@ -24,41 +26,45 @@ READY = re.compile(r"DP console: (http://\S+?)/?$")
 
 
 class ServerProcess:
-    def __init__(self, args: list[str] | None = None, timeout: float = 60.0, launcher: list[str] | None = None):
-        self.args = list(args or [])
+    def __init__(self, args: list[str] | None = None, timeout: float = 60.0, launcher: list[str] | None = None,
+                 port: int = 0):
+        self.args = list(args if args is not None else ["--workers", "1"])
         self.launcher = launcher or ["-m", "server"]   # e.g. ["bench/some_wrapper.py"]
         self.timeout = timeout
+        self.port = port
         self.url = ""
         self.proc: subprocess.Popen | None = None
         self.log_path = Path(tempfile.mkstemp(prefix="dpserver-", suffix=".log")[1])
         self._lines: list[str] = []
 
-    def __enter__(self) -> "ServerProcess":
-        cmd = [sys.executable, *self.launcher, "--port", "0", "--log-level", "warning", *self.args]
+    def start(self) -> "ServerProcess":
+        cmd = [sys.executable, *self.launcher, "--port", str(self.port), "--log-level", "warning", *self.args]
         if "--viser-port" not in self.args and "--no-viser" not in self.args:
             cmd += ["--viser-port", "0"]
         env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+        self.url = ""
         self.proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                                      env=env)
         found = threading.Event()
 
-        def pump() -> None:
-            assert self.proc is not None and self.proc.stdout is not None
-            with self.log_path.open("w") as log:
-                for line in self.proc.stdout:
+        def pump(proc: subprocess.Popen) -> None:
+            assert proc.stdout is not None
+            with self.log_path.open("a") as log:
+                for line in proc.stdout:
                     log.write(line)
                     log.flush()
                     self._lines.append(line)
                     m = READY.search(line.strip())
-                    if m and not self.url:
+                    if m and not found.is_set():
                         self.url = m.group(1)
                         found.set()
             found.set()
 
-        threading.Thread(target=pump, daemon=True).start()
+        threading.Thread(target=pump, args=(self.proc,), daemon=True).start()
         if not found.wait(self.timeout) or not self.url:
-            self.__exit__(None, None, None)
+            self.stop()
             raise RuntimeError(f"server did not start; log:\n{self.log()}")
+        self.port = int(self.url.rsplit(":", 1)[1])      # a restart comes back on the same port
         deadline = time.monotonic() + self.timeout
         while time.monotonic() < deadline:
             try:
@@ -67,17 +73,10 @@ class ServerProcess:
             except httpx.HTTPError:
                 pass
             time.sleep(0.1)
-        self.__exit__(None, None, None)
+        self.stop()
         raise RuntimeError(f"server not healthy; log:\n{self.log()}")
 
-    @property
-    def ws_url(self) -> str:
-        return self.url.replace("http://", "ws://", 1)
-
-    def log(self) -> str:
-        return "".join(self._lines)
-
-    def __exit__(self, *exc) -> None:
+    def stop(self) -> None:
         if self.proc is not None and self.proc.poll() is None:
             self.proc.terminate()
             try:
@@ -85,3 +84,27 @@ class ServerProcess:
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait(5)
+        self.proc = None
+
+    def kill(self) -> None:
+        """Hard stop, as a crash would be."""
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait(10)
+        self.proc = None
+
+    @property
+    def ws_url(self) -> str:
+        return self.url.replace("http://", "ws://", 1)
+
+    def state(self, sid: str) -> dict:
+        return httpx.get(f"{self.url}/api/sessions/{sid}/state", timeout=5.0).json()
+
+    def log(self) -> str:
+        return "".join(self._lines)
+
+    def __enter__(self) -> "ServerProcess":
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()

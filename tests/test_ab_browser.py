@@ -1,4 +1,4 @@
-"""The A/B view (web/ab.html, issue 7) in headless Debian Chromium against the real server: start the
+"""The A/B view (web/ab.html) in headless Debian Chromium against the real server: start the
 twin, move the setpoint, read the energy ratio off the page and check it against the server's; the
 CSV export; the thesis-run button with its progress bar, table and plot.
 
@@ -16,44 +16,19 @@ import httpx
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from browser import Server, launch, wait_until  # noqa: E402
+from browser import launch, wait_until  # noqa: E402
+
+from server.testing import ServerProcess  # noqa: E402
 
 pytestmark = pytest.mark.browser
-playwright_api = pytest.importorskip("playwright.sync_api")
+pytest.importorskip("playwright.sync_api")
 pytest.importorskip("sim.modes")
 
-VIEW = {"width": 1024, "height": 640}
 START = "ab.html?scenario=training&seed=2&a=pinv&b=rudder&b_alpha=32&start=1"
 
 
-@pytest.fixture(scope="module")
-def server():
-    with Server(args=["--workers", "1", "--no-viser"]) as srv:
-        yield srv
-
-
-@pytest.fixture(scope="module")
-def browser():
-    with playwright_api.sync_playwright() as p:
-        b = launch(p)
-        yield b
-        b.close()
-
-
-@pytest.fixture
-def page(browser):
-    ctx = browser.new_context(viewport=VIEW, accept_downloads=True)
-    pg = ctx.new_page()
-    errors: list[str] = []
-    pg.on("pageerror", lambda e: errors.append(str(e)))
-    pg.set_default_timeout(15000)
-    yield pg
-    ctx.close()
-    assert not errors, f"page errors: {errors}"
-
-
-def start_twin(page, server) -> str:
-    page.goto(f"{server.url}/{START}")
+def start_twin(page, srv) -> str:
+    page.goto(f"{srv.url}/{START}")
     page.wait_for_function("window.dpLink && dpLink.connected && dpLink.state && dpLink.state.twin", timeout=20000)
     return page.evaluate("dpLink.id")
 
@@ -67,9 +42,9 @@ def auto_position(page) -> None:
     wait_until(pressed, timeout=10, interval=0.3, what="Auto position on both runs")
 
 
-def test_twin_setpoint_moves_both_and_the_page_shows_the_servers_ratio(page, server):
-    sid = start_twin(page, server)
-    info = httpx.get(f"{server.url}/api/sessions/{sid}").json()
+def test_twin_setpoint_moves_both_and_the_page_shows_the_servers_ratio(page, srv):
+    sid = start_twin(page, srv)
+    info = httpx.get(f"{srv.url}/api/sessions/{sid}").json()
     assert info["twin"] == {"a": {"allocation": "pinv", "alpha_max_deg": None},
                             "b": {"allocation": "rudder", "alpha_max_deg": 32.0}}
     auto_position(page)
@@ -77,13 +52,13 @@ def test_twin_setpoint_moves_both_and_the_page_shows_the_servers_ratio(page, ser
     page.fill("#sp-e", "0.3")
     page.fill("#sp-h", "0")
     page.click("#sp-apply")
-    st = wait_until(lambda: (s := server.state(sid))["gnc"]["setpoint"][1] == 0.3 and s, what="setpoint on A")
+    st = wait_until(lambda: (s := srv.state(sid))["gnc"]["setpoint"][1] == 0.3 and s, what="setpoint on A")
     assert st["b"]["gnc"]["setpoint"][:2] == [0.0, 0.3]              # the same command reached B
     t_set = st["t"]
-    wait_until(lambda: server.state(sid)["t"] > t_set + 3.0, timeout=10, what="3 s of the step")
+    wait_until(lambda: srv.state(sid)["t"] > t_set + 3.0, timeout=10, what="3 s of the step")
     # Freeze the twin, then the number on the page must be the server's ratio of the frozen frame.
     page.evaluate("dpLink.command('pause')")
-    frozen = server.state(sid)
+    frozen = srv.state(sid)
     wait_until(lambda: page.get_attribute("#ratio-total", "data-t") == repr(frozen["t"]) or
                float(page.get_attribute("#ratio-total", "data-t") or -1) == frozen["t"], what="the paused frame")
     ratio = frozen["twin"]["ratio"]["total"]
@@ -104,8 +79,8 @@ def test_twin_setpoint_moves_both_and_the_page_shows_the_servers_ratio(page, ser
     assert dl.value.suggested_filename.endswith(".csv")
 
 
-def test_allocation_page_button_starts_a_twin_in_one_action(page, server):
-    page.goto(f"{server.url}/allocation.html?scenario=calm&seed=7")
+def test_allocation_page_button_starts_a_twin_in_one_action(page, srv):
+    page.goto(f"{srv.url}/allocation.html?scenario=calm&seed=7")
     page.wait_for_function("window.dpLink && dpLink.connected && dpLink.state", timeout=20000)
     single = page.evaluate("dpLink.id")
     page.select_option("#ab-a", "pinv")
@@ -116,15 +91,15 @@ def test_allocation_page_button_starts_a_twin_in_one_action(page, server):
     page.wait_for_function("window.dpLink && dpLink.state && dpLink.state.twin", timeout=20000)
     sid = page.evaluate("dpLink.id")
     assert sid != single
-    info = httpx.get(f"{server.url}/api/sessions/{sid}").json()
+    info = httpx.get(f"{srv.url}/api/sessions/{sid}").json()
     assert (info["scenario"], info["seed"]) == ("calm", 7)
     assert info["twin"]["b"] == {"allocation": "rudder", "alpha_max_deg": 20.0}
     assert "session=" + sid in page.url                      # a reload joins the twin instead of starting another
     wait_until(lambda: "rudder α 20°" in page.inner_text("#th-b"), what="the runs' labels")
 
 
-def test_thesis_run_button_shows_progress_table_and_plot(page, server):
-    page.goto(f"{server.url}/ab.html")
+def test_thesis_run_button_shows_progress_table_and_plot(page, srv):
+    page.goto(f"{srv.url}/ab.html")
     page.click("#thesis-run")
     seen = set()
 
@@ -149,7 +124,7 @@ def test_thesis_run_button_shows_progress_table_and_plot(page, server):
 def screenshot(out: Path) -> None:
     from playwright.sync_api import sync_playwright
     out.mkdir(parents=True, exist_ok=True)
-    with Server(args=["--workers", "1", "--no-viser"]) as srv, sync_playwright() as p:
+    with ServerProcess(["--workers", "1", "--no-viser"]) as srv, sync_playwright() as p:
         browser = launch(p)
         page = browser.new_page(viewport={"width": 1366, "height": 768})
         start_twin(page, srv)

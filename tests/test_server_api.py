@@ -16,21 +16,12 @@ from websockets.exceptions import InvalidStatus
 from websockets.sync.client import connect
 
 from server.replay import replay
-from server.testing import ROOT, ServerProcess
+from server.testing import ROOT
 
 MAX_SESSIONS = 8
 
 
-@pytest.fixture(scope="module")
-def srv():
-    with ServerProcess(["--workers", "1", "--max-sessions", str(MAX_SESSIONS), "--no-viser", "--scenario", "calm"]) as s:
-        yield s
-
-
-@pytest.fixture
-def http(srv):
-    with httpx.Client(base_url=srv.url, timeout=10.0) as c:
-        yield c
+SERVER_ARGS = ["--workers", "1", "--max-sessions", str(MAX_SESSIONS), "--no-viser", "--scenario", "calm"]
 
 
 def new_session(http, scenario="calm", seed=1) -> dict:

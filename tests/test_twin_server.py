@@ -1,4 +1,4 @@
-"""Twin (A/B) sessions and the thesis run through the real server (issue 7): one clock for both runs,
+"""Twin (A/B) sessions and the thesis run through the real server: one clock for both runs,
 commands to both, the ratio in the frames against the CSV export's energy log, replay of a twin's
 event log, the thesis run in the background with numbers equal to the CLI's."""
 from __future__ import annotations
@@ -16,22 +16,12 @@ from websockets.sync.client import connect
 pytest.importorskip("sim.modes")
 
 from server.replay import replay  # noqa: E402
-from server.testing import ServerProcess  # noqa: E402
 from sim.experiments import rudder_step as rs  # noqa: E402
 
 TWIN = {"a": {"allocation": "pinv"}, "b": {"allocation": "rudder", "alpha_max_deg": 32}}
 
 
-@pytest.fixture(scope="module")
-def srv():
-    with ServerProcess(["--workers", "1", "--no-viser", "--scenario", "calm"]) as s:
-        yield s
-
-
-@pytest.fixture
-def http(srv):
-    with httpx.Client(base_url=srv.url, timeout=20.0) as c:
-        yield c
+SERVER_ARGS = ["--workers", "1", "--no-viser", "--scenario", "calm"]
 
 
 def new_twin(http, scenario="training", seed=4, twin=TWIN) -> dict:

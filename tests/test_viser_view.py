@@ -17,7 +17,6 @@ import viser
 import zstandard
 from websockets.sync.client import connect
 
-from server.testing import ServerProcess
 
 CAMERA = {"type": "ViewerCameraMessage", "wxyz": [1.0, 0.0, 0.0, 0.0], "position": [-2.0, -1.0, -1.0], "fov": 1.0,
           "near": 0.01, "far": 100.0, "image_height": 180, "image_width": 320, "look_at": [0.0, 0.0, 0.0],
@@ -43,10 +42,7 @@ def binary(raw: bytes, placeholder: dict, lengths: list[int]) -> np.ndarray:
     raise KeyError(placeholder)
 
 
-@pytest.fixture(scope="module")
-def srv():
-    with ServerProcess(["--workers", "1", "--scenario", "current"]) as s:
-        yield s
+SERVER_ARGS = ["--workers", "1", "--scenario", "current"]     # with the 3D view (on a free port)
 
 
 def test_viser_client_receives_the_hull_and_its_pose(srv):

@@ -1,4 +1,4 @@
-"""The browser console in headless Debian Chromium against the real server (issue 6).
+"""The browser console in headless Debian Chromium against the real server.
 
 One server and one browser for the module, a fresh small-viewport page per test, the 3D view off
 except in its own test (WebGL in SwiftShader costs about a core). Every page error fails the test.
@@ -12,42 +12,16 @@ import time
 import httpx
 import pytest
 
-from browser import Server, launch, wait_until
+from browser import VIEW, wait_until
+from server.testing import ServerProcess
 
 pytestmark = pytest.mark.browser
-playwright_api = pytest.importorskip("playwright.sync_api")
-
-VIEW = {"width": 1024, "height": 640}
-
-
-@pytest.fixture(scope="module")
-def server():
-    with Server() as srv:
-        yield srv
+pytest.importorskip("playwright.sync_api")
+SERVER_ARGS = ["--workers", "1"]        # the 3D view on a free port (off in the pages unless view3d=1)
 
 
-@pytest.fixture(scope="module")
-def browser():
-    with playwright_api.sync_playwright() as p:
-        b = launch(p)
-        yield b
-        b.close()
-
-
-@pytest.fixture
-def page(browser):
-    ctx = browser.new_context(viewport=VIEW)
-    pg = ctx.new_page()
-    errors: list[str] = []
-    pg.on("pageerror", lambda e: errors.append(str(e)))
-    pg.set_default_timeout(15000)
-    yield pg
-    ctx.close()
-    assert not errors, f"page errors: {errors}"
-
-
-def open_session(page, server, scenario="calm", extra="view3d=0"):
-    page.goto(f"{server.url}/?scenario={scenario}&{extra}")
+def open_session(page, srv, scenario="calm", extra="view3d=0"):
+    page.goto(f"{srv.url}/?scenario={scenario}&{extra}")
     page.wait_for_function("window.dpLink && window.dpLink.connected && window.dpLink.state", timeout=20000)
     return page.evaluate("dpLink.id")
 
@@ -58,12 +32,12 @@ def page_time(page) -> float:
     return 60 * int(m.group(1)) + float(m.group(2))
 
 
-def gnc(server, sid):
-    return server.state(sid)["gnc"]
+def gnc(srv, sid):
+    return srv.state(sid)["gnc"]
 
 
-def test_page_loads_and_numbers_move(page, server):
-    sid = open_session(page, server, "training")
+def test_page_loads_and_numbers_move(page, srv):
+    sid = open_session(page, srv, "training")
     assert re.fullmatch(r"/\?(.*&)?session=" + sid + r"(&.*)?", page.evaluate("location.pathname + location.search"))
     assert page.inner_text("#conn") == "CONNECTED"
     t0 = page_time(page)
@@ -72,7 +46,7 @@ def test_page_loads_and_numbers_move(page, server):
     t1 = page_time(page)
     assert t1 > t0 + 0.5, (t0, t1)
     # the page shows the same simulation the REST API reports (within the stream's lag)
-    t_rest = server.state(sid)["t"]
+    t_rest = srv.state(sid)["t"]
     assert abs(t_rest - t1) < 1.0, (t_rest, t1)
     assert re.fullmatch(r"\d{3}\.\d°", hdg0)
     # numbers come with their units
@@ -84,11 +58,11 @@ def test_page_loads_and_numbers_move(page, server):
     assert page.get_attribute("[data-mode=standby]", "aria-pressed") == "true"
 
 
-def test_auto_position_and_setpoint_move_the_vessel(page, server):
-    sid = open_session(page, server, "calm")
+def test_auto_position_and_setpoint_move_the_vessel(page, srv):
+    sid = open_session(page, srv, "calm")
     page.click("[data-mode=auto_position]")
     page.wait_for_selector("[data-mode=auto_position][aria-pressed=true]")
-    assert server.state(sid)["mode"] == "auto_position"
+    assert srv.state(sid)["mode"] == "auto_position"
     page.evaluate("dpLink.command('speed', {factor: 4})")
     # a mistyped number is refused on the page and nothing is sent
     page.fill("#sp-n", "0,5x")
@@ -99,10 +73,10 @@ def test_auto_position_and_setpoint_move_the_vessel(page, server):
     page.fill("#sp-e", "-0.3")
     page.fill("#sp-h", "20")
     page.press("#sp-h", "Enter")
-    wait_until(lambda: gnc(server, sid)["setpoint"][0] == pytest.approx(0.5), what="setpoint at the server")
+    wait_until(lambda: gnc(srv, sid)["setpoint"][0] == pytest.approx(0.5), what="setpoint at the server")
 
     def arrived():
-        eta = server.state(sid)["eta"]
+        eta = srv.state(sid)["eta"]
         return abs(eta[0] - 0.5) < 0.05 and abs(eta[1] + 0.3) < 0.05 and abs(eta[2] - 0.349) < 0.05
     wait_until(arrived, timeout=25, interval=0.5, what="vessel at the setpoint")
     # and the page shows it there: small deviation, heading near 20°
@@ -115,8 +89,8 @@ def test_auto_position_and_setpoint_move_the_vessel(page, server):
     assert float(page.input_value("#sp-e")) > -0.3
 
 
-def test_joystick_drag_and_arrow_keys_command_thrust(page, server):
-    sid = open_session(page, server, "calm")
+def test_joystick_drag_and_arrow_keys_command_thrust(page, srv):
+    sid = open_session(page, srv, "calm")
     page.click("[data-mode=joystick]")
     page.wait_for_selector("[data-mode=joystick][aria-pressed=true]")
     pad = page.locator("#joy-pad").bounding_box()
@@ -124,27 +98,27 @@ def test_joystick_drag_and_arrow_keys_command_thrust(page, server):
     page.mouse.move(cx, cy)
     page.mouse.down()
     page.mouse.move(cx, cy - pad["height"] * 0.4, steps=5)          # push ahead: surge +0.8
-    wait_until(lambda: gnc(server, sid)["joystick"][0] > 0.5, what="surge from the pad")
-    wait_until(lambda: gnc(server, sid)["tau_cmd"][0] > 0.5, what="commanded surge force")
-    wait_until(lambda: server.state(sid)["actuators"]["port"]["omega_cmd"] > 1.0, what="port shaft command")
+    wait_until(lambda: gnc(srv, sid)["joystick"][0] > 0.5, what="surge from the pad")
+    wait_until(lambda: gnc(srv, sid)["tau_cmd"][0] > 0.5, what="commanded surge force")
+    wait_until(lambda: srv.state(sid)["actuators"]["port"]["omega_cmd"] > 1.0, what="port shaft command")
     page.mouse.up()                                                  # springs back to zero
-    wait_until(lambda: gnc(server, sid)["joystick"] == [0.0, 0.0, 0.0], what="joystick back at zero")
-    wait_until(lambda: abs(gnc(server, sid)["tau_cmd"][0]) < 1e-6, what="zero force after release")
+    wait_until(lambda: gnc(srv, sid)["joystick"] == [0.0, 0.0, 0.0], what="joystick back at zero")
+    wait_until(lambda: abs(gnc(srv, sid)["tau_cmd"][0]) < 1e-6, what="zero force after release")
     # keyboard only: hold the right arrow for sway to starboard, E for yaw
     page.locator("#joy-pad").focus()
     page.keyboard.down("ArrowRight")
-    wait_until(lambda: gnc(server, sid)["joystick"][1] > 0.3, what="sway from the arrow key")
-    assert gnc(server, sid)["tau_cmd"][1] > 0.0
+    wait_until(lambda: gnc(srv, sid)["joystick"][1] > 0.3, what="sway from the arrow key")
+    assert gnc(srv, sid)["tau_cmd"][1] > 0.0
     page.keyboard.up("ArrowRight")
-    wait_until(lambda: gnc(server, sid)["joystick"][1] == 0.0, what="sway back at zero")
+    wait_until(lambda: gnc(srv, sid)["joystick"][1] == 0.0, what="sway back at zero")
     page.keyboard.down("KeyE")
-    wait_until(lambda: gnc(server, sid)["joystick"][2] > 0.3, what="yaw from E")
+    wait_until(lambda: gnc(srv, sid)["joystick"][2] > 0.3, what="yaw from E")
     page.keyboard.press("Space")                                     # space zeroes at once
     page.keyboard.up("KeyE")
-    wait_until(lambda: gnc(server, sid)["joystick"] == [0.0, 0.0, 0.0], what="zero after space")
+    wait_until(lambda: gnc(srv, sid)["joystick"] == [0.0, 0.0, 0.0], what="zero after space")
 
 
-def test_gamepad_drives_the_joystick(browser, server):
+def test_gamepad_drives_the_joystick(browser, srv):
     # No gamepad on a test machine: stand in for the device behind navigator.getGamepads().
     ctx = browser.new_context(viewport=VIEW)
     page = ctx.new_page()
@@ -153,27 +127,27 @@ def test_gamepad_drives_the_joystick(browser, server):
         navigator.getGamepads = () => [window.__pad];
     """)
     try:
-        sid = open_session(page, server, "calm")
+        sid = open_session(page, srv, "calm")
         page.click("[data-mode=joystick]")
         page.wait_for_selector("[data-mode=joystick][aria-pressed=true]")
         page.evaluate("window.__pad.axes = [0.5, -0.9, 0, 0]")      # stick up and a little right
-        wait_until(lambda: gnc(server, sid)["joystick"][0] > 0.8 and gnc(server, sid)["joystick"][1] > 0.3,
+        wait_until(lambda: gnc(srv, sid)["joystick"][0] > 0.8 and gnc(srv, sid)["joystick"][1] > 0.3,
                    what="surge and sway from the gamepad")
         assert page.inner_text("#joy-src") == "gamepad"
         page.evaluate("window.__pad.axes = [0.05, 0.05, 0, 0]")     # released: inside the dead zone
-        wait_until(lambda: gnc(server, sid)["joystick"] == [0.0, 0.0, 0.0], what="gamepad back at zero")
+        wait_until(lambda: gnc(srv, sid)["joystick"] == [0.0, 0.0, 0.0], what="gamepad back at zero")
     finally:
         ctx.close()
 
 
-def test_invalid_gain_shows_error_and_simulation_goes_on(page, server):
-    sid = open_session(page, server, "calm")
+def test_invalid_gain_shows_error_and_simulation_goes_on(page, srv):
+    sid = open_session(page, srv, "calm")
     page.click("[data-mode=auto_position]")
     page.click("nav a[data-page='gains.html']")
     page.wait_for_url(re.compile(r"gains\.html\?session=" + sid))
     field = page.locator("input[data-key='controller.omega_x']")
     field.wait_for()
-    before = httpx.get(f"{server.url}/api/sessions/{sid}/gains").json()["values"]["controller"]["omega_x"]
+    before = httpx.get(f"{srv.url}/api/sessions/{sid}/gains").json()["values"]["controller"]["omega_x"]
     field.fill("-4")
     field.press("Enter")
     status = page.locator("tr[data-row='controller.omega_x'] td.status")
@@ -185,17 +159,17 @@ def test_invalid_gain_shows_error_and_simulation_goes_on(page, server):
     field.press("Enter")
     wait_until(lambda: "not a number" in status.inner_text(), what="local parse error")
     # the simulation goes on and the gain is unchanged
-    t0 = server.state(sid)["t"]
+    t0 = srv.state(sid)["t"]
     t_page0 = page.evaluate("dpLink.state.t")
     time.sleep(1.0)
-    assert server.state(sid)["t"] > t0 + 0.5
+    assert srv.state(sid)["t"] > t0 + 0.5
     assert page.evaluate("dpLink.state.t") > t_page0 + 0.5
-    assert httpx.get(f"{server.url}/api/sessions/{sid}/gains").json()["values"]["controller"]["omega_x"] == before
+    assert httpx.get(f"{srv.url}/api/sessions/{sid}/gains").json()["values"]["controller"]["omega_x"] == before
     # a valid value is applied live
     field.fill("1.1")
     field.press("Enter")
     wait_until(lambda: "applied" in status.inner_text(), what="applied")
-    assert httpx.get(f"{server.url}/api/sessions/{sid}/gains").json()["values"]["controller"]["omega_x"] == 1.1
+    assert httpx.get(f"{srv.url}/api/sessions/{sid}/gains").json()["values"]["controller"]["omega_x"] == 1.1
     # every group is there, with units and ranges from the schema
     for group in ("observer", "controller", "reference", "allocation"):
         assert page.locator(f".group[data-group={group}] tbody tr").count() > 0
@@ -204,14 +178,14 @@ def test_invalid_gain_shows_error_and_simulation_goes_on(page, server):
     # reset to defaults brings the schema default back
     page.click(".group[data-group=controller] h3 button")
     default = page.inner_text("tr[data-row='controller.omega_x'] td.def")
-    wait_until(lambda: httpx.get(f"{server.url}/api/sessions/{sid}/gains").json()["values"]["controller"]["omega_x"]
+    wait_until(lambda: httpx.get(f"{srv.url}/api/sessions/{sid}/gains").json()["values"]["controller"]["omega_x"]
                == float(default), what="reset to default")
 
 
-def test_3d_view_canvas_renders(page, server):
+def test_3d_view_canvas_renders(page, srv):
     from PIL import Image, ImageStat
 
-    open_session(page, server, "calm", extra="view3d=1")
+    open_session(page, srv, "calm", extra="view3d=1")
     frame = page.frame_locator("#view3d")
     canvas = frame.locator("canvas").first
     canvas.wait_for(state="visible", timeout=30000)
@@ -222,11 +196,11 @@ def test_3d_view_canvas_renders(page, server):
     # a rendered scene, not a blank frame: many grey levels and real contrast
     assert len(set(img.tobytes())) > 40
     assert ImageStat.Stat(img).stddev[0] > 10
-    info = httpx.get(f"{server.url}/api/viser").json()
+    info = httpx.get(f"{srv.url}/api/viser").json()
     assert page.get_attribute("#view3d", "src").startswith(f"http://127.0.0.1:{info['port']}/")
 
 
-def test_no_long_tasks_while_streaming(browser, server):
+def test_no_long_tasks_while_streaming(browser, srv):
     ctx = browser.new_context(viewport=VIEW)
     page = ctx.new_page()
     page.add_init_script("""
@@ -235,7 +209,7 @@ def test_no_long_tasks_while_streaming(browser, server):
             .observe({type: 'longtask', buffered: true});
     """)
     try:
-        open_session(page, server, "training")
+        open_session(page, srv, "training")
         page.click("[data-mode=auto_position]")
         time.sleep(1.0)                                   # start-up (module parsing, first layout) done
         start = page.evaluate("performance.now()")
@@ -248,11 +222,11 @@ def test_no_long_tasks_while_streaming(browser, server):
         ctx.close()
 
 
-def test_fits_1366x768_without_scrolling(browser, server):
+def test_fits_1366x768_without_scrolling(browser, srv):
     ctx = browser.new_context(viewport={"width": 1366, "height": 768})
     page = ctx.new_page()
     try:
-        open_session(page, server, "calm")
+        open_session(page, srv, "calm")
         size = page.evaluate("[document.documentElement.scrollWidth, document.documentElement.scrollHeight]")
         assert size[0] <= 1366 and size[1] <= 768, size
         # no panel's content spills over its box
@@ -268,16 +242,16 @@ def test_fits_1366x768_without_scrolling(browser, server):
 
 
 def test_reconnects_after_server_restart(browser):
-    srv = Server(args=["--workers", "1", "--no-viser"]).start()
+    own = ServerProcess(["--workers", "1", "--no-viser"]).start()   # this test kills it
     ctx = browser.new_context(viewport=VIEW)
     page = ctx.new_page()
     try:
-        sid = open_session(page, srv, "calm")
-        srv.kill()
+        sid = open_session(page, own, "calm")
+        own.kill()
         page.wait_for_function("!dpLink.connected", timeout=10000)
         assert page.inner_text("#conn") == "DISCONNECTED"
         assert page.is_visible("#disconnected")
-        srv.start()
+        own.start()
         page.wait_for_function("dpLink.connected", timeout=30000)
         assert page.inner_text("#conn") == "CONNECTED"
         new = page.evaluate("dpLink.id")
@@ -288,14 +262,14 @@ def test_reconnects_after_server_restart(browser):
         assert page.evaluate("dpLink.state.t") > t0        # numbers move again
         # and the page can still steer: a mode command goes through
         page.click("[data-mode=joystick]")
-        wait_until(lambda: srv.state(new)["mode"] == "joystick", what="mode after reconnect")
+        wait_until(lambda: own.state(new)["mode"] == "joystick", what="mode after reconnect")
     finally:
         ctx.close()
-        srv.stop()
+        own.stop()
 
 
-def test_refused_mode_shows_reason_and_alarm_is_acknowledged(page, server):
-    open_session(page, server, "calm")
+def test_refused_mode_shows_reason_and_alarm_is_acknowledged(page, srv):
+    open_session(page, srv, "calm")
     page.evaluate("dpLink.command('fault', {target: 'position', mode: 'dropout', magnitude: 0})")
     row = page.locator("#alarm-list tr[data-key='pos-ref']")
     row.wait_for()
@@ -312,8 +286,8 @@ def test_refused_mode_shows_reason_and_alarm_is_acknowledged(page, server):
     page.locator("#alarm-list tr[data-key='pos-ref']").wait_for(state="detached")
 
 
-def test_scenario_picker_starts_a_session(page, server):
-    page.goto(f"{server.url}/?view3d=0")
+def test_scenario_picker_starts_a_session(page, srv):
+    page.goto(f"{srv.url}/?view3d=0")
     page.locator("#picker[open]").wait_for()
     page.locator("#pick-scenarios button[data-scenario=calm]").click()
     page.wait_for_function("window.dpLink && window.dpLink.connected")
@@ -322,6 +296,6 @@ def test_scenario_picker_starts_a_session(page, server):
     assert not page.locator("#picker[open]").count()
     assert "calm" in page.inner_text("#session-label")
     # another browser tab joins the same session from the picker's list and watches it
-    page.goto(f"{server.url}/?session={sid}&view3d=0")
+    page.goto(f"{srv.url}/?session={sid}&view3d=0")
     page.wait_for_function("window.dpLink && window.dpLink.connected")
     assert page.evaluate("dpLink.id") == sid
