@@ -299,3 +299,33 @@ def test_scenario_picker_starts_a_session(page, srv):
     page.goto(f"{srv.url}/?session={sid}&view3d=0")
     page.wait_for_function("window.dpLink && window.dpLink.connected")
     assert page.evaluate("dpLink.id") == sid
+
+
+PAGES = [("gains.html", "Gains"), ("allocation.html", "Allocation"), ("observer.html", "Observer"),
+         ("ab.html", "A/B"), ("./", "Operator")]
+
+
+def test_every_page_shows_the_shared_header_and_its_links_carry_the_session(page, srv):
+    sid = open_session(page, srv, "calm")
+    for href, label in PAGES:                       # around all five pages by the header's own links
+        page.click(f"nav a[data-page='{href}']")
+        page.wait_for_url(re.compile(rf"/{re.escape(href.removeprefix('./'))}\?session={sid}"))
+        page.wait_for_function("window.dpLink && dpLink.connected", timeout=20000)
+        current = page.locator("header.top nav a[aria-current=page]")
+        assert current.count() == 1 and current.inner_text() == label
+        assert page.locator("header.top nav a").all_inner_texts() == ["Operator", "Gains", "Allocation", "Observer",
+                                                                      "A/B"]
+        for sel in ("#session-label", "#clock", "#conn", "#mode-label", "[data-palette=night]", "#disconnected",
+                    "#message"):
+            assert page.locator(sel).count() == 1, f"{href}: {sel}"
+        assert (page.locator("#pick-open").count() == 1) == (href == "./")      # the picker: operator only
+        assert (page.locator("#alarm-badge").count() == 1) == (href != "ab.html")
+        wait_until(lambda: sid in page.inner_text("#session-label"), what=f"{href}: the session in the header")
+        assert page.inner_text("#conn") == "CONNECTED"
+    # The hull and the rudder sectors are drawn from the server's vessel layout, not from constants.
+    layout = httpx.get(f"{srv.url}/api/vessel", params={"scenario": "calm"}).json()
+    drawn = page.evaluate("import('/js/vessel.js').then((m) => m.vessel())")
+    assert drawn["hull"] == layout["hull"] == {"length": 1.255, "beam": 0.29, "draft": 0.11}
+    xs = [x for x, _ in drawn["outline"]]
+    assert max(xs) - min(xs) == pytest.approx(1.255)
+    assert page.locator("#thr-port svg path").first.get_attribute("d").startswith("M84,12 L")

@@ -2,10 +2,9 @@
 // setpoint. Canvas 2D, drawn from one twin frame (run A at the top level, run B under "b"); the view
 // re-centres only when something nears its edge, so the picture holds still while the vessels hold.
 
-import { outline } from './vessel.js';
+import { vessel } from './vessel.js';
 import { cssVar, fitCanvas, isNum } from './util.js';
 
-const HULL = outline();
 const TRAIL_S = 90;
 
 export class TwinPlot {
@@ -130,12 +129,13 @@ export class TwinPlot {
       ctx.stroke();
       ctx.globalAlpha = 1;
       const eta = k === 'a' ? f.eta : f.b?.eta;
-      if (!eta) continue;
+      const hull = vessel()?.outline;
+      if (!eta || !hull) continue;
       const [cx, cy] = this.toXY(eta[0], eta[1]);
       const cs = Math.cos(eta[2]);
       const sn = Math.sin(eta[2]);
       ctx.beginPath();
-      HULL.forEach(([bx, by], i) => {
+      hull.forEach(([bx, by], i) => {
         const x = cx + (bx * sn + by * cs) * s;     // east = x sin ψ + y cos ψ
         const y = cy - (bx * cs - by * sn) * s;     // north = x cos ψ − y sin ψ
         if (i) ctx.lineTo(x, y); else ctx.moveTo(x, y);

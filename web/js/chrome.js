@@ -2,6 +2,7 @@
 // that carry the session along, the connection lamp and the sim clock, and a message line.
 
 import { fmtTime } from './util.js';
+import { loadVessel } from './vessel.js';
 
 const PALETTES = ['day', 'dusk', 'night'];
 
@@ -60,6 +61,7 @@ export function bindLink(link) {
     const { id, scenario, renewed } = e.detail;
     if (label) label.textContent = `${scenario} · ${id}${link.canControl ? '' : ' (watching)'}`;
     updateNav(id);
+    loadVessel(scenario).catch((err) => message(`Vessel layout: ${err.detail || err}`, 'warn'));
     if (renewed) message(`Server restarted: new session ${id} on scenario ${scenario}`, 'warn', 10000);
   });
   let last = 0;

@@ -3,10 +3,9 @@
 // arrows for thrust, wind and current (K-Pos performance view, console.md §3). Canvas 2D: there is no
 // library for this view; everything is drawn from one snapshot so a frame costs well under 1 ms.
 
-import { outline } from './vessel.js';
+import { vessel } from './vessel.js';
 import { cssVar, estimate, fitCanvas, fmt, isNum, measured, setpoint } from './util.js';
 
-const HULL = outline();
 
 export class PositionPlot {
   constructor(canvas, { onPick } = {}) {
@@ -163,11 +162,13 @@ export class PositionPlot {
 
   drawHull(eta, stroke, fill, width, dashed = false) {
     const { ctx } = this;
+    const hull = vessel()?.outline;
+    if (!hull) return;                        // until GET /api/vessel has answered
     const [n, e, psi] = eta;
     const cs = Math.cos(psi);
     const sn = Math.sin(psi);
     ctx.beginPath();
-    HULL.forEach(([bx, by], i) => {
+    hull.forEach(([bx, by], i) => {
       const [x, y] = this.toXY(n + bx * cs - by * sn, e + bx * sn + by * cs);
       if (i) ctx.lineTo(x, y); else ctx.moveTo(x, y);
     });

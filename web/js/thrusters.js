@@ -1,11 +1,13 @@
 // Thruster panel: per actuator the shaft speed (actual bar, commanded tick, as fraction of its limit),
-// thrust, rudder angle inside its ±45° sector with the commanded angle, the bow thruster's direction,
+// thrust, rudder angle inside its ±δ_max sector with the commanded angle, the bow thruster's direction,
 // power and utilisation, coloured amber above 60 % and red above 80 % (K-Pos force-balance colours).
 
-import { DELTA_MAX_DEG } from './vessel.js';
+import { onVessel } from './vessel.js';
 import { DEG, el, fmt, fmtSigned, svg } from './util.js';
 
 const NAMES = [['port', 'Port'], ['starboard', 'Stbd'], ['bow', 'Bow']];
+const R = 62;                 // rudder dial radius, hanging from its stock at (84, 12)
+const dial = (d, r = R) => [84 + r * Math.sin(d / DEG), 12 + r * Math.cos(d / DEG)];
 
 export function utilClass(u) {
   return u > 0.8 ? 'util-alarm' : u > 0.6 ? 'util-warn' : 'util-ok';
@@ -19,7 +21,8 @@ export class ThrusterPanel {
   constructor(root, totalEl) {
     this.total = totalEl;
     this.cards = {};
-    this.k = {};             // utilisation per rev/s, learnt from the stream (u = |ω| / ω_max)
+    this.k = {};             // utilisation per rev/s: 1 / ω_max of the vessel (learnt from the stream until then)
+    this.deltaMax = 90;      // rudder-angle limit [deg], the vessel's once GET /api/vessel has answered
     for (const [key, title] of NAMES) {
       const flag = el('span', { class: 'flag', hidden: true });
       const s = svg('svg', { viewBox: '0 0 140 96', preserveAspectRatio: 'xMidYMid meet', 'aria-label': `${title} thruster` });
@@ -36,21 +39,18 @@ export class ThrusterPanel {
       const parts = { flag, bar, cmd };
       if (key !== 'bow') {
         // rudder dial hanging from its stock at (84, 12); δ > 0 (lift to starboard) drawn to the right
-        const R = 62;
-        const pt = (d) => [84 + R * Math.sin(d / DEG), 12 + R * Math.cos(d / DEG)];
-        const [xa, ya] = pt(-DELTA_MAX_DEG);
-        const [xb, yb] = pt(DELTA_MAX_DEG);
-        s.append(svg('path', { d: `M84,12 L${xa},${ya} A${R},${R} 0 0 0 ${xb},${yb} Z`, fill: 'var(--panel)', stroke: 'var(--line)' }));
+        parts.sector = svg('path', { d: '', fill: 'var(--panel)', stroke: 'var(--line)' });
+        s.append(parts.sector);
         for (const d of [-30, -15, 0, 15, 30]) {
-          const [x1, y1] = pt(d);
-          const [x2, y2] = [84 + (R - 6) * Math.sin(d / DEG), 12 + (R - 6) * Math.cos(d / DEG)];
+          const [x1, y1] = dial(d);
+          const [x2, y2] = dial(d, R - 6);
           s.append(svg('line', { x1, y1, x2, y2, stroke: 'var(--fg2)' }));
         }
-        const lp = svg('text', { x: xa - 4, y: ya + 12, 'font-size': 9, fill: 'var(--fg2)', 'text-anchor': 'middle' });
-        lp.textContent = 'P';
-        const ls = svg('text', { x: xb + 4, y: yb + 12, 'font-size': 9, fill: 'var(--fg2)', 'text-anchor': 'middle' });
-        ls.textContent = 'S';
-        s.append(lp, ls);
+        parts.lp = svg('text', { 'font-size': 9, fill: 'var(--fg2)', 'text-anchor': 'middle' });
+        parts.lp.textContent = 'P';
+        parts.ls = svg('text', { 'font-size': 9, fill: 'var(--fg2)', 'text-anchor': 'middle' });
+        parts.ls.textContent = 'S';
+        s.append(parts.lp, parts.ls);
         parts.dcmd = svg('line', { x1: 84, y1: 12, x2: 84, y2: 12 + R, stroke: 'var(--setpoint)', 'stroke-width': 1.5, 'stroke-dasharray': '3 2' });
         parts.rudder = svg('line', { x1: 84, y1: 12, x2: 84, y2: 12 + R - 8, stroke: 'var(--fg)', 'stroke-width': 4, 'stroke-linecap': 'round' });
         s.append(parts.dcmd, parts.rudder, svg('circle', { cx: 84, cy: 12, r: 3, fill: 'var(--fg)' }));
@@ -80,6 +80,26 @@ export class ThrusterPanel {
       root.append(card);
       this.cards[key] = parts;
     }
+    onVessel((v) => this.setVessel(v));
+  }
+
+  // The rudder sector ±δ_max and the shaft-speed scale from the vessel's limits.
+  setVessel(v) {
+    this.deltaMax = v.rudder.delta_max_deg;
+    this.vesselKnown = true;
+    const [xa, ya] = dial(-this.deltaMax);
+    const [xb, yb] = dial(this.deltaMax);
+    for (const [key] of NAMES) {
+      const p = this.cards[key];
+      const a = v.byName[key];
+      if (a) this.k[key] = 1 / a.omega_max;
+      if (!p.sector) continue;
+      p.sector.setAttribute('d', `M84,12 L${xa},${ya} A${R},${R} 0 0 0 ${xb},${yb} Z`);
+      p.lp.setAttribute('x', xa - 4);
+      p.lp.setAttribute('y', ya + 12);
+      p.ls.setAttribute('x', xb + 4);
+      p.ls.setAttribute('y', yb + 12);
+    }
   }
 
   update(snap) {
@@ -89,7 +109,7 @@ export class ThrusterPanel {
       const p = this.cards[key];
       if (!a) continue;
       const u = a.utilisation ?? 0;
-      if (Math.abs(a.omega) > 1e-3 && u > 0) this.k[key] = u / Math.abs(a.omega);
+      if (!this.vesselKnown && Math.abs(a.omega) > 1e-3 && u > 0) this.k[key] = u / Math.abs(a.omega);
       const k = this.k[key];
       const frac = Math.max(-1, Math.min(1, Math.sign(a.omega) * u));
       const h = 44 * Math.abs(frac);
@@ -103,8 +123,9 @@ export class ThrusterPanel {
       p.n.title = 'actual / commanded shaft speed';
       p.T.textContent = fmt(a.thrust, 2, 'N');
       if (p.rudder) {
-        const d = Math.max(-DELTA_MAX_DEG, Math.min(DELTA_MAX_DEG, a.delta * DEG));
-        const dc = Math.max(-DELTA_MAX_DEG, Math.min(DELTA_MAX_DEG, (a.delta_cmd ?? a.delta) * DEG));
+        const dm = this.deltaMax;
+        const d = Math.max(-dm, Math.min(dm, a.delta * DEG));
+        const dc = Math.max(-dm, Math.min(dm, (a.delta_cmd ?? a.delta) * DEG));
         p.rudder.setAttribute('transform', `rotate(${(-d).toFixed(2)} 84 12)`);
         p.dcmd.setAttribute('transform', `rotate(${(-dc).toFixed(2)} 84 12)`);
         p.d.textContent = `${fmtSigned(a.delta * DEG, 1)}/${fmtSigned((a.delta_cmd ?? NaN) * DEG, 1)}°`;
