@@ -42,5 +42,6 @@ EXPOSE 8000 8080
 HEALTHCHECK --interval=15s --timeout=3s --start-period=30s --retries=3 \
   CMD python -c "import os, sys, urllib.request; r = urllib.request.urlopen(f'http://127.0.0.1:{os.environ[\"PORT\"]}/api/health', timeout=2); sys.exit(0 if r.status == 200 else 1)"
 
-# exec: python is PID 1 and gets SIGTERM from `docker stop` (graceful shutdown of the sessions).
-CMD ["sh", "-c", "exec python -m server --host 0.0.0.0 --port \"$PORT\" --viser-port \"$VISER_PORT\""]
+# python is PID 1 and gets SIGTERM from `docker stop` (graceful shutdown of the sessions). The ports come
+# from PORT and VISER_PORT above, which server/settings.py reads (docker run -e PORT=9000 ... to change them).
+CMD ["python", "-m", "server", "--host", "0.0.0.0"]

@@ -13,7 +13,7 @@ from pydantic import ValidationError
 from starlette.websockets import WebSocketDisconnect, WebSocketState
 
 from server.commands import COMMANDS, MAX_RATE, SubscribeMsg, parse_command
-from server.deps import Services
+from server.deps import Services, ServicesDep
 from server.engine import SessionRecord
 from server.errors import CommandError, validation_detail
 from server.streaming import ClientStream
@@ -34,8 +34,7 @@ def origin_allowed(origin: str | None, host: str | None, allowed: list[str] | tu
 
 
 @router.websocket("/ws/sessions/{sid}")
-async def ws_session(websocket: WebSocket, sid: str, rate: float = 20.0, token: str | None = None):
-    svc: Services = websocket.app.state.services
+async def ws_session(websocket: WebSocket, sid: str, svc: ServicesDep, rate: float = 20.0, token: str | None = None):
     engine = svc.engine
     if not origin_allowed(websocket.headers.get("origin"), websocket.headers.get("host"),
                           svc.settings.allow_origin):

@@ -17,7 +17,8 @@ from fastapi import APIRouter, Query
 from fastapi.responses import Response
 from pydantic import BaseModel
 
-from server.deps import ServicesDep, SessionDep
+from server.deps import Services, ServicesDep, SessionDep
+from server.engine import SessionRecord
 from server.thesis import ThesisRunRequest
 
 router = APIRouter(tags=["twin"])
@@ -47,7 +48,7 @@ def _download(body: bytes | str, media: str, name: str) -> Response:
                                                       "Cache-Control": "no-store"})
 
 
-async def _log(svc, rec, every: float) -> dict:
+async def _log(svc: Services, rec: SessionRecord, every: float) -> dict:
     return await svc.engine.request(rec.worker, "twin_log", sid=rec.id, every_s=every)
 
 
