@@ -25,6 +25,7 @@ from scipy.linalg import expm
 from sim.config import Vessel
 from sim.frames import TWO_PI, rot, wrap
 from sim.interfaces import Measurements
+from sim.vessel import VesselModel
 
 
 # ------------------------------------------------------------------ state layout
@@ -39,9 +40,18 @@ AF2 = slice(35, 37)      # second filter stage (accel_filter_order = 2)
 NX = 37
 # inputs u' = [y1 (3, N/E rotated to body), y2 (1), y3 (2), τ (3)]
 NU_IN = 9
-# Earth-fixed N/E index pairs rotated by T(ψ): (p_w rows j of N and E), η, b.
-NE_PAIRS = np.array([(j, 4 + j) for j in range(4)] + [(12, 13), (15, 16)])
-_NE_PAIRS = tuple((int(a), int(b)) for a, b in NE_PAIRS)
+# Earth-fixed N/E index pairs rotated by T(ψ): p_w rows j of N and E, η, b, and the accelerometer
+# filter stages a_f, a_f2. The filters must be Earth-fixed: what they smooth (the specific force less
+# r S ν̂) rotates with the hull, and a body-fixed lag on it closes an unstable loop at high yaw rates
+# (docs/decisions.md, "Observer at high rate of turn").
+_BASE_PAIRS = [(j, 4 + j) for j in range(4)] + [(12, 13), (15, 16)]
+
+
+_ACC_PAIRS = [(22 + j, 26 + j) for j in range(4)] + [(33, 34), (35, 36)]
+
+
+def ne_pairs(earth_filter: bool = True) -> tuple[tuple[int, int], ...]:
+    return tuple(_BASE_PAIRS + (_ACC_PAIRS if earth_filter else []))
 
 
 # ------------------------------------------------------------------ tuning (4.98)-(4.110)
@@ -124,6 +134,8 @@ class ObserverGains(BaseModel):
     wave_filter: bool = Field(True, description="notch out wave-frequency motion (K11, K42, K53 on)")
     use_accel: bool = Field(True, description="use the IMU surge/sway accelerations (y3)")
     use_yaw_rate: bool = Field(True, description="use the gyro yaw rate (y2)")
+    accel_filter_earth: bool = Field(True, description="keep the accelerometer filter a_f in Earth axes (False: body axes, unstable at high rate of turn)")
+    coriolis: bool = Field(True, description="model the Coriolis-centripetal force C(ν̂)ν̂ (2.63) at the estimated velocity")
 
     @property
     def omega(self) -> float:
@@ -250,14 +262,38 @@ def discretise(A: np.ndarray, Bu: np.ndarray, h: float) -> tuple[np.ndarray, np.
     return E[:n, :n], E[:n, n:]
 
 
-def rotation_generator() -> np.ndarray:
+def rotation_generator(earth_filter: bool = True) -> np.ndarray:
     """S_z of Theorem 4.2: ż = (A + r S_z) z in rotated coordinates (Sᵀ on each N/E pair)."""
     S = np.zeros((NX, NX))
-    for a, b in NE_PAIRS:
+    for a, b in ne_pairs(earth_filter):
         # d/dt(Rᵀx) = r Sᵀ Rᵀ x, Sᵀ = [[0, 1], [−1, 0]]
         S[a, b] = 1.0
         S[b, a] = -1.0
     return S
+
+
+def frozen_rate_matrix(A: np.ndarray, Bu: np.ndarray, r: float, g: ObserverGains,
+                       plant: VesselModel | None = None) -> np.ndarray:
+    """Error dynamics of the observer at a frozen yaw rate r (state z, rotated coordinates).
+
+    Besides the rotation r S_z of the Earth-fixed states, two inputs are computed from the
+    estimate itself and so close loops: the accelerometer's r S ν̂ correction (4.75), y3 = f − r S ν̂,
+    and, with `g.coriolis`, the model force −C(ν̂)ν̂, linearised at ν̂ = (0, 0, r)."""
+    J = A + r * rotation_generator(g.accel_filter_earth)
+    if g.use_accel:
+        Sk = np.array([[0.0, -1.0], [1.0, 0.0]])          # S ν = [−v, u]
+        J[:, 30:32] += Bu[:, 4:6] @ (-r * Sk)
+    if g.coriolis and plant is not None:
+        eps, jc = 1e-6, np.zeros((3, 3))
+        for k in range(3):
+            d = [0.0, 0.0, r]
+            d[k] += eps
+            f_p = plant.coriolis_force(d[0], d[1], d[2], d[0], d[1])
+            d[k] -= 2 * eps
+            f_m = plant.coriolis_force(d[0], d[1], d[2], d[0], d[1])
+            jc[:, k] = (np.array(f_p) - np.array(f_m)) / (2 * eps)
+        J[:, NU] += Bu[:, 6:9] @ jc
+    return J
 
 
 # ------------------------------------------------------------------ the observer
@@ -280,9 +316,11 @@ class Observer:
 
     def __init__(self, vessel: Vessel, gains: ObserverGains | None = None):
         self.M, self.D = vessel_matrices(vessel)
+        self._plant = VesselModel(vessel)
         self.Minv = np.linalg.inv(self.M)
         self._D, self._Minv = self.D.tolist(), self.Minv.tolist()     # plain floats for update()
         self.gains = gains or ObserverGains()
+        self._pairs = ne_pairs(self.gains.accel_filter_earth)
         self.x = np.zeros(NX)
         self.initialised = False
         self.dr_time = 0.0
@@ -301,7 +339,17 @@ class Observer:
         merged = {**new.model_dump(), **values}
         g = ObserverGains.model_validate(merged)
         self.check(g)
+        if g.accel_filter_earth != self.gains.accel_filter_earth:
+            # re-express the filter states in their new frame (x holds Earth-fixed pairs in N/E)
+            c, sn = math.cos(float(self.x[14])), math.sin(float(self.x[14]))
+            for a, b in _ACC_PAIRS:
+                xa, xb = self.x[a], self.x[b]
+                if g.accel_filter_earth:      # body -> Earth: R(ψ)
+                    self.x[a], self.x[b] = c * xa - sn * xb, sn * xa + c * xb
+                else:                         # Earth -> body: Rᵀ(ψ)
+                    self.x[a], self.x[b] = c * xa + sn * xb, -sn * xa + c * xb
         self.gains = g
+        self._pairs = ne_pairs(g.accel_filter_earth)
         self._cache.clear()
         self._stab = None
         return g
@@ -323,9 +371,9 @@ class Observer:
         return dict(self._stab[1])
 
     def _stability(self, r_max: float) -> dict:
-        A, *_ = build_observer(self.M, self.D, self.gains)
-        S = rotation_generator()
-        worst = max(np.linalg.eigvals(A + s * r_max * S).real.max() for s in (-1.0, 0.0, 1.0))
+        A, Bu, *_ = build_observer(self.M, self.D, self.gains)
+        worst = max(np.linalg.eigvals(frozen_rate_matrix(A, Bu, s * r_max, self.gains, self._plant)).real.max()
+                    for s in (-1.0, 0.0, 1.0))
         return {"hurwitz": bool(worst < 0), "max_real": float(worst), "r_max": r_max}
 
     def _matrices(self, h: float, pos_ok: bool, head_ok: bool, imu_ok: bool):
@@ -389,11 +437,16 @@ class Observer:
         c, s = math.cos(psi_y), math.sin(psi_y)
         y1n, y1e = y1[0], y1[1]
         tx, ty, tn = np.asarray(tau, dtype=float).tolist()
+        if g.coriolis:
+            # C(ν̂)ν̂ enters like a force: at 1 rad/s it outweighs the thrusters' capacity
+            cx, cy, cn = self._plant.coriolis_force(u_, v_, xl[32], u_, v_)
+            tx, ty, tn = tx + cx, ty + cy, tn + cn
         u = np.array([c * y1n + s * y1e, -s * y1n + c * y1e, y1[2], r_meas, y3[0], y3[1], tx, ty, tn])
         Phi, Gam, C, Dy = self._matrices(h, pos_ok, head_ok, imu_ok)
-        z = Phi @ np.array(self._rotate(xl, c, s)) + Gam @ u
+        pairs = self._pairs
+        z = Phi @ np.array(_rotate(xl, c, s, pairs)) + Gam @ u
         zl = z.tolist()
-        self.x = np.array(self._rotate(zl, c, -s))
+        self.x = np.array(_rotate(zl, c, -s, pairs))
         # LF acceleration estimate: model + K_a a_f (observer.md §7 suggestion), body frame
         ka = g.accel_weight if (g.use_accel and imu_ok) else 0.0
         nu = zl[30:33]
@@ -407,22 +460,22 @@ class Observer:
         self._nu_dot = np.array(nd)
         return self.estimate()
 
-    @staticmethod
-    def _rotate(xl: list, c: float, s: float) -> list:
-        """z = T(ψ) x (Rᵀ on the N/E pairs) for (c, s) = (cos ψ, sin ψ); x = Tᵀ z with s → −s."""
-        out = list(xl)
-        for a, b in _NE_PAIRS:
-            xa, xb = xl[a], xl[b]
-            out[a] = c * xa + s * xb
-            out[b] = -s * xa + c * xb
-        return out
-
     def estimate(self, valid: bool = True) -> Estimate:
         x = self.x.tolist()
         wf = [x[0], x[4], x[8]] if self.gains.wave_filter else [0.0, 0.0, 0.0]
         return Estimate(eta=np.array([x[12], x[13], wrap(x[14])]), nu=np.array(x[30:33]),
                         nu_dot=self._nu_dot.copy(), bias=np.array(x[15:18]), eta_wf=np.array(wf),
                         dead_reckoning_s=self.dr_time, valid=valid and self.initialised)
+
+
+def _rotate(xl: list, c: float, s: float, pairs) -> list:
+    """z = T(ψ) x (Rᵀ on the N/E pairs) for (c, s) = (cos ψ, sin ψ); x = Tᵀ z with s → −s."""
+    out = list(xl)
+    for a, b in pairs:
+        xa, xb = xl[a], xl[b]
+        out[a] = c * xa + s * xb
+        out[b] = -s * xa + c * xb
+    return out
 
 
 class PassThrough:

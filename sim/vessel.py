@@ -74,17 +74,10 @@ class VesselModel:
             f2 -= self._dn[1] * abs(vr) * vr
             f3 -= self._dn[2] * abs(r) * r
         if self.coriolis:
-            m, xg = self._m, self._xg
-            # C_RB(ν)ν with x_G (Fossen 2011, 3-DOF); skew, so it does no work.
-            a = m * (xg * r + v)
-            f1 += a * r
-            f2 -= m * u * r
-            f3 -= a * u - m * u * v
-            # C_A(ν_r)ν_r, the added-mass (Munk) part.
-            b = self._yvd * va + self._yrd * r
-            f1 -= b * r
-            f2 += self._xud * ua * r
-            f3 -= -b * ua + self._xud * ua * va
+            c1, c2, c3 = self.coriolis_force(u, v, r, ua, va)
+            f1 += c1
+            f2 += c2
+            f3 += c3
         f1 += tau[0]
         f2 += tau[1]
         f3 += tau[2]
@@ -92,6 +85,16 @@ class VesselModel:
         return (mi[0][0] * f1 + mi[0][1] * f2 + mi[0][2] * f3,
                 mi[1][0] * f1 + mi[1][1] * f2 + mi[1][2] * f3,
                 mi[2][0] * f1 + mi[2][1] * f2 + mi[2][2] * f3)
+
+    def coriolis_force(self, u: float, v: float, r: float, ua: float, va: float) -> tuple[float, float, float]:
+        """−C_RB(ν)ν − C_A(ν_a)ν_a (2.63): rigid body on ν, added mass (Munk) on ν_a = ν_r or ν."""
+        m, xg = self._m, self._xg
+        # C_RB(ν)ν with x_G (Fossen 2011, 3-DOF); skew, so it does no work.
+        a = m * (xg * r + v)
+        b = self._yvd * va + self._yrd * r
+        return (a * r - b * r,
+                -m * u * r + self._xud * ua * r,
+                -(a * u - m * u * v) - (-b * ua + self._xud * ua * va))
 
     def rhs(self, x, tau, vc_n) -> tuple:
         """ẋ for x = (x, y, ψ, u, v, r)."""
