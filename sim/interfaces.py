@@ -21,6 +21,8 @@ class Measurements:
     accel_comp: np.ndarray        # (3,) gravity-compensated acceleration in b [m/s^2] (3.29)
     gyro: np.ndarray              # (3,) p, q, r [rad/s]
     imu_valid: bool
+    position_age: float = 0.0     # [s] since the held position sample was taken
+    heading_age: float = 0.0      # [s] since the held heading sample was taken
 
 
 @dataclass

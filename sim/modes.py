@@ -77,6 +77,7 @@ class DPSystem:
         self.capacity = axis_capacity(self.allocator)
         self.preset_name = ctl.controller_preset
         self.controller = Controller(self.M, self.D, preset(ctl.controller_preset), self.capacity, self.h)
+        self._sync_capacity()
         self.mode = "standby"
         self._pending = (ctl.mode, tuple(ctl.setpoint)) if ctl.mode != "standby" else None
         self.joystick = np.zeros(3)
@@ -96,6 +97,7 @@ class DPSystem:
         self._initial_setpoint = None
         self.gains_version = 0
         self.alarms: list[str] = []
+        self._dropped: str | None = None      # why an auto mode was left, shown until the next mode request
 
     # ================================================================== operator commands
     def request_mode(self, mode: str) -> tuple[bool, str]:
@@ -107,6 +109,7 @@ class DPSystem:
         if reason:
             return False, reason
         self._pending = None
+        self._dropped = None
         self.mode = mode
         self._entering = True         # bumpless initialisation at the next update
         return True, ""
@@ -120,6 +123,9 @@ class DPSystem:
             return "observer not initialised (no position and heading received yet)"
         if meas is not None and not meas.heading_valid:
             return "no valid heading reference"
+        why = self._trust(est, axes)
+        if why:
+            return why
         if axes[0]:
             if self.observer_kind == "none" and meas is not None and not meas.position_valid:
                 return "no valid position reference"
@@ -167,9 +173,17 @@ class DPSystem:
         params = {**self.allocator.params.model_dump(), "alpha_max_deg": alpha}
         self.allocator = make_allocator(method, self.vessel, **params)
         self.allocation_method = method
+        self._sync_capacity()
+        self.gains_version += 1
+
+    def _sync_capacity(self) -> None:
+        """Thrust capacity per axis, shared by the joystick scaling, the integrator limit and the
+        observer's plausibility bound on the bias (Earth-fixed N/E, so the larger of surge/sway)."""
         self.capacity = axis_capacity(self.allocator)
         self.controller.capacity = self.capacity
-        self.gains_version += 1
+        cap = self.capacity
+        if hasattr(self.observer, "bias_limit"):
+            self.observer.bias_limit = np.array([max(cap[0], cap[1])] * 2 + [cap[2]])
 
     # ================================================================== gains
     def set_gains(self, group: str, values: dict) -> dict:
@@ -197,8 +211,7 @@ class DPSystem:
                 self.set_allocator(method, values.pop("alpha_max_deg", None))
             if values:
                 self.allocator.configure(**values)
-                self.capacity = axis_capacity(self.allocator)
-                self.controller.capacity = self.capacity
+                self._sync_capacity()
             out = {"method": self.allocation_method, **self.allocator.params.model_dump()}
         else:
             raise ValueError(f"gain group: unknown group '{group}' (allowed: observer, controller, reference, allocation)")
@@ -239,6 +252,11 @@ class DPSystem:
                 self._pending = None
                 self._initial_setpoint = sp
         axes = AUTO_AXES[self.mode]
+        if any(axes) and est.valid and not (np.all(np.isfinite(est.eta)) and np.all(np.isfinite(est.nu))):
+            # never steer on an estimate that is not a number: joystick at zero, the operator's
+            self._dropped = f"{self.mode} dropped to joystick: estimate not finite"
+            self.mode, self.joystick, self._entering = "joystick", np.zeros(3), True
+            axes = AUTO_AXES[self.mode]
 
         if self._entering:
             self._enter(est)
@@ -396,7 +414,35 @@ class DPSystem:
             a.append("IMU lost")
         if self.mode != "standby" and any(self.saturated.tolist()):
             a.append("thrust saturated")
+        a.extend(self._estimate_alarms(meas.t))
+        if self._dropped is not None:
+            a.append(self._dropped)
         self.alarms = a
+
+    def _estimate_alarms(self, t: float) -> list[str]:
+        obs = self.observer
+        if not hasattr(obs, "gate_pos"):
+            return []
+        out = []
+        for name, gate, unit, k in (("position", obs.gate_pos, "m", 1.0), ("heading", obs.gate_head, "°", 180 / math.pi)):
+            if gate.rejecting:
+                why = "samples scattered" if gate.inconsistent else \
+                    f"innovation {gate.innovation * k:.2f} {unit} beyond the gate {gate.limit * k:.2f} {unit}"
+                out.append(f"{name} reference rejected: {why}")
+        if obs.last_reset is not None and t - obs.last_reset[1] < 10.0:
+            out.append(f"{obs.last_reset[0]} estimate reset from the reference")
+        return out
+
+    def _trust(self, est, axes) -> str:
+        """Why the estimate cannot carry the automatic axes now ("" when it can)."""
+        if not (np.all(np.isfinite(est.eta)) and np.all(np.isfinite(est.nu))):
+            return "estimate not finite"
+        obs = self.observer
+        if hasattr(obs, "gate_head") and obs.gate_head.rejecting and obs.gate_head.bad_t > obs.gate_head.reset_time:
+            return "heading estimate not trusted: heading reference rejected"
+        if axes[0] and hasattr(obs, "gate_pos") and obs.gate_pos.rejecting and obs.gate_pos.bad_t > obs.gate_pos.reset_time:
+            return "position estimate not trusted: position reference rejected"
+        return ""
 
     # ================================================================== output
     def snapshot(self) -> dict:

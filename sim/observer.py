@@ -24,6 +24,7 @@ from scipy.linalg import expm
 
 from sim.config import Vessel
 from sim.frames import TWO_PI, rot, wrap
+from sim.innovation import RESET, REJECT, ChannelGate
 from sim.interfaces import Measurements
 from sim.vessel import VesselModel
 
@@ -131,6 +132,10 @@ class ObserverGains(BaseModel):
     bias_inv_time: float = _f(0.0, 0.0, 1.0, "1/s", "T_b⁻¹ of the bias model; 0 = pure integral action")
     accel_weight: float = _f(0.95, 0.0, 0.95, "-", "K_a: 0 = model only, → 1 = accelerometer at LF (4.80); 1 leaves the bias unobservable")
     recovery_time: float = _f(5.0, 0.0, 60.0, "s", "blend-in time of a returning position reference")
+    latency_compensation: bool = Field(True, description="bring held position/heading samples to the control instant (age × rate)")
+    gate_position: float = _f(0.25, 0.01, 100.0, "m", "innovation gate: a position sample farther from the prediction is rejected")
+    gate_heading_deg: float = _f(10.0, 0.5, 90.0, "deg", "innovation gate on the heading")
+    reset_time: float = _f(2.0, 0.2, 60.0, "s", "rejection time after which a consistent reference re-initialises the estimate")
     wave_filter: bool = Field(True, description="notch out wave-frequency motion (K11, K42, K53 on)")
     use_accel: bool = Field(True, description="use the IMU surge/sway accelerations (y3)")
     use_yaw_rate: bool = Field(True, description="use the gyro yaw rate (y2)")
@@ -273,20 +278,22 @@ def rotation_generator(earth_filter: bool = True) -> np.ndarray:
 
 
 def frozen_rate_matrix(A: np.ndarray, Bu: np.ndarray, r: float, g: ObserverGains,
-                       plant: VesselModel | None = None) -> np.ndarray:
-    """Error dynamics of the observer at a frozen yaw rate r (state z, rotated coordinates).
+                       plant: VesselModel | None = None, u: float = 0.0) -> np.ndarray:
+    """Error dynamics of the observer at a frozen yaw rate r and surge speed u (state z, rotated
+    coordinates).
 
     Besides the rotation r S_z of the Earth-fixed states, two inputs are computed from the
     estimate itself and so close loops: the accelerometer's r S ν̂ correction (4.75), y3 = f − r S ν̂,
-    and, with `g.coriolis`, the model force −C(ν̂)ν̂, linearised at ν̂ = (0, 0, r)."""
+    and, with `g.coriolis`, the model force −C(ν)ν at (û, v̂) and the gyro's r, linearised at
+    (u, 0, r)."""
     J = A + r * rotation_generator(g.accel_filter_earth)
     if g.use_accel:
         Sk = np.array([[0.0, -1.0], [1.0, 0.0]])          # S ν = [−v, u]
         J[:, 30:32] += Bu[:, 4:6] @ (-r * Sk)
     if g.coriolis and plant is not None:
         eps, jc = 1e-6, np.zeros((3, 3))
-        for k in range(3):
-            d = [0.0, 0.0, r]
+        for k in range(2):
+            d = [u, 0.0, r]
             d[k] += eps
             f_p = plant.coriolis_force(d[0], d[1], d[2], d[0], d[1])
             d[k] -= 2 * eps
@@ -332,6 +339,11 @@ class Observer:
         self._blend_t = 0.0
         self._blend_T = 0.0
         self._nu_dot = np.zeros(3)
+        self.bias_limit = np.full(3, np.inf)    # a bias beyond this is dropped on a reset (DPSystem sets it)
+        self.gate_pos = ChannelGate(self.gains.gate_position, self.gains.reset_time)
+        self.gate_head = ChannelGate(math.radians(self.gains.gate_heading_deg), self.gains.reset_time)
+        self.resets = {"position": 0, "heading": 0}
+        self.last_reset: tuple[str, float] | None = None    # (channel, t)
 
     # -------------------------------------------------------------- gains
     def set_gains(self, values: dict) -> ObserverGains:
@@ -350,6 +362,8 @@ class Observer:
                     self.x[a], self.x[b] = c * xa + sn * xb, -sn * xa + c * xb
         self.gains = g
         self._pairs = ne_pairs(g.accel_filter_earth)
+        self.gate_pos.limit, self.gate_pos.reset_time = g.gate_position, g.reset_time
+        self.gate_head.limit, self.gate_head.reset_time = math.radians(g.gate_heading_deg), g.reset_time
         self._cache.clear()
         self._stab = None
         return g
@@ -406,11 +420,24 @@ class Observer:
             else:
                 return self.estimate(valid=False)
         xl = self.x.tolist()       # plain floats: numpy costs ~1 µs per call on 3-vectors
-        psi_y = float(meas.heading) if head_ok else xl[14] + xl[8]
+        pos_ok, head_ok = self._supervise(meas, xl, pos_ok, head_ok, h)
+        if self.last_reset is not None and self.last_reset[1] == meas.t:
+            xl = self.x.tolist()
+        r_meas = float(meas.gyro[2]) if imu_ok else xl[32]
+        # Held samples are up to one sample period old: bring them to now with the gyro's r and the
+        # estimated velocity (at 2 rad/s a 0.1 s old heading is 11° behind).
+        lat = g.latency_compensation
+        psi_y = float(meas.heading) + (meas.heading_age * r_meas if lat else 0.0) if head_ok else xl[14] + xl[8]
 
         # heading measurement unwrapped next to the prediction ŷψ
         y_psi_hat = xl[14] + (xl[8] if g.wave_filter else 0.0)
-        pos = (float(meas.position[0]), float(meas.position[1])) if pos_ok else (xl[12], xl[13])
+        if pos_ok:
+            pos = (float(meas.position[0]), float(meas.position[1]))
+            if lat and meas.position_age > 0.0:
+                a, c0, s0 = meas.position_age, math.cos(xl[14]), math.sin(xl[14])
+                pos = (pos[0] + a * (c0 * xl[30] - s0 * xl[31]), pos[1] + a * (s0 * xl[30] + c0 * xl[31]))
+        else:
+            pos = (xl[12], xl[13])
         y1 = [pos[0], pos[1], y_psi_hat + wrap(psi_y - y_psi_hat)]
         # a returning reference is blended in: feed y1 − Δ·s(t), s: 1 → 0 (raised cosine)
         if (pos_ok and not self._pos_ok_prev) or (head_ok and not self._head_ok_prev):
@@ -427,7 +454,6 @@ class Observer:
         self._pos_ok_prev, self._head_ok_prev = pos_ok, head_ok
         self.dr_time = 0.0 if pos_ok else self.dr_time + h
 
-        r_meas = float(meas.gyro[2]) if imu_ok else xl[32]
         # (4.75): the accelerometer measures ν̇ + r S ν; remove r S ν = [−r v, r u] (Sec. 3.3)
         ax, ay = (float(meas.accel_comp[0]), float(meas.accel_comp[1])) if imu_ok else (0.0, 0.0)
         u_, v_ = xl[30], xl[31]
@@ -438,8 +464,9 @@ class Observer:
         y1n, y1e = y1[0], y1[1]
         tx, ty, tn = np.asarray(tau, dtype=float).tolist()
         if g.coriolis:
-            # C(ν̂)ν̂ enters like a force: at 1 rad/s it outweighs the thrusters' capacity
-            cx, cy, cn = self._plant.coriolis_force(u_, v_, xl[32], u_, v_)
+            # C(ν)ν enters like a force: at 1 rad/s it outweighs the thrusters' capacity. It takes the
+            # gyro's r, not r̂: with r̂ the Munk moment closes a sway-yaw loop that is unstable at speed.
+            cx, cy, cn = self._plant.coriolis_force(u_, v_, r_meas, u_, v_)
             tx, ty, tn = tx + cx, ty + cy, tn + cn
         u = np.array([c * y1n + s * y1e, -s * y1n + c * y1e, y1[2], r_meas, y3[0], y3[1], tx, ty, tn])
         Phi, Gam, C, Dy = self._matrices(h, pos_ok, head_ok, imu_ok)
@@ -459,6 +486,62 @@ class Observer:
         nd[1] += ka * af[1]
         self._nu_dot = np.array(nd)
         return self.estimate()
+
+    def _supervise(self, meas: Measurements, xl: list, pos_ok: bool, head_ok: bool, h: float) -> tuple[bool, bool]:
+        """Gate both references on their innovation; re-initialise on a consistent disagreement."""
+        wf = self.gains.wave_filter
+        c, s = math.cos(xl[14]), math.sin(xl[14])
+        u, v, r = xl[30], xl[31], xl[32]
+        if pos_ok:
+            # prediction for the time the sample was taken: ŷ − age·η̇̂
+            a = meas.position_age
+            pn = xl[12] + (xl[0] if wf else 0.0) - a * (c * u - s * v)
+            pe = xl[13] + (xl[4] if wf else 0.0) - a * (s * u + c * v)
+            mn, me = float(meas.position[0]), float(meas.position[1])
+            verdict = self.gate_pos.check(math.hypot(mn - pn, me - pe), (mn, me), meas.position_new, h)
+            if verdict == RESET:
+                self._reinit(meas, "position")
+            pos_ok = verdict != REJECT
+        else:
+            self.gate_pos.clear()
+        if head_ok:
+            ph = xl[14] + (xl[8] if wf else 0.0) - meas.heading_age * r
+            mh = float(meas.heading)
+            verdict = self.gate_head.check(abs(wrap(mh - ph)), (mh,), meas.heading_new, h, angle=True)
+            if verdict == RESET:
+                self._reinit(meas, "heading")
+            head_ok = verdict != REJECT
+        else:
+            self.gate_head.clear()
+        return pos_ok, head_ok
+
+    def _reinit(self, meas: Measurements, channel: str) -> None:
+        """Re-initialise one channel from its measurement. The wave and accelerometer states restart
+        at zero; the velocity is kept if plausible; the bias is kept, since the environment it
+        stands for has not changed, unless it exceeds `bias_limit` (what the thrusters can hold)."""
+        x = self.x
+        x[AW] = 0.0
+        x[AF] = 0.0
+        x[AF2] = 0.0
+        if channel == "position":
+            x[[0, 1, 2, 3, 4, 5, 6, 7]] = 0.0
+            x[12], x[13] = float(meas.position[0]), float(meas.position[1])
+        else:
+            x[8:12] = 0.0
+            x[VW] = 0.0
+            x[14] = float(meas.heading)
+            if meas.imu_valid and math.isfinite(float(meas.gyro[2])):
+                x[32] = float(meas.gyro[2])
+        if not np.all(np.isfinite(x[NU])) or np.hypot(x[30], x[31]) > 10.0:
+            x[NU] = 0.0
+        # A second reset within a minute means the kept bias did not help: drop it then too.
+        b = x[B]
+        again = self.last_reset is not None and meas.t - self.last_reset[1] < 60.0
+        x[B] = np.where(np.isfinite(b) & (np.abs(b) <= self.bias_limit) & (not again), b, 0.0)
+        self._blend[:] = 0.0
+        self._blend_T = 0.0
+        self.resets[channel] += 1
+        self.last_reset = (channel, meas.t)
 
     def estimate(self, valid: bool = True) -> Estimate:
         x = self.x.tolist()

@@ -39,6 +39,10 @@ class Fault:
         return 1.0 + abs(self.magnitude) if self.mode == "noisy" else 1.0
 
 
+def _age(t: float, t_sample: float) -> float:
+    return t - t_sample if math.isfinite(t_sample) else 0.0
+
+
 def steps_per_sample(rate: float, dt: float) -> int:
     return max(1, int(round(1.0 / (rate * dt))))
 
@@ -187,7 +191,7 @@ class Sensors:
         m = Measurements(t=t, position=p.value.copy(), position_valid=p.valid, position_new=p.new and p.valid,
                          heading=h.value, heading_valid=h.valid, heading_new=h.new and h.valid,
                          accel=i.accel, accel_comp=i.accel_comp, gyro=i.gyro,
-                         imu_valid=i.valid)
+                         imu_valid=i.valid, position_age=_age(t, p.t_sample), heading_age=_age(t, h.t_sample))
         p.new = h.new = i.new = False
         return m
 

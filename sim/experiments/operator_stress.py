@@ -1,0 +1,257 @@
+"""Operator stress: seeded random trainee scripts in fast time, each ending in Auto position.
+
+    python -m sim.experiments.operator_stress --scenarios calm current training --scripts 200 --seed 1 \
+        --json out/operator_stress.json
+
+A script mixes full joystick deflections on all three axes (held 1-20 s), mode switches at random
+moments, setpoint jumps (up to 30 m and 180°), environment changes within the scenario schema's
+ranges and position-reference dropouts (up to 10 s). It ends with the joystick released and
+Auto position requested, then runs 120 s. Criteria (docs/experiments.md, "Operator stress"):
+  - the position estimate stays within 0.5 m of the vessel at every control instant;
+  - at most one estimate reset;
+  - 120 s after the last Auto position request the vessel holds within 0.3 m and 5° of its
+    setpoint with |r| < 1°/s (checked over the last 10 s).
+A script whose environment needs, over any 10 s, more than 80 % of the thrust capacity on an axis
+is counted apart, with the reason: the vessel is then swept away whatever the DP system does. `--only N` replays script N of each scenario and prints its timeline.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from sim.modes import MODES, DPSystem
+from sim.simulation import Simulation
+
+FINAL_S = 120.0
+HOLD = {"position_m": 0.3, "heading_deg": 5.0, "rate_deg_s": 1.0, "window_s": 10.0}
+EST_LIMIT_M = 0.5
+CAPACITY_SHARE = 0.8
+
+
+@dataclass
+class Action:
+    t: float
+    kind: str              # joystick | mode | setpoint | environment | dropout | restore | auto
+    args: dict = field(default_factory=dict)
+
+
+def make_script(rng: np.random.Generator) -> list[Action]:
+    """The random part of a script: 30-120 s of operator actions after a 2 s start."""
+    t, end, acts = 2.0, 2.0 + rng.uniform(30.0, 120.0), []
+    dropout_until = 0.0
+    while t < end:
+        k = rng.choice(["joystick", "mode", "setpoint", "environment", "dropout"], p=[0.35, 0.2, 0.15, 0.15, 0.15])
+        if k == "joystick":
+            hold = rng.uniform(1.0, 20.0)
+            acts.append(Action(t, "mode", {"mode": str(rng.choice(["joystick", "joystick_heading"]))}))
+            acts.append(Action(t, "joystick", {"axes": rng.uniform(-1.0, 1.0, 3).round(3).tolist()}))
+            acts.append(Action(t + hold, "joystick", {"axes": [0.0, 0.0, 0.0]}))
+            t += hold
+        elif k == "mode":
+            acts.append(Action(t, "mode", {"mode": str(rng.choice(MODES))}))
+        elif k == "setpoint":
+            d, b = rng.uniform(0.0, 30.0), rng.uniform(-math.pi, math.pi)
+            acts.append(Action(t, "setpoint", {"dn": d * math.cos(b), "de": d * math.sin(b),
+                                               "heading_deg": float(rng.uniform(-180.0, 180.0))}))
+        elif k == "environment":
+            # mostly what a basin can make, sometimes anything the schema allows
+            wild = rng.random() < 0.2
+            env = {"current": {"speed": float(rng.uniform(0, 5.0 if wild else 0.08)),
+                               "direction_deg": float(rng.uniform(-180, 180))},
+                   "wind": {"speed": float(rng.uniform(0, 30.0 if wild else 4.0)),
+                            "direction_deg": float(rng.uniform(-180, 180))}}
+            acts.append(Action(t, "environment", env))
+        elif t >= dropout_until:
+            dur = rng.uniform(0.5, 10.0)
+            acts.append(Action(t, "dropout", {"duration": dur}))
+            acts.append(Action(t + dur, "restore"))
+            dropout_until = t + dur
+        t += rng.uniform(0.5, 8.0)
+    # the trainee lets go of the stick and presses Auto position
+    t_final = max(t, dropout_until) + 0.5
+    acts.append(Action(t_final, "joystick", {"axes": [0.0, 0.0, 0.0]}))
+    acts.append(Action(t_final, "auto"))
+    return sorted(acts, key=lambda a: a.t)
+
+
+def script_rng(seed: int, scenario: str, index: int) -> np.random.Generator:
+    key = [int(seed), sum(ord(c) * 31 ** i for i, c in enumerate(scenario)) % (2 ** 32), int(index)]
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(key)))
+
+
+def _apply(sim: Simulation, dp: DPSystem, a: Action) -> None:
+    if a.kind == "joystick":
+        dp.set_joystick(*a.args["axes"])
+    elif a.kind == "mode":
+        dp.request_mode(a.args["mode"])
+    elif a.kind == "setpoint":
+        sp = dp.reference.setpoint
+        dp.set_setpoint(sp[0] + a.args["dn"], sp[1] + a.args["de"], math.radians(a.args["heading_deg"]))
+    elif a.kind == "environment":
+        sim.set_environment(a.args)
+    elif a.kind == "dropout":
+        sim.set_fault("position", "dropout")
+    elif a.kind == "restore":
+        sim.set_fault("position", "none")
+
+
+def run_script(scenario: str, seed: int, index: int, trace: bool = False) -> dict:
+    acts = make_script(script_rng(seed, scenario, index))
+    sim = Simulation.from_scenario(scenario, seed=seed * 1000 + index)
+    dp = DPSystem(sim.vessel, sim.scenario)
+    sim.gnc = dp
+    t_auto, worst_est, worst_t, alarms, log = None, 0.0, 0.0, set(), []
+    final: list[tuple] = []
+    env_sum, env_n, worst_env = np.zeros(3), 0, None
+    i = 0
+    t_end = math.inf
+    while sim.t < t_end:
+        while i < len(acts) and acts[i].t <= sim.t + 1e-9:
+            a = acts[i]
+            i += 1
+            if a.kind == "auto":
+                t_auto, t_end = sim.t, sim.t + FINAL_S
+            else:
+                _apply(sim, dp, a)
+            if trace:
+                log.append(f"{sim.t:7.2f} s  {a.kind} {a.args or ''}  -> mode {dp.mode}")
+        if t_auto is not None and dp.mode != "auto_position" and sim.step_count % 50 == 0:
+            ok, _ = dp.request_mode("auto_position")       # retried once a second while refused
+            if ok:
+                t_auto, t_end = sim.t, sim.t + FINAL_S
+        sim.step()
+        if sim.step_count % sim.control_every:
+            continue
+        est = dp.estimate
+        if est is not None and est.valid:
+            e = math.hypot(est.eta[0] - sim.x[0], est.eta[1] - sim.x[1])
+            if not math.isfinite(e) or e > worst_est:
+                worst_est, worst_t = e, sim.t
+        alarms.update(dp.alarms)
+        env_sum += sim.tau_env              # body frame, like the capacity; 10 s block means
+        env_n += 1
+        if env_n * sim.control_period >= 10.0:
+            share = np.abs(env_sum / env_n) / dp.capacity
+            if worst_env is None or share.max() > worst_env[0].max():
+                worst_env = (share, env_sum / env_n, sim.t)
+            env_sum, env_n, worst_env = np.zeros(3), 0, None
+        if t_auto is not None and dp.mode == "auto_position":
+            sp = dp.reference.setpoint
+            final.append((sim.t, math.hypot(sim.x[0] - sp[0], sim.x[1] - sp[1]),
+                          abs(math.degrees(math.remainder(sim.x[2] - sp[2], 2 * math.pi))),
+                          abs(math.degrees(sim.x[5]))))
+    res = {"scenario": scenario, "index": index, "seed": seed, "actions": len(acts),
+           "worst_estimate_m": worst_est, "worst_estimate_t": worst_t,
+           "resets": int(sum(dp.observer.resets.values())) if hasattr(dp.observer, "resets") else 0,
+           "alarms": sorted({a.split(":")[0] for a in alarms})}
+    res.update(_final_verdict(final, t_auto, worst_env, dp.capacity))
+    res["pass"] = (res["recovered"] and worst_est < EST_LIMIT_M and res["resets"] <= 1) and not res["exceeds"]
+    res["replay"] = (f"python -m sim.experiments.operator_stress --scenarios {scenario} --seed {seed} "
+                     f"--only {index}")
+    if trace:
+        res["trace"] = log
+    return res
+
+
+def _final_verdict(final: list[tuple], t_auto, worst_env, capacity: np.ndarray) -> dict:
+    out = {"t_auto": t_auto, "final_position_m": None, "final_heading_deg": None, "final_rate_deg_s": None,
+           "recover_s": None, "recovered": False, "exceeds": None}
+    if worst_env is not None and np.any(worst_env[0] > CAPACITY_SHARE):
+        share, mean, t = worst_env
+        j = int(np.argmax(share))
+        out["exceeds"] = (f"environment needed {share[j]:.0%} of the {('surge', 'sway', 'yaw')[j]} capacity "
+                          f"({abs(mean[j]):.2f} of {capacity[j]:.2f}) in the 10 s before t = {t:.0f} s")
+    if not final:
+        return out
+    arr = np.array(final)
+    t, ep, eh, er = arr.T
+    out.update(final_position_m=float(ep[-1]), final_heading_deg=float(eh[-1]), final_rate_deg_s=float(er[-1]))
+    inside = (ep < HOLD["position_m"]) & (eh < HOLD["heading_deg"]) & (er < HOLD["rate_deg_s"])
+    outside = np.flatnonzero(~inside)
+    t_in = t[0] if outside.size == 0 else (t[outside[-1] + 1] if outside[-1] + 1 < t.size else math.inf)
+    out["recover_s"] = float(t_in - t_auto) if math.isfinite(t_in) else None
+    out["recovered"] = bool(math.isfinite(t_in) and t[-1] - t_in >= HOLD["window_s"] - 1e-6)
+    return out
+
+
+def _one(job):
+    return run_script(*job)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--scenarios", nargs="+", default=["calm", "current", "training"])
+    ap.add_argument("--scripts", type=int, default=200)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--only", type=int, default=None, help="replay one script index and print its timeline")
+    ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--json", type=Path, default=None)
+    a = ap.parse_args(argv)
+    if a.only is not None:
+        for scn in a.scenarios:
+            r = run_script(scn, a.seed, a.only, trace=True)
+            print("\n".join(r.pop("trace")))
+            print(json.dumps(r, indent=1))
+        return 0
+    jobs = [(scn, a.seed, i) for scn in a.scenarios for i in range(a.scripts)]
+    if a.workers > 1:
+        with ProcessPoolExecutor(a.workers) as ex:
+            results = list(ex.map(_one, jobs, chunksize=4))
+    else:
+        results = [_one(j) for j in jobs]
+    summary = summarise(results)
+    print(report(summary))
+    if a.json:
+        a.json.parent.mkdir(parents=True, exist_ok=True)
+        a.json.write_text(json.dumps({"summary": summary, "scripts": results}, indent=1))
+    return 0 if summary["failed"] == 0 else 1
+
+
+def summarise(results: list[dict]) -> dict:
+    apart = [r for r in results if r["exceeds"]]
+    judged = [r for r in results if not r["exceeds"]]
+    failed = [r for r in judged if not r["pass"]]
+    worst = sorted(judged, key=lambda r: (r["pass"], -r["worst_estimate_m"]))[:5]
+    per = {}
+    for r in results:
+        p = per.setdefault(r["scenario"], {"scripts": 0, "passed": 0, "apart": 0})
+        p["scripts"] += 1
+        p["passed"] += bool(r["pass"])
+        p["apart"] += bool(r["exceeds"])
+    return {"scripts": len(results), "passed": len(judged) - len(failed), "failed": len(failed),
+            "apart": len(apart), "per_scenario": per,
+            "worst_estimate_m": max((r["worst_estimate_m"] for r in judged), default=0.0),
+            "max_recover_s": max((r["recover_s"] or 0.0 for r in judged), default=0.0),
+            "resets": sum(r["resets"] for r in judged),
+            "worst": [{k: r[k] for k in ("scenario", "index", "pass", "worst_estimate_m", "resets",
+                                         "final_position_m", "final_heading_deg", "recover_s", "replay")}
+                      for r in worst],
+            "apart_reasons": [f"{r['scenario']} #{r['index']}: {r['exceeds']}" for r in apart]}
+
+
+def report(s: dict) -> str:
+    lines = [f"operator stress: {s['passed']} of {s['scripts'] - s['apart']} passed, {s['failed']} failed, "
+             f"{s['apart']} counted apart (environment beyond the thrust capacity)"]
+    for scn, p in s["per_scenario"].items():
+        lines.append(f"  {scn:10s} {p['passed']:4d} passed of {p['scripts'] - p['apart']:4d}  ({p['apart']} apart)")
+    lines.append(f"  worst estimate error {s['worst_estimate_m']:.3f} m (limit {EST_LIMIT_M}), longest recovery "
+                 f"{s['max_recover_s']:.1f} s, {s['resets']} estimate resets in all")
+    lines.append("worst cases:")
+    for w in s["worst"]:
+        fp = "-" if w["final_position_m"] is None else f"{w['final_position_m']:.3f} m"
+        fh = "-" if w["final_heading_deg"] is None else f"{w['final_heading_deg']:.2f}°"
+        lines.append(f"  {'pass' if w['pass'] else 'FAIL'} {w['scenario']} #{w['index']}: estimate {w['worst_estimate_m']:.3f} m, "
+                     f"final {fp} / {fh}, resets {w['resets']}, recovered after {w['recover_s']} s\n    {w['replay']}")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
