@@ -33,6 +33,9 @@ AUTO_AXES = {"standby": (False, False, False), "joystick": (False, False, False)
              "auto_position": (True, True, True)}
 
 
+DEMAND_LIMIT = 2.0    # the demand is clipped at this multiple of the per-axis capacity
+
+
 def _validated(model: type[BaseModel], base: BaseModel, values: dict) -> BaseModel:
     """Merge values into base and validate; errors name the field and its allowed range."""
     try:
@@ -97,6 +100,9 @@ class DPSystem:
         self._initial_setpoint = None
         self.gains_version = 0
         self.alarms: list[str] = []
+        self.overload_time = 10.0             # [s] demand beyond capacity before the alarm
+        self._overload_t = 0.0
+        self._overload_msg = ""
         self._dropped: str | None = None      # why an auto mode was left, shown until the next mode request
 
     # ================================================================== operator commands
@@ -271,7 +277,7 @@ class DPSystem:
         else:
             tau_raw = self._raw_tau(est, axes)
             off = self._blend_offset(tau_raw)
-            tau = tau_raw + off if off is not None else tau_raw
+            tau = self._bounded(tau_raw + off if off is not None else tau_raw)
             cmd = self.allocator.allocate(tau)
             if any(axes):
                 # anti-windup sees what the allocation could not give on the controller's share
@@ -303,6 +309,24 @@ class DPSystem:
         if self.mode == "auto_heading":
             return np.array([0.0, 0.0, tau_c[2]])
         return tau_c
+
+    def _bounded(self, tau: np.ndarray) -> np.ndarray:
+        """The demand sent to the allocation: finite, and at most DEMAND_LIMIT × the capacity per axis
+        (more cannot be given anyway; 1e27 N made the QP fail). A demand held beyond the capacity
+        for `overload_time` raises an alarm: the loop is unstable or the environment too strong."""
+        lim = DEMAND_LIMIT * self.capacity
+        if not np.all(np.isfinite(tau)):
+            self._overload_t = max(self._overload_t, self.overload_time)
+            self._overload_msg = "DP demand not finite: thrust zeroed; check the gains"
+            return np.zeros(3)
+        over = np.abs(tau) > self.capacity
+        self._overload_t = self._overload_t + self.h if over.any() else 0.0
+        if over.any():
+            j = int(np.argmax(np.abs(tau) / self.capacity))
+            self._overload_msg = (f"DP demand beyond the thrust capacity for {self._overload_t:.0f} s "
+                                  f"({('surge', 'sway', 'yaw')[j]} {abs(tau[j]) / self.capacity[j]:.1f}×): "
+                                  "loop unstable or environment too strong")
+        return np.clip(tau, -lim, lim)
 
     def _nudge(self, est) -> None:
         """Joystick in DP moves the setpoint (body-axis nudges at half the reference speed limit)."""
@@ -415,6 +439,8 @@ class DPSystem:
         if self.mode != "standby" and any(self.saturated.tolist()):
             a.append("thrust saturated")
         a.extend(self._estimate_alarms(meas.t))
+        if self.mode != "standby" and self._overload_t >= self.overload_time:
+            a.append(self._overload_msg)
         if self._dropped is not None:
             a.append(self._dropped)
         self.alarms = a

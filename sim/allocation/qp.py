@@ -145,6 +145,7 @@ class QPAllocator(Allocator):
         return best
 
     _u_prev = None
+    _combo = None
 
     def reset(self) -> None:
         self._u_prev = None
@@ -155,6 +156,10 @@ class QPAllocator(Allocator):
         self.attainable = best is not None
         if best is None:
             best = self._solve(tau, True, rate) or self._solve(tau, True, False)
+        if best is None:
+            # the solver found nothing (e.g. an absurd demand): hold the last forces, never raise
+            u = self._u_prev if self._u_prev is not None else np.zeros(5)
+            best = (math.inf, np.array(u, float), self._combo or self.combos[0])
         _, u, combo = best
         self.piece, self._combo = combo[0], combo
         self._u_prev = u

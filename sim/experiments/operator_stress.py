@@ -75,8 +75,10 @@ def make_script(rng: np.random.Generator) -> list[Action]:
             acts.append(Action(t + dur, "restore"))
             dropout_until = t + dur
         t += rng.uniform(0.5, 8.0)
-    # the trainee lets go of the stick and presses Auto position
+    # the trainee takes the stick, lets go and presses Auto position (so the final setpoint is where
+    # the vessel stops, not a 30 m jump still being travelled at the reference model's speed)
     t_final = max(t, dropout_until) + 0.5
+    acts.append(Action(t_final, "mode", {"mode": "joystick"}))
     acts.append(Action(t_final, "joystick", {"axes": [0.0, 0.0, 0.0]}))
     acts.append(Action(t_final, "auto"))
     return sorted(acts, key=lambda a: a.t)
@@ -118,6 +120,7 @@ def run_script(scenario: str, seed: int, index: int, trace: bool = False) -> dic
             a = acts[i]
             i += 1
             if a.kind == "auto":
+                ok, _ = dp.request_mode("auto_position")
                 t_auto, t_end = sim.t, sim.t + FINAL_S
             else:
                 _apply(sim, dp, a)
@@ -136,13 +139,13 @@ def run_script(scenario: str, seed: int, index: int, trace: bool = False) -> dic
             if not math.isfinite(e) or e > worst_est:
                 worst_est, worst_t = e, sim.t
         alarms.update(dp.alarms)
-        env_sum += sim.tau_env              # body frame, like the capacity; 10 s block means
+        env_sum += np.abs(env_load(sim))   # body frame, like the capacity; 10 s block means
         env_n += 1
         if env_n * sim.control_period >= 10.0:
-            share = np.abs(env_sum / env_n) / dp.capacity
+            share = env_sum / env_n / dp.capacity
             if worst_env is None or share.max() > worst_env[0].max():
                 worst_env = (share, env_sum / env_n, sim.t)
-            env_sum, env_n, worst_env = np.zeros(3), 0, None
+            env_sum, env_n = np.zeros(3), 0
         if t_auto is not None and dp.mode == "auto_position":
             sp = dp.reference.setpoint
             final.append((sim.t, math.hypot(sim.x[0] - sp[0], sim.x[1] - sp[1]),
@@ -159,6 +162,15 @@ def run_script(scenario: str, seed: int, index: int, trace: bool = False) -> dic
     if trace:
         res["trace"] = log
     return res
+
+
+def env_load(sim: Simulation) -> np.ndarray:
+    """Environmental force the thrusters must counter to hold still: wind and wave drift plus the
+    current's drag on a vessel at rest, D_L ν_c (the plant's linear damping acts on ν_r)."""
+    c, s = math.cos(sim.x[2]), math.sin(sim.x[2])
+    vn = sim.current.velocity_n
+    nu_c = np.array([c * vn[0] + s * vn[1], -s * vn[0] + c * vn[1], 0.0])
+    return np.asarray(sim.tau_env) + sim.model.D @ nu_c
 
 
 def _final_verdict(final: list[tuple], t_auto, worst_env, capacity: np.ndarray) -> dict:
