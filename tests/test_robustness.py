@@ -1,0 +1,167 @@
+"""The DP system as a trainee drives it: full joystick, spins, Auto position at speed, faults,
+absurd commands (docs/decisions.md, "Observer at high rate of turn", "Innovation supervisor")."""
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from sim.config import load_vessel
+from sim.experiments.operator_stress import run_script
+from sim.modes import DPSystem
+from sim.observer import ObserverGains, build_observer, frozen_rate_matrix, position_only_gains, vessel_matrices
+from sim.simulation import Simulation
+from sim.vessel import VesselModel
+
+RATES = np.radians([0, 20, 40, 60, 90, 120, 180])
+
+
+def worst_frozen(g: ObserverGains) -> float:
+    v = load_vessel("cybership2")
+    M, D = vessel_matrices(v)
+    A, Bu, *_ = build_observer(M, D, g)
+    plant = VesselModel(v)
+    return max(np.linalg.eigvals(frozen_rate_matrix(A, Bu, s * r, g, plant, u=u)).real.max()
+               for s in (-1, 1) for r in RATES for u in (0.0, 1.0, 2.5))
+
+
+def test_error_dynamics_hurwitz_at_every_rate_and_speed():
+    assert worst_frozen(ObserverGains()) < -0.02
+    assert worst_frozen(position_only_gains()) < -0.02
+
+
+def test_body_fixed_accelerometer_states_are_unstable_when_turning():
+    # the defect this design removes: a_f and a_w held in body axes
+    assert worst_frozen(ObserverGains(accel_filter_earth=False)) > 0.05
+
+
+def _dp(scenario="calm", seed=1):
+    sim = Simulation.from_scenario(scenario, seed=seed)
+    dp = DPSystem(sim.vessel, sim.scenario)
+    sim.gnc = dp
+    sim.run(2.0)
+    return sim, dp
+
+
+def _est_err(sim, dp):
+    return math.hypot(dp.estimate.eta[0] - sim.x[0], dp.estimate.eta[1] - sim.x[1])
+
+
+@pytest.mark.parametrize("scenario,joy,secs", [("calm", (0, 0, 1.0), 20), ("calm", (0.6, 0, 0.6), 10),
+                                               ("training", (1.0, 0, 0), 15)])
+def test_full_joystick_then_auto_position_recovers(scenario, joy, secs):
+    sim, dp = _dp(scenario)
+    dp.request_mode("joystick")
+    dp.set_joystick(*joy)
+    worst = 0.0
+    for _ in range(int(secs / sim.dt)):
+        sim.step()
+        worst = max(worst, _est_err(sim, dp))
+    dp.set_joystick(0, 0, 0)
+    assert dp.request_mode("auto_position") == (True, "")
+    for _ in range(int(90 / sim.dt)):
+        sim.step()
+        worst = max(worst, _est_err(sim, dp))
+    sp = dp.reference.setpoint
+    assert worst < 0.2
+    assert math.hypot(sim.x[0] - sp[0], sim.x[1] - sp[1]) < 0.3
+    assert abs(math.degrees(math.remainder(sim.x[2] - sp[2], 2 * math.pi))) < 5.0
+    assert abs(math.degrees(sim.x[5])) < 1.0
+
+
+def test_position_jump_is_rejected_then_the_estimate_resets():
+    sim, dp = _dp()
+    dp.request_mode("auto_position")
+    sim.run(5.0)
+    sim.set_fault("position", "jump", 2.0)           # the reference now reads 2 m North
+    sim.run(0.5)
+    assert any(a.startswith("position reference rejected") for a in dp.alarms)
+    sim.run(3.0)
+    assert dp.observer.resets["position"] == 1
+    assert any(a == "position estimate reset from the reference" for a in dp.alarms)
+    assert abs(dp.estimate.eta[0] - (sim.x[0] + 2.0)) < 0.1    # it follows the (only) reference
+
+
+def test_scattered_heading_is_never_followed():
+    sim, dp = _dp()
+    dp.request_mode("auto_position")
+    sim.run(5.0)
+    sim.set_fault("heading", "noisy", 768)           # heading noise std 768 × 0.2°: anywhere on the circle
+    worst = 0.0
+    for _ in range(int(30 / sim.dt)):
+        sim.step()
+        worst = max(worst, abs(math.remainder(dp.estimate.eta[2] - sim.x[2], 2 * math.pi)))
+    assert dp.observer.resets["heading"] == 0
+    assert math.degrees(worst) < 5.0
+    assert dp.mode == "auto_position"
+
+
+def test_three_command_case_stays_alive_bounded_and_recovers():
+    """allocation qp + heading noisy 768 + Auto position once sent τ to 3.6e27 and killed the QP."""
+    server = pytest.importorskip("server.session")
+    from server.commands import parse_command
+    sim, dp = _dp("training")
+    for kind, body in (("allocation", {"method": "qp"}),
+                       ("fault", {"target": "heading", "mode": "noisy", "magnitude": 768}),
+                       ("mode", {"mode": "auto_position"})):
+        server.apply_command(sim, dp, parse_command(kind, body))
+    peak = 0.0
+    for _ in range(int(40 / sim.dt)):
+        sim.step()
+        peak = max(peak, float(np.max(np.abs(dp.tau_cmd) / dp.capacity)))
+    assert peak <= 2.0 + 1e-9
+    assert np.all(np.isfinite(sim.x))
+    server.apply_command(sim, dp, parse_command("fault", {"target": "heading", "mode": "none", "magnitude": 0}))
+    sim.run(60.0)
+    sp = dp.reference.setpoint
+    assert dp.mode == "auto_position"
+    assert math.hypot(sim.x[0] - sp[0], sim.x[1] - sp[1]) < 0.3
+
+
+COMMANDS = st.one_of(
+    st.tuples(st.just("mode"), st.fixed_dictionaries({"mode": st.sampled_from(
+        ["standby", "joystick", "joystick_heading", "auto_heading", "auto_position"])})),
+    st.tuples(st.just("joystick"), st.fixed_dictionaries({a: st.floats(-1, 1) for a in ("surge", "sway", "yaw")})),
+    st.tuples(st.just("setpoint"), st.fixed_dictionaries({"north": st.floats(-30, 30), "east": st.floats(-30, 30),
+                                                          "heading_deg": st.floats(-180, 180)})),
+    st.tuples(st.just("allocation"), st.fixed_dictionaries({"method": st.sampled_from(["pinv", "qp", "rudder"])})),
+    st.tuples(st.just("fault"), st.fixed_dictionaries({
+        "target": st.sampled_from(["position", "heading", "imu"]),
+        "mode": st.sampled_from(["none", "dropout", "freeze", "jump", "drift", "noisy"]),
+        "magnitude": st.floats(-1000, 1000)})),
+    st.tuples(st.just("fault"), st.fixed_dictionaries({
+        "target": st.sampled_from(["port", "starboard", "bow"]), "mode": st.sampled_from(["none", "trip"]),
+        "magnitude": st.just(0.0)})),
+    st.tuples(st.just("preset"), st.fixed_dictionaries({"name": st.sampled_from(["pid", "low", "high", "ch7", "default"])})),
+)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(st.tuples(COMMANDS, st.floats(0.1, 8.0)), min_size=1, max_size=8))
+def test_random_valid_commands_keep_everything_finite_and_bounded(script):
+    from server.commands import CommandError, parse_command
+    from server.session import apply_command
+    sim, dp = _dp("training")
+    for (kind, body), hold in script:
+        try:
+            apply_command(sim, dp, parse_command(kind, body))
+        except CommandError:
+            pass                                      # a refusal is an answer, not a crash
+        for _ in range(int(hold / sim.dt)):
+            sim.step()
+            assert np.all(np.abs(dp.tau_cmd) <= 2.0 * dp.capacity + 1e-9)
+        assert np.all(np.isfinite(sim.x)) and np.all(np.isfinite(dp.tau_cmd))
+        if dp.estimate is not None:
+            assert np.all(np.isfinite(dp.estimate.eta))
+
+
+def test_operator_stress_short_run():
+    """Seven seeded scripts per scenario in fast time (the full run: docs/experiments.md)."""
+    results = [run_script(scn, 1, i) for scn in ("calm", "current", "training") for i in range(7)]
+    judged = [r for r in results if not r["exceeds"]]
+    assert len(judged) >= 15
+    for r in results:
+        assert math.isfinite(r["worst_estimate_m"])
+    passed = sum(r["pass"] for r in judged)
+    assert passed >= 0.85 * len(judged), [r["replay"] for r in judged if not r["pass"]]
