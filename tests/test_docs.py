@@ -17,7 +17,7 @@ HTML_ANCHOR = re.compile(r"<a\s+(?:id|name)=\"([^\"]+)\"")
 HEADING = re.compile(r"^\s{0,3}(#{1,6})\s+(.*?)\s*#*\s*$")
 # Outside material: the development digests and seeds, tracker issue numbers, acceptance-test IDs.
 # Written with character classes so this file does not contain the strings it forbids.
-OUTSIDE = re.compile(r"shared[/]|spec[/]|[Ii]ssue [0-9]|AT-[0-9]")
+OUTSIDE = re.compile(r"shared[/]|\.\./shared\b|spec[/]|[Ii]ssue [0-9]|AT-[0-9]")
 # File names of those digests. Three of them are also pages of docs/theory/, so a mention of those counts as
 # outside unless it is a link that resolves or a path under theory/.
 DIGESTS = re.compile(r"(?<![\w/-])(vessel-environment|console|anchors|stack|style|fossen-unified-model)\.md\b")
