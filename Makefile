@@ -1,6 +1,6 @@
 # Two commands do all the set-up on a fresh Debian machine:
 #   make run   [PORT=8000]  -> venv, install, start the console at http://127.0.0.1:$(PORT)
-#   make test               -> venv, test extras, Debian chromium, the test suite
+#   make test               -> venv, test extras, Debian chromium, ruff, the test suite
 PYTHON ?= python3
 PORT ?= 8000
 HOST ?= 127.0.0.1
@@ -8,7 +8,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 PIP := $(VENV)/bin/pip
 
-.PHONY: run test install install-test web chromium experiments bench clean
+.PHONY: run test lint install install-test web chromium experiments bench clean
 
 $(VENV)/.installed: pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -40,8 +40,12 @@ chromium:
 run: install
 	$(PY) -m server --host $(HOST) --port $(PORT)
 
-test: install-test
+test: install-test lint
 	$(PY) -m pytest
+
+# ruff with the rule set of pyproject.toml ([tool.ruff]); `$(PY) -m ruff check --fix ...` sorts imports.
+lint: install-test
+	$(PY) -m ruff check sim server tests bench
 
 experiments: install
 	$(PY) -m sim.experiments.rudder_step --alpha-max 0 10 20 32 --json out/rudder_step.json --plot docs/img/rudder_step.png

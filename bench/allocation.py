@@ -53,7 +53,7 @@ def main() -> int:
     taus = tau_sequence(vessel, args.calls)
     full = {m: [] for m in METHODS}
     stage = {m: [] for m in METHODS}
-    for m, a in allocs.items():                               # warm-up
+    for a in allocs.values():                                 # warm-up
         time_calls(a.allocate, taus[:200])
     for _ in range(args.repeats):
         for m, a in allocs.items():

@@ -115,7 +115,7 @@ def bare_session_cost(seconds: float = 5.0) -> float:
     every = int(round(1.0 / RATE / sim.dt * 1000))  # frames: 20 Hz on a 50 Hz step grid → every 2.5 steps
     t0 = time.process_time()
     acc = 0
-    for k in range(n):
+    for _k in range(n):
         sim.step()
         acc += 1000
         if acc >= every:
@@ -240,8 +240,10 @@ def main() -> int:
             r["overhead_ratio"] = r["cpu_per_session_pct"] / (100 * bare)
             rows.append(r)
             print(f"N={n:4d}  steps/s {r['steps_per_s']:7.0f}  lateness p50 {r['lateness_p50_ms']:6.2f} ms  "
-                  f"p99 {r['lateness_p99_ms']:6.2f} ms  max {r['lateness_max_ms']:6.1f} ms  overruns {r['overruns']:.0f}  "
-                  f"frames/s {r['frames_per_s']:7.1f} ({r['frames_per_s_per_client']:.1f}/client, dropped {r['dropped']:.0f})  "
+                  f"p99 {r['lateness_p99_ms']:6.2f} ms  max {r['lateness_max_ms']:6.1f} ms  overruns "
+                  f"{r['overruns']:.0f}  "
+                  f"frames/s {r['frames_per_s']:7.1f} ({r['frames_per_s_per_client']:.1f}/client, dropped "
+                  f"{r['dropped']:.0f})  "
                   f"server CPU {r['server_cpu_cores']:.2f} cores = {r['cpu_per_session_pct']:.2f} %/session "
                   f"(x{r['overhead_ratio']:.2f} baseline)  clients CPU {r['bench_client_cpu_cores']:.2f} cores  "
                   f"other load {r['other_load_cores']:.2f} cores  "

@@ -21,9 +21,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from sim.simulation import Simulation  # noqa: E402
-
 import peer  # noqa: E402
+
+from sim.simulation import Simulation  # noqa: E402
 
 
 def ours(steps: int) -> float:
@@ -80,7 +80,8 @@ def main() -> None:
     print(f"peer: PythonVehicleSimulator supply DP loop ({origin})")
     print(f"ours, physics step (vessel+actuators+environment+sensors): {ma * 1e6:8.1f} us")
     print(f"peer, supply DP loop step:                                 {mb * 1e6:8.1f} us")
-    print(f"ratio ours/peer: {ma / mb:.2f}  (goal <= 0.50)   [medians: {da * 1e6:.1f} / {db * 1e6:.1f} us = {da / db:.2f}]")
+    print(f"ratio ours/peer: {ma / mb:.2f}  (goal <= 0.50)   "
+          f"[medians: {da * 1e6:.1f} / {db * 1e6:.1f} us = {da / db:.2f}]")
     if c:
         mc = min(c)
         print(f"ours incl. DP system (observer+controller+allocation at 25 Hz): {mc * 1e6:8.1f} us/step, "

@@ -52,7 +52,8 @@ class GainsCmd(Cmd):
             if isinstance(v, list) and all(isinstance(x, int | float) and not isinstance(x, bool)
                                            and math.isfinite(x) for x in v):
                 continue
-            raise ValueError(f"{name}: must be a finite number, a list of finite numbers, a boolean or a name, got {v!r}")
+            raise ValueError(f"{name}: must be a finite number, a list of finite numbers, a boolean or a name, got "
+                             f"{v!r}")
         return values
 
 

@@ -35,7 +35,7 @@ class SessionRecord:
     token: str
     scenario: str
     seed: int
-    worker: "Worker"
+    worker: Worker
     created: float = field(default_factory=time.monotonic)
     last_active: float = field(default_factory=time.monotonic)
     clients: dict[int, ClientStream] = field(default_factory=dict)
@@ -52,7 +52,7 @@ class SessionRecord:
 class Worker:
     """One session worker: a spawned process (a thread with mode="thread", for debugging) and its channel."""
 
-    def __init__(self, index: int, engine: "Engine", mode: str):
+    def __init__(self, index: int, engine: Engine, mode: str):
         self.index = index
         self.mode = mode
         self.sessions: set[str] = set()

@@ -60,7 +60,7 @@ def hull_mesh(length: float = 1.255, beam: float = 0.29, draft: float = 0.11, fr
         faces += [(i * m, i * m + m - 1, (i + 1) * m), ((i + 1) * m, i * m + m - 1, (i + 1) * m + m - 1)]
     # transom and stem: fans around the centre of the end sections
     centres = []
-    for i in (0, n_x - 1):
+    for _ in (0, n_x - 1):
         centres.append(len(verts) + len(centres))
     ends = np.array([[x[0], 0.0, verts[:m, 2].mean()], [x[-1], 0.0, verts[-m:, 2].mean()]])
     for ci, i in zip(centres, (0, n_x - 1)):

@@ -72,7 +72,8 @@ class PresetStore:
 
     def save(self, name: object, gains: object, schema: dict | None) -> dict:
         if not isinstance(name, str) or not NAME.match(name):
-            raise CommandError(422, "name: 1-64 characters: letters, digits, space, _ . - (starting with a letter or digit)")
+            raise CommandError(422, "name: 1-64 characters: letters, digits, space, _ . - (starting with a letter or "
+                                    "digit)")
         check_gain_set(gains, schema)
         with self.lock:
             self.presets[name] = gains   # type: ignore[assignment]

@@ -17,7 +17,8 @@ import itertools
 import logging
 import threading
 import traceback
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 from server.errors import CommandError
 
@@ -73,7 +74,7 @@ class Channel:
     async def wait(self, op: str, fut: asyncio.Future, timeout: float) -> Any:
         try:
             return await asyncio.wait_for(fut, timeout)
-        except asyncio.TimeoutError:
+        except TimeoutError:
             raise CommandError(504, f"{op}: {self.name} did not answer within {timeout:g} s") from None
 
     def notify(self, op: str, args: dict | None = None) -> None:

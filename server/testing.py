@@ -37,7 +37,7 @@ class ServerProcess:
         self.log_path = Path(tempfile.mkstemp(prefix="dpserver-", suffix=".log")[1])
         self._lines: list[str] = []
 
-    def start(self) -> "ServerProcess":
+    def start(self) -> ServerProcess:
         cmd = [sys.executable, *self.launcher, "--port", str(self.port), "--log-level", "warning", *self.args]
         if "--viser-port" not in self.args and "--no-viser" not in self.args:
             cmd += ["--viser-port", "0"]
@@ -103,7 +103,7 @@ class ServerProcess:
     def log(self) -> str:
         return "".join(self._lines)
 
-    def __enter__(self) -> "ServerProcess":
+    def __enter__(self) -> ServerProcess:
         return self.start()
 
     def __exit__(self, *exc) -> None:

@@ -15,8 +15,9 @@ import logging
 import multiprocessing as mp
 import os
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from server.rpc import Channel, answer
 from server.rpc import progress as send_progress

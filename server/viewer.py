@@ -60,7 +60,8 @@ class HullView:
         sc.configure_environment_map(hdri=hdri)
         # The console embeds this view in a small panel: fold viser's control panel away so it does
         # not cover the hull, and drop the logo and the share button (the share tunnel is external).
-        self.server.gui.configure_theme(control_layout="fixed", control_width="small", show_logo=False, show_share_button=False)
+        self.server.gui.configure_theme(control_layout="fixed", control_width="small", show_logo=False,
+                                        show_share_button=False)
         # Vessel-centred: the hull stays above the origin (camera controls keep working) and the world
         # (grid, setpoint) is shifted by −(N, E), so the grid lines show the motion.
         self.world = sc.add_frame("/world", show_axes=False)

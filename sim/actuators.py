@@ -44,7 +44,7 @@ class Geometry:
     xy: np.ndarray
 
     @classmethod
-    def of(cls, vessel: Vessel) -> "Geometry":
+    def of(cls, vessel: Vessel) -> Geometry:
         a = vessel.actuators
         return cls(np.array([a.port_xy, a.starboard_xy, (a.bow_x, 0.0)], dtype=float))
 

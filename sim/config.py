@@ -180,9 +180,10 @@ class Waves(Strict):
     rao_surge: float = F(0.5, 0.0, 5.0, "m/m", "WF surge motion per wave amplitude [A]")
     rao_sway: float = F(0.5, 0.0, 5.0, "m/m", "WF sway motion per wave amplitude [A]")
     rao_yaw: float = F(0.02, 0.0, 5.0, "rad/m", "WF yaw per wave amplitude [A]")
-    rao_rolloff: float = F(4.0, 0.0, 8.0, "-", "RAO shape 2/(1+(ω/ω_p)^n): the rao_* values hold at ω_p, waves much shorter "
-                           "than the hull move it less [A]; 0 = flat")
-    drift_coefficient: float = F(700.0, 0.0, 1e9, "N/m^2", "H_W: mean drift force per squared wave amplitude [A] (≈ ½ρgB·R², R² = 0.5)")
+    rao_rolloff: float = F(4.0, 0.0, 8.0, "-", "RAO shape 2/(1+(ω/ω_p)^n): the rao_* values hold at ω_p, waves "
+                           "much shorter than the hull move it less [A]; 0 = flat")
+    drift_coefficient: float = F(700.0, 0.0, 1e9, "N/m^2", "H_W: mean drift force per squared wave amplitude [A] (≈ "
+                                                           "½ρgB·R², R² = 0.5)")
 
 
 class Environment(Strict):

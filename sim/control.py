@@ -123,8 +123,8 @@ def synthesise(g: ControllerGains, M: np.ndarray, D: np.ndarray) -> GainMatrices
 def closed_loop_matrix(K: GainMatrices, M: np.ndarray, D: np.ndarray, afb: bool = True) -> np.ndarray:
     """A_c of (5.50) on x_e = [ξ; η_e; ν_e; a_f] (ψ = 0); (5.21) when afb is False."""
     Mi = np.linalg.inv(M)
-    Z, I = np.zeros((3, 3)), np.eye(3)
-    top = [np.hstack([Z, I, Z]), np.hstack([Z, Z, I]), np.hstack([-Mi @ K.Ki, -Mi @ K.Kp, -Mi @ (D + K.Kd)])]
+    Z, I3 = np.zeros((3, 3)), np.eye(3)
+    top = [np.hstack([Z, I3, Z]), np.hstack([Z, Z, I3]), np.hstack([-Mi @ K.Ki, -Mi @ K.Kp, -Mi @ (D + K.Kd)])]
     if not afb:
         return np.vstack(top)
     Bm = (1.0 / K.t_f) * PI_SURGE_SWAY @ Mi                         # B_M = B_f Π M⁻¹

@@ -23,10 +23,10 @@ from sim.allocation import METHODS, make_allocator
 from sim.config import ControlSettings, Scenario, Vessel, format_validation_error
 from sim.control import PRESETS, Controller, ControllerGains, preset
 from sim.interfaces import ActuatorCommand, Measurements
+from sim.names import MODES
 from sim.observer import ObserverGains, make_observer, position_only_gains, rot, vessel_matrices
 from sim.reference import ReferenceGains, ReferenceModel, wrap
 
-from sim.names import MODES
 # controller axes per mode (surge, sway, yaw)
 AUTO_AXES = {"standby": (False, False, False), "joystick": (False, False, False),
              "joystick_heading": (False, False, True), "auto_heading": (False, False, True),
@@ -220,7 +220,8 @@ class DPSystem:
                 self._sync_capacity()
             out = {"method": self.allocation_method, **self.allocator.params.model_dump()}
         else:
-            raise ValueError(f"gain group: unknown group '{group}' (allowed: observer, controller, reference, allocation)")
+            raise ValueError(f"gain group: unknown group '{group}' (allowed: observer, controller, reference, "
+                             f"allocation)")
         self.gains_version += 1
         return out
 
@@ -450,7 +451,8 @@ class DPSystem:
         if not hasattr(obs, "gate_pos"):
             return []
         out = []
-        for name, gate, unit, k in (("position", obs.gate_pos, "m", 1.0), ("heading", obs.gate_head, "°", 180 / math.pi)):
+        gates = (("position", obs.gate_pos, "m", 1.0), ("heading", obs.gate_head, "°", 180 / math.pi))
+        for name, gate, unit, k in gates:
             if gate.rejecting:
                 why = "samples scattered" if gate.inconsistent else \
                     f"innovation {gate.innovation * k:.2f} {unit} beyond the gate {gate.limit * k:.2f} {unit}"
@@ -466,7 +468,8 @@ class DPSystem:
         obs = self.observer
         if hasattr(obs, "gate_head") and obs.gate_head.rejecting and obs.gate_head.bad_t > obs.gate_head.reset_time:
             return "heading estimate not trusted: heading reference rejected"
-        if axes[0] and hasattr(obs, "gate_pos") and obs.gate_pos.rejecting and obs.gate_pos.bad_t > obs.gate_pos.reset_time:
+        gp = getattr(obs, "gate_pos", None)
+        if axes[0] and gp is not None and gp.rejecting and gp.bad_t > gp.reset_time:
             return "position estimate not trusted: position reference rejected"
         return ""
 

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import cached_property
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
@@ -24,10 +23,9 @@ from scipy.linalg import expm
 
 from sim.config import Vessel
 from sim.frames import TWO_PI, rot, wrap
-from sim.innovation import RESET, REJECT, ChannelGate
+from sim.innovation import REJECT, RESET, ChannelGate
 from sim.interfaces import Measurements
 from sim.vessel import VesselModel
-
 
 # ------------------------------------------------------------------ state layout
 PW = slice(0, 12)        # p_w: N(0:4), E(4:8), ψ(8:12)
@@ -125,22 +123,31 @@ class ObserverGains(BaseModel):
     wave_period: float = _f(0.75, 0.2, 30.0, "s", "wave peak period T_p the notch is centred on (ω = 2π/T_p)")
     zeta: float = _f(0.1, 0.01, 1.0, "-", "relative damping ζ of the wave model (4.98)")
     delta: float = _f(10.0, 1.0, 100.0, "-", "notch damping δ ≥ 1: depth −20·p·log10(δ) dB at ω, p = 2 (4.101)")
-    cutoff_ratio: float = _f(0.1, 0.02, 10.0, "-", "LF cut-off ω_c/ω = k21/ω (4.101); the thesis asks ω_c ≥ ω (decisions.md)")
-    accel_cutoff_ratio: float = _f(0.5, 0.05, 10.0, "-", "accelerometer filter cut-off T_f⁻¹/ω (4.109 uses ω_c/ω; lower cuts the WF tail)")
-    accel_filter_order: int = _f(1, 1, 2, "-", "order of the accelerometer filter a_f: 1 = (4.76), 2 = two cascaded stages")
+    cutoff_ratio: float = _f(0.1, 0.02, 10.0, "-", "LF cut-off ω_c/ω = k21/ω (4.101); the thesis asks ω_c ≥ ω "
+                                                   "(decisions.md)")
+    accel_cutoff_ratio: float = _f(0.5, 0.05, 10.0, "-", "accelerometer filter cut-off T_f⁻¹/ω (4.109 uses ω_c/ω; "
+                                                         "lower cuts the WF tail)")
+    accel_filter_order: int = _f(1, 1, 2, "-", "order of the accelerometer filter a_f: 1 = (4.76), 2 = two cascaded "
+                                               "stages")
     lf_bandwidth: float = _f(0.1, 0.02, 2.0, "rad/s", "bandwidth ω_o of the LF velocity/bias loop (sets K61, K31)")
     bias_inv_time: float = _f(0.0, 0.0, 1.0, "1/s", "T_b⁻¹ of the bias model; 0 = pure integral action")
-    accel_weight: float = _f(0.95, 0.0, 0.95, "-", "K_a: 0 = model only, → 1 = accelerometer at LF (4.80); 1 leaves the bias unobservable")
+    accel_weight: float = _f(0.95, 0.0, 0.95, "-", "K_a: 0 = model only, → 1 = accelerometer at LF (4.80); 1 leaves "
+                                                   "the bias unobservable")
     recovery_time: float = _f(5.0, 0.0, 60.0, "s", "blend-in time of a returning position reference")
-    latency_compensation: bool = Field(True, description="bring held position/heading samples to the control instant (age × rate)")
-    gate_position: float = _f(0.25, 0.01, 100.0, "m", "innovation gate: a position sample farther from the prediction is rejected")
+    latency_compensation: bool = Field(True, description="bring held position/heading samples to the control instant "
+                                                         "(age × rate)")
+    gate_position: float = _f(0.25, 0.01, 100.0, "m", "innovation gate: a position sample farther from the prediction "
+                                                      "is rejected")
     gate_heading_deg: float = _f(10.0, 0.5, 90.0, "deg", "innovation gate on the heading")
-    reset_time: float = _f(2.0, 0.2, 60.0, "s", "rejection time after which a consistent reference re-initialises the estimate")
+    reset_time: float = _f(2.0, 0.2, 60.0, "s", "rejection time after which a consistent reference re-initialises the "
+                                                "estimate")
     wave_filter: bool = Field(True, description="notch out wave-frequency motion (K11, K42, K53 on)")
     use_accel: bool = Field(True, description="use the IMU surge/sway accelerations (y3)")
     use_yaw_rate: bool = Field(True, description="use the gyro yaw rate (y2)")
-    accel_filter_earth: bool = Field(True, description="keep the accelerometer filter a_f in Earth axes (False: body axes, unstable at high rate of turn)")
-    coriolis: bool = Field(True, description="model the Coriolis-centripetal force C(ν̂)ν̂ (2.63) at the estimated velocity")
+    accel_filter_earth: bool = Field(True, description="keep the accelerometer filter a_f in Earth axes (False: body "
+                                                       "axes, unstable at high rate of turn)")
+    coriolis: bool = Field(True, description="model the Coriolis-centripetal force C(ν̂)ν̂ (2.63) at the estimated "
+                                             "velocity")
 
     @property
     def omega(self) -> float:
@@ -179,7 +186,6 @@ def build_observer(M: np.ndarray, D: np.ndarray, g: ObserverGains,
     wg = tune(g.wave_period, g.delta, g.zeta, g.omega_c)
     wc = g.omega_c
     Aw = wave_block(wg.omega, g.zeta)
-    c4 = np.array([1.0, 0, 0, 0])
     use_acc = g.use_accel and imu_ok
     use_r = g.use_yaw_rate and imu_ok
     ka = g.accel_weight if use_acc else 0.0

@@ -16,7 +16,6 @@ from pydantic import BaseModel, ConfigDict, Field
 from sim.frames import S, rot, wrap  # noqa: F401 (re-exported for callers)
 
 
-
 def _f(default, lo, hi, unit, desc):
     return Field(default, ge=lo, le=hi, description=desc, json_schema_extra={"unit": unit})
 
@@ -79,8 +78,9 @@ class ReferenceModel:
         """Start at the vessel-origin state η (Earth frame) with η̇ (default 0), setpoint = there."""
         eta = np.asarray(eta, dtype=float)
         self.pos = eta + rot(eta[2]) @ self.gains.cor       # COR position (5.8) inverted
-        self.vel = np.zeros(3) if eta_dot is None else np.clip(np.asarray(eta_dot, float), -self.gains.v_max, self.gains.v_max)
-        self.acc = np.zeros(3) if eta_ddot is None else np.clip(np.asarray(eta_ddot, float), -self.gains.a_max, self.gains.a_max)
+        v_max, a_max = self.gains.v_max, self.gains.a_max
+        self.vel = np.zeros(3) if eta_dot is None else np.clip(np.asarray(eta_dot, float), -v_max, v_max)
+        self.acc = np.zeros(3) if eta_ddot is None else np.clip(np.asarray(eta_ddot, float), -a_max, a_max)
         self.setpoint = self.pos.copy()
         self.setpoint[2] = wrap(self.setpoint[2])
 

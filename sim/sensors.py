@@ -18,7 +18,6 @@ import numpy as np
 
 from sim.config import SensorSettings
 from sim.interfaces import Measurements
-
 from sim.names import SENSOR_FAULT_MODES as FAULT_MODES
 
 
@@ -128,7 +127,8 @@ class Imu(_Sampled):
         self.alpha = 1.0 - math.exp(-2.0 * math.pi * lp * dt * self.every) if lp > 0 else 1.0
 
     def sample(self, step: int, t: float, acc_b, gyro_true, r_dot: float, tilt, tilt_comp) -> None:
-        """acc_b: true acceleration of the body origin in b (3); tilt: (roll, pitch) true; tilt_comp: what the VRU knows."""
+        """acc_b: true acceleration of the body origin in b (3); tilt: (roll, pitch) true; tilt_comp: what the
+        VRU knows."""
         n = self.fresh(step, 6)
         if n is None:
             return
@@ -198,9 +198,11 @@ class Sensors:
     def snapshot(self, t: float) -> dict:
         p, h, i = self.position, self.heading, self.imu
         return {
-            "position": {"value": p.value.tolist(), "valid": p.valid, "age": t - p.t_sample if p.t_sample > -1e300 else None},
+            "position": {"value": p.value.tolist(), "valid": p.valid,
+                         "age": t - p.t_sample if p.t_sample > -1e300 else None},
             "heading": {"value": h.value, "valid": h.valid},
-            "imu": {"accel": i.accel.tolist(), "accel_comp": i.accel_comp.tolist(), "gyro": i.gyro.tolist(), "valid": i.valid},
+            "imu": {"accel": i.accel.tolist(), "accel_comp": i.accel_comp.tolist(), "gyro": i.gyro.tolist(),
+                    "valid": i.valid},
             "faults": {n: {"mode": s.fault.mode, "magnitude": s.fault.magnitude}
                        for n, s in (("position", p), ("heading", h), ("imu", i))},
         }

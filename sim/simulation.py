@@ -77,7 +77,7 @@ class Simulation:
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def from_scenario(cls, scenario: str | Path | Scenario, seed: int = 0, **overrides) -> "Simulation":
+    def from_scenario(cls, scenario: str | Path | Scenario, seed: int = 0, **overrides) -> Simulation:
         """Build from a scenario name, a TOML path or a Scenario object."""
         scen = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
         if overrides:
@@ -215,7 +215,7 @@ class Simulation:
         gyro = (att.rates[1], att.rates[2], r + self.nu_wf[2])
         self.sensors.imu.sample(k, t, acc_b, gyro, nd[2] + aw[2], tilt, tilt_comp)
 
-    def run(self, seconds: float) -> "Simulation":
+    def run(self, seconds: float) -> Simulation:
         """Advance by `seconds` of simulated time, as fast as it goes."""
         for _ in range(int(round(seconds / self.dt))):
             self.step()

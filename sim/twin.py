@@ -287,7 +287,7 @@ class TwinSimulation:
             raise RuntimeError(f"twin out of lock-step: {self.a.step_count} vs {self.b.step_count}")
         self._log_row()
 
-    def run(self, seconds: float) -> "TwinSimulation":
+    def run(self, seconds: float) -> TwinSimulation:
         for _ in range(int(round(seconds / self.dt))):
             self.step()
         return self
@@ -397,7 +397,8 @@ def log_table(data: np.ndarray, froude: dict) -> tuple[list[str], np.ndarray]:
                   f"{r}_power_port_W", f"{r}_power_starboard_W", f"{r}_power_bow_W", f"{r}_power_total_W",
                   f"{r}_energy_port_J", f"{r}_energy_starboard_J", f"{r}_energy_bow_J", f"{r}_energy_total_J",
                   f"{r}_energy_total_Wh", f"{r}_energy_total_Wh_fullscale"]
-        cols += [c["north"], c["east"], np.degrees(c["heading"]), c["sp_north"], c["sp_east"], np.degrees(c["sp_heading"]),
+        cols += [c["north"], c["east"], np.degrees(c["heading"]),
+                 c["sp_north"], c["sp_east"], np.degrees(c["sp_heading"]),
                  pos_err, hdg_err, c["power_port"], c["power_starboard"], c["power_bow"], p_tot,
                  c["energy_port"], c["energy_starboard"], c["energy_bow"], e_tot,
                  e_tot / J_PER_WH, e_tot / J_PER_WH * froude["energy"]]

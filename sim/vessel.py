@@ -109,9 +109,12 @@ class VesselModel:
         x0, x1, x2, x3, x4, x5 = x
         a0, a1, a2, a3, a4, a5 = f(x, tau, vc_n)
         q = 0.5 * h
-        b0, b1, b2, b3, b4, b5 = f((x0 + q * a0, x1 + q * a1, x2 + q * a2, x3 + q * a3, x4 + q * a4, x5 + q * a5), tau, vc_n)
-        c0, c1, c2, c3, c4, c5 = f((x0 + q * b0, x1 + q * b1, x2 + q * b2, x3 + q * b3, x4 + q * b4, x5 + q * b5), tau, vc_n)
-        d0, d1, d2, d3, d4, d5 = f((x0 + h * c0, x1 + h * c1, x2 + h * c2, x3 + h * c3, x4 + h * c4, x5 + h * c5), tau, vc_n)
+        b0, b1, b2, b3, b4, b5 = f((x0 + q * a0, x1 + q * a1, x2 + q * a2,
+                                    x3 + q * a3, x4 + q * a4, x5 + q * a5), tau, vc_n)
+        c0, c1, c2, c3, c4, c5 = f((x0 + q * b0, x1 + q * b1, x2 + q * b2,
+                                    x3 + q * b3, x4 + q * b4, x5 + q * b5), tau, vc_n)
+        d0, d1, d2, d3, d4, d5 = f((x0 + h * c0, x1 + h * c1, x2 + h * c2,
+                                    x3 + h * c3, x4 + h * c4, x5 + h * c5), tau, vc_n)
         k = h / 6.0
         xn = (x0 + k * (a0 + 2.0 * (b0 + c0) + d0), x1 + k * (a1 + 2.0 * (b1 + c1) + d1),
               x2 + k * (a2 + 2.0 * (b2 + c2) + d2), x3 + k * (a3 + 2.0 * (b3 + c3) + d3),

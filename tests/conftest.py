@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import httpx
 import pytest
-
 from browser import VIEW, launch
+
 from server.testing import ServerProcess
 
 DEFAULT_SERVER_ARGS = ["--workers", "1", "--no-viser"]

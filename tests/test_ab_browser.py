@@ -16,7 +16,7 @@ import httpx
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from browser import launch, wait_until  # noqa: E402
+from browser import ROOT, launch, wait_until  # noqa: E402
 
 from server.testing import ServerProcess  # noqa: E402
 
@@ -139,4 +139,4 @@ def screenshot(out: Path) -> None:
 
 
 if __name__ == "__main__":
-    screenshot(Path(sys.argv[1] if len(sys.argv) > 1 else Path(__file__).resolve().parent.parent / "docs" / "screenshots"))
+    screenshot(Path(sys.argv[1]) if len(sys.argv) > 1 else ROOT / "docs" / "screenshots")

@@ -1,7 +1,6 @@
 """Actuator forward model against the spec's numbers (allocation.md §1-2, vessel-environment.md §6.11)."""
 import math
 
-import numpy as np
 import pytest
 
 from sim.actuators import ActuatorDynamics, actuator_forces, shaft_power, thrust, unit_forces

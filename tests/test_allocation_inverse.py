@@ -5,8 +5,7 @@ import numpy as np
 import pytest
 
 from sim.actuators import actuator_forces, unit_forces
-from sim.allocation.inverse import (ActuatorModel, bow_force, closed_form, inverse_bow, inverse_main,
-                                    main_forces, tau_of)
+from sim.allocation.inverse import ActuatorModel, bow_force, closed_form, inverse_bow, inverse_main, main_forces, tau_of
 from sim.config import load_vessel
 
 V = load_vessel("cybership2")

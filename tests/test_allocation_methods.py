@@ -33,7 +33,10 @@ def inside_taus(k, seed):
     return rng.uniform(0.5 * F_LO, 0.5 * F_HI, (k, 3)) @ B0.T
 
 
-def rudder_taus(k, seed, alpha=math.radians(32)):
+ALPHA_32 = math.radians(32)
+
+
+def rudder_taus(k, seed, alpha=ALPHA_32):
     """τ that need a rudder: starboard unit inside its 32° sector (|u| ≤ 1 N), port and bow moderate."""
     rng = np.random.default_rng(seed)
     beta = rng.uniform(0, alpha, k)

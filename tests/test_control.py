@@ -6,9 +6,22 @@ import pytest
 from scipy.linalg import expm
 
 from sim.config import load_vessel
-from sim.control import (PI_SURGE_SWAY, PRESETS, Controller, ControllerGains, closed_loop_matrix,
-                         discrete_loop_matrix, freq_response, h_2, h_inf, preset, rot, surge_loop,
-                         synthesise, validate_gains)
+from sim.control import (
+    PI_SURGE_SWAY,
+    PRESETS,
+    Controller,
+    ControllerGains,
+    closed_loop_matrix,
+    discrete_loop_matrix,
+    freq_response,
+    h_2,
+    h_inf,
+    preset,
+    rot,
+    surge_loop,
+    synthesise,
+    validate_gains,
+)
 from sim.observer import vessel_matrices
 
 M, D = vessel_matrices(load_vessel("cybership2"))
@@ -112,7 +125,8 @@ def test_at5_time_domain_surge_amplitude(name, amp_mm):
         c.advance(tau)
         x = Ad @ x + Bd @ (tau + w)        # w held over the step (ZOH)
         if t >= 700:
-            ts.append(t); xs.append(x[0])
+            ts.append(t)
+            xs.append(x[0])
     t = np.array(ts)
     X = np.column_stack([np.sin(0.1 * t), np.cos(0.1 * t), np.ones_like(t), t - t.mean(), (t - t.mean()) ** 2])
     coef = np.linalg.lstsq(X, np.array(xs), rcond=None)[0]
@@ -136,7 +150,10 @@ def _heading_step(name, seconds, h=0.05):
         nu_dot = f(x, tau)[3:] if k else np.zeros(3)      # measured ν̇ under the force last applied
         tau = c.compute(x[:3], x[3:], nu_dot, eta_d, Z3, Z3)
         c.advance(tau)
-        k1 = f(x, tau); k2 = f(x + 0.5 * h * k1, tau); k3 = f(x + 0.5 * h * k2, tau); k4 = f(x + h * k3, tau)
+        k1 = f(x, tau)
+        k2 = f(x + 0.5 * h * k1, tau)
+        k3 = f(x + 0.5 * h * k2, tau)
+        k4 = f(x + h * k3, tau)
         x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         r_peak = max(r_peak, abs(x[5]))
     return c, x, tau, r_peak

@@ -4,7 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from sim.config import Waves as WavesConfig, Wind as WindConfig
+from sim.config import Waves as WavesConfig
+from sim.config import Wind as WindConfig
 from sim.environment.waves import Waves, jonswap
 from sim.environment.wind import wind_load
 
@@ -86,7 +87,7 @@ def test_phasor_stepping_matches_direct_evaluation():
     cfg = WavesConfig(hs=0.02, tp=0.75)
     a, b = Waves(cfg, rng(4)), Waves(cfg, rng(4))
     a.update(0.0)
-    for k in range(1, 5001):
+    for _k in range(1, 5001):
         a.advance(0.02)
     b.update(5000 * 0.02)
     assert a.elevation == pytest.approx(b.elevation, abs=1e-12)

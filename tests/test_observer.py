@@ -7,8 +7,19 @@ import pytest
 from sim.config import load_vessel
 from sim.interfaces import Measurements
 from sim.modes import DPSystem
-from sim.observer import (NX, Observer, ObserverGains, build_observer, h_desired, make_observer,
-                          position_only_gains, rot, tune, vessel_matrices, wave_block)
+from sim.observer import (
+    NX,
+    Observer,
+    ObserverGains,
+    build_observer,
+    h_desired,
+    make_observer,
+    position_only_gains,
+    rot,
+    tune,
+    vessel_matrices,
+    wave_block,
+)
 from sim.simulation import Simulation
 
 V = load_vessel("cybership2")
@@ -130,7 +141,7 @@ def _run_with_dp(scenario, seconds, seed=1, observer=None, events=(), **over):
     sim.gnc = dp
     rows = []
     events = sorted(events)
-    for k in range(int(round(seconds / sim.control_period))):
+    for _k in range(int(round(seconds / sim.control_period))):
         while events and events[0][0] <= sim.t + 1e-9:
             events.pop(0)[1](sim, dp)
         for _ in range(sim.control_every):
@@ -215,12 +226,12 @@ def test_30_s_dropout_drift_stays_bounded_with_the_bias_held():
 def test_switching_acceleration_and_yaw_rate_off_live():
     obs = Observer(V)
     m = _meas(0.0, (0.1, 0.2), 0.3, acc=(0.05, 0.0), r=0.01)
-    for k in range(50):
+    for _k in range(50):
         obs.update(m, np.zeros(3), 0.04)
     x_on = obs.x.copy()
     obs.set_gains({"use_accel": False, "use_yaw_rate": False})
     assert obs.gains.use_accel is False
-    for k in range(50):
+    for _k in range(50):
         e = obs.update(m, np.zeros(3), 0.04)
     assert np.all(np.isfinite(e.eta)) and not np.allclose(obs.x, x_on)
     with pytest.raises(ValueError, match="delta"):

@@ -13,7 +13,9 @@ def run(ref, seconds):
     P, V, A = [], [], []
     for _ in range(int(round(seconds / H))):
         ref.step(H)
-        P.append(ref.pos.copy()); V.append(ref.vel.copy()); A.append(ref.acc.copy())
+        P.append(ref.pos.copy())
+        V.append(ref.vel.copy())
+        A.append(ref.acc.copy())
     return np.array(P), np.array(V), np.array(A)
 
 

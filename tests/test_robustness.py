@@ -133,7 +133,8 @@ COMMANDS = st.one_of(
     st.tuples(st.just("fault"), st.fixed_dictionaries({
         "target": st.sampled_from(["port", "starboard", "bow"]), "mode": st.sampled_from(["none", "trip"]),
         "magnitude": st.just(0.0)})),
-    st.tuples(st.just("preset"), st.fixed_dictionaries({"name": st.sampled_from(["pid", "low", "high", "ch7", "default"])})),
+    st.tuples(st.just("preset"),
+              st.fixed_dictionaries({"name": st.sampled_from(["pid", "low", "high", "ch7", "default"])})),
 )
 
 

@@ -13,11 +13,15 @@ def collect(sim, seconds):
         sim.step()
         p, h, i = sim.sensors.position, sim.sensors.heading, sim.sensors.imu
         if p.new:
-            pos.append(p.value.copy()); truth.append(sim.eta[:2] + sim.eta_wf[:2]); p.new = False
+            pos.append(p.value.copy())
+            truth.append(sim.eta[:2] + sim.eta_wf[:2])
+            p.new = False
         if h.new:
-            psi.append(h.value); h.new = False
+            psi.append(h.value)
+            h.new = False
         if i.new:
-            acc.append(i.accel_comp.copy()); i.new = False
+            acc.append(i.accel_comp.copy())
+            i.new = False
     return np.array(pos), np.array(psi), np.array(acc), np.array(truth)
 
 
@@ -37,7 +41,8 @@ def test_rates_and_noise_match_configuration():
 
 
 def test_accelerometer_measures_body_acceleration_and_bias():
-    sim = Simulation.from_scenario("calm", seed=1, sensors={"imu": {"accel_noise": 0.0, "accel_bias": [0.01, 0.0, 0.0]}})
+    imu = {"accel_noise": 0.0, "accel_bias": [0.01, 0.0, 0.0]}
+    sim = Simulation.from_scenario("calm", seed=1, sensors={"imu": imu})
     sim.set_tau([1.0, 0.0, 0.0])
     sim.run(0.5)
     # u̇ = (τ − d11 u)/m11, plus the configured bias.

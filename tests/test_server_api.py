@@ -10,7 +10,6 @@ import sys
 import time
 from pathlib import Path
 
-import httpx
 import pytest
 from websockets.exceptions import InvalidStatus
 from websockets.sync.client import connect
@@ -254,7 +253,8 @@ def test_vessel_layout_from_the_config(http):
     v = http.get("/api/vessel", params={"scenario": "calm"}).json()
     assert v["name"] == "Cybership II" and v["hull"] == {"length": 1.255, "beam": 0.29, "draft": 0.11}
     acts = {a["name"]: a for a in v["actuators"]}
-    assert (acts["port"]["x"], acts["port"]["y"], acts["starboard"]["y"], acts["bow"]["x"]) == (-0.54, -0.075, 0.075, 0.466)
+    assert (acts["port"]["x"], acts["port"]["y"]) == (-0.54, -0.075)
+    assert (acts["starboard"]["y"], acts["bow"]["x"]) == (0.075, 0.466)
     # k_Tp ω_max² (E.5): 3.74e-3 · 30² = 3.366 N per main propeller, 1.84e-4 · 60² = 0.6624 N for the tunnel
     assert acts["port"]["thrust_max"] == pytest.approx(3.366) and acts["bow"]["thrust_max"] == pytest.approx(0.6624)
     assert acts["port"]["rudder"] and not acts["bow"]["rudder"] and v["rudder"]["delta_max_deg"] == 45.0

@@ -9,8 +9,7 @@ pytest.importorskip("sim.modes")
 
 from sim.modes import DPSystem  # noqa: E402
 from sim.simulation import Simulation  # noqa: E402
-from sim.twin import (LOG_COLS, EnergyLog, TwinSimulation, froude_factors, log_csv, log_table,  # noqa: E402
-                      parse_twin)
+from sim.twin import LOG_COLS, EnergyLog, TwinSimulation, froude_factors, log_csv, log_table, parse_twin  # noqa: E402
 
 PINV = {"allocation": "pinv"}
 RUDDER32 = {"allocation": "rudder", "alpha_max_deg": 32.0}
@@ -38,7 +37,7 @@ def sway_step():
         twin.step()
     twin.dp.set_setpoint(0.0, 0.30, 0.0)
     elev = []
-    for k in range(int(round(10.0 / twin.dt))):
+    for _k in range(int(round(10.0 / twin.dt))):
         twin.step()
         a, b = twin.a, twin.b
         assert a.t == b.t and a.step_count == b.step_count
@@ -73,8 +72,8 @@ def test_ratio_shown_equals_ratio_from_the_energy_logs(sway_step):
         assert shown[n] == pytest.approx(e["b"][n] / e["a"][n], rel=1e-12)
     tot = {r: sum(e[r].values()) for r in e}
     assert shown["total"] == pytest.approx(tot["b"] / tot["a"], rel=1e-12)
-    assert shown["mains"] == pytest.approx((e["b"]["port"] + e["b"]["starboard"]) / (e["a"]["port"] + e["a"]["starboard"]),
-                                           rel=1e-12)
+    mains = {r: e[r]["port"] + e[r]["starboard"] for r in e}
+    assert shown["mains"] == pytest.approx(mains["b"] / mains["a"], rel=1e-12)
     # the logged running integrals end where the snapshot's energies are
     snap = twin.snapshot()
     assert col["a_energy_bow"][-1] == snap["energy"]["bow"] and col["b_energy_port"][-1] == snap["b"]["energy"]["port"]

@@ -8,7 +8,6 @@ import io
 import json
 import time
 
-import httpx
 import numpy as np
 import pytest
 from websockets.sync.client import connect
@@ -31,7 +30,8 @@ def new_twin(http, scenario="training", seed=4, twin=TWIN) -> dict:
 
 
 def command(http, s, kind, body, status=200):
-    r = http.post(f"/api/sessions/{s['id']}/commands/{kind}", json=body, headers={"X-Control-Token": s["control_token"]})
+    r = http.post(f"/api/sessions/{s['id']}/commands/{kind}", json=body,
+                  headers={"X-Control-Token": s["control_token"]})
     assert r.status_code == status, r.text
     return r.json()
 
@@ -48,8 +48,8 @@ def auto_position(http, s) -> None:
 
 
 def test_twin_spec_is_validated(http):
-    r = http.post("/api/sessions", json={"scenario": "calm", "twin": {"a": {"allocation": "rudder", "alpha_max_deg": 60},
-                                                                       "b": {"allocation": "pinv"}}})
+    twin = {"a": {"allocation": "rudder", "alpha_max_deg": 60}, "b": {"allocation": "pinv"}}
+    r = http.post("/api/sessions", json={"scenario": "calm", "twin": twin})
     assert r.status_code == 422 and r.json()["detail"].startswith("twin.a.alpha_max_deg")
     assert "[0, 45] deg" in r.json()["detail"]
     r = http.post("/api/sessions", json={"scenario": "calm", "twin": {"a": {"allocation": "pinv"}}})

@@ -17,7 +17,6 @@ import viser
 import zstandard
 from websockets.sync.client import connect
 
-
 CAMERA = {"type": "ViewerCameraMessage", "wxyz": [1.0, 0.0, 0.0, 0.0], "position": [-2.0, -1.0, -1.0], "fov": 1.0,
           "near": 0.01, "far": 100.0, "image_height": 180, "image_width": 320, "look_at": [0.0, 0.0, 0.0],
           "up_direction": [0.0, 0.0, -1.0]}

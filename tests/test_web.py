@@ -11,8 +11,8 @@ import time
 
 import httpx
 import pytest
-
 from browser import VIEW, wait_until
+
 from server.testing import ServerProcess
 
 pytestmark = pytest.mark.browser
@@ -205,8 +205,9 @@ def test_no_long_tasks_while_streaming(browser, srv):
     page = ctx.new_page()
     page.add_init_script("""
         window.__long = [];
-        new PerformanceObserver((l) => { for (const e of l.getEntries()) window.__long.push([e.startTime, e.duration]); })
-            .observe({type: 'longtask', buffered: true});
+        new PerformanceObserver((l) => {
+            for (const e of l.getEntries()) window.__long.push([e.startTime, e.duration]);
+        }).observe({type: 'longtask', buffered: true});
     """)
     try:
         open_session(page, srv, "training")
@@ -292,7 +293,7 @@ def test_scenario_picker_starts_a_session(page, srv):
     page.locator("#pick-scenarios button[data-scenario=calm]").click()
     page.wait_for_function("window.dpLink && window.dpLink.connected")
     sid = page.evaluate("dpLink.id")
-    assert page.evaluate("location.search").endswith(f"session={sid}") or f"session={sid}" in page.evaluate("location.search")
+    assert f"session={sid}" in page.evaluate("location.search")
     assert not page.locator("#picker[open]").count()
     assert "calm" in page.inner_text("#session-label")
     # another browser tab joins the same session from the picker's list and watches it

@@ -3,18 +3,39 @@ body (server/commands.py; the same body plus "type" is a websocket message). All
 control token in the X-Control-Token header."""
 from __future__ import annotations
 
-from typing import Any
+from typing import Annotated, Any
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Body
 from pydantic import BaseModel
 
-from server.commands import (COMMANDS, ActuatorsCmd, AllocationCmd, Cmd, EnvironmentCmd, FaultCmd, GainsCmd,
-                             JoystickCmd, ModeCmd, PauseCmd, PresetCmd, ResumeCmd, SetpointCmd, SpeedCmd, StepCmd,
-                             canonical)
+from server.commands import (
+    COMMANDS,
+    ActuatorsCmd,
+    AllocationCmd,
+    Cmd,
+    EnvironmentCmd,
+    FaultCmd,
+    GainsCmd,
+    JoystickCmd,
+    ModeCmd,
+    PauseCmd,
+    PresetCmd,
+    ResumeCmd,
+    SetpointCmd,
+    SpeedCmd,
+    StepCmd,
+    canonical,
+)
 from server.deps import ControlledSession, ServicesDep, SessionDep
 from server.errors import CommandError
 
 router = APIRouter(prefix="/api/sessions/{sid}/commands", tags=["commands"])
+
+# The commands whose fields all have defaults: their body may be left out.
+PauseBody = Annotated[PauseCmd, Body(default_factory=PauseCmd)]
+ResumeBody = Annotated[ResumeCmd, Body(default_factory=ResumeCmd)]
+StepBody = Annotated[StepCmd, Body(default_factory=StepCmd)]
+SpeedBody = Annotated[SpeedCmd, Body(default_factory=SpeedCmd)]
 
 
 class CommandReply(BaseModel):
@@ -86,25 +107,25 @@ async def fault(body: FaultCmd, rec: ControlledSession, svc: ServicesDep) -> Com
 
 
 @router.post("/pause")
-async def pause(rec: ControlledSession, svc: ServicesDep, body: PauseCmd = PauseCmd()) -> CommandReply:
+async def pause(body: PauseBody, rec: ControlledSession, svc: ServicesDep) -> CommandReply:
     """Stop the session's clock (a frame a second keeps coming)."""
     return await run(svc, rec, "pause", body)
 
 
 @router.post("/resume")
-async def resume(rec: ControlledSession, svc: ServicesDep, body: ResumeCmd = ResumeCmd()) -> CommandReply:
+async def resume(body: ResumeBody, rec: ControlledSession, svc: ServicesDep) -> CommandReply:
     """Restart the clock from now."""
     return await run(svc, rec, "resume", body)
 
 
 @router.post("/step")
-async def step(rec: ControlledSession, svc: ServicesDep, body: StepCmd = StepCmd()) -> CommandReply:
+async def step(body: StepBody, rec: ControlledSession, svc: ServicesDep) -> CommandReply:
     """Take n physics steps while paused (409 while running)."""
     return await run(svc, rec, "step", body)
 
 
 @router.post("/speed")
-async def speed(rec: ControlledSession, svc: ServicesDep, body: SpeedCmd = SpeedCmd()) -> CommandReply:
+async def speed(body: SpeedBody, rec: ControlledSession, svc: ServicesDep) -> CommandReply:
     """Simulated seconds per wall-clock second, in [0.1, 20]."""
     return await run(svc, rec, "speed", body)
 

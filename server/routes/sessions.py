@@ -2,9 +2,9 @@
 and the DP system's gains (docs/architecture.md "Server API")."""
 from __future__ import annotations
 
-from typing import Any
+from typing import Annotated, Any
 
-from fastapi import APIRouter, Response
+from fastapi import APIRouter, Body, Response
 from pydantic import BaseModel, Field
 
 from server.commands import CreateSession
@@ -74,7 +74,8 @@ async def list_scenarios(svc: ServicesDep) -> list[ScenarioInfo]:
 
 
 @router.post("/api/sessions", status_code=201, responses={429: {"description": "the session limit is reached"}})
-async def create_session(svc: ServicesDep, body: CreateSession = CreateSession()) -> SessionCreated:
+async def create_session(body: Annotated[CreateSession, Body(default_factory=CreateSession)],
+                         svc: ServicesDep) -> SessionCreated:
     """Start a session (a single run or an A/B twin); its control token is in the answer, only here."""
     name = body.scenario or svc.settings.scenario
     if name not in scenario_names():

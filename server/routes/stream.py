@@ -144,7 +144,7 @@ async def _ack(client: ClientStream, kind: str, fut: asyncio.Future) -> None:
         out = await asyncio.wait_for(fut, ACK_TIMEOUT_S)
     except CommandError as err:
         client.send_message({"type": "error", "command": kind, "message": err.message})
-    except asyncio.TimeoutError:
+    except TimeoutError:
         client.send_message({"type": "error", "command": kind, "message": f"{kind}: no answer in time"})
     else:
         client.send_message({"type": "ack", "command": kind, **out})

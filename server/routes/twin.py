@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Query
+from fastapi import APIRouter, Body, Query
 from fastapi.responses import Response
 from pydantic import BaseModel
 
@@ -24,8 +24,8 @@ from server.thesis import ThesisRunRequest
 router = APIRouter(tags=["twin"])
 CSV = {200: {"content": {"text/csv": {"schema": {"type": "string"}}}}}
 PNG = {200: {"content": {"image/png": {"schema": {"type": "string", "format": "binary"}}}}}
-Every = Annotated[float, Query(ge=0.0, le=60.0, allow_inf_nan=False, description="seconds between rows (0 = every physics step)",
-                               json_schema_extra={"unit": "s"})]
+Every = Annotated[float, Query(ge=0.0, le=60.0, allow_inf_nan=False, json_schema_extra={"unit": "s"},
+                               description="seconds between rows (0 = every physics step)")]
 
 
 class JobInfo(BaseModel):
@@ -73,7 +73,8 @@ async def twin_png(rec: SessionDep, svc: ServicesDep):
 
 
 @router.post("/api/thesis-run", status_code=202)
-async def thesis_start(svc: ServicesDep, body: ThesisRunRequest = ThesisRunRequest()) -> JobInfo:
+async def thesis_start(body: Annotated[ThesisRunRequest, Body(default_factory=ThesisRunRequest)],
+                       svc: ServicesDep) -> JobInfo:
     """Run the thesis' Ch. 7 sway step in the background; the same request while it runs joins it,
     another one is refused (409)."""
     return svc.thesis.start(body.model_dump()).info(full=False)

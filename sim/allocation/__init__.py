@@ -9,7 +9,6 @@ from __future__ import annotations
 from sim.allocation.base import Allocator
 from sim.allocation.params import AllocationParams, load_params
 from sim.config import Vessel
-
 from sim.names import ALLOCATION_METHODS as METHODS
 
 

@@ -51,7 +51,7 @@ class ActuatorModel:
     xy: tuple[tuple[float, float], ...]   # (l_x, l_y) of port, starboard, bow
 
     @classmethod
-    def of(cls, vessel: Vessel) -> "ActuatorModel":
+    def of(cls, vessel: Vessel) -> ActuatorModel:
         a = vessel.actuators
         r = a.rudder
         xy = Geometry.of(vessel).xy

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import time
 from pathlib import Path
@@ -73,7 +72,7 @@ def run_one(preset_name: str, seed: int, duration: float, analyse_from: float,
     sim.gnc = dp
     n_ctl = int(round(duration / sim.control_period))
     rows = []
-    for k in range(n_ctl):
+    for _k in range(n_ctl):
         for _ in range(sim.control_every):
             sim.step()
         t = sim.t
@@ -169,7 +168,8 @@ def print_report(runs, summary, t62, checks, file=None) -> None:
     for name in PRESETS:
         t = t62[name]
         th = THESIS_62[name]
-        p(f"{name:6s}" + "".join(f"{t[k]:8.3f} | {v:4.2f} " for k, v in zip(("hinf_x", "hinf_tau", "h2_x", "h2_tau"), th))
+        keys = ("hinf_x", "hinf_tau", "h2_x", "h2_tau")
+        p(f"{name:6s}" + "".join(f"{t[k]:8.3f} | {v:4.2f} " for k, v in zip(keys, th))
           + f"{t['ratio_w0.1']:9.4f}{t['ratio_w1e-4']:9.4f}")
     p("\nAT-7 checks per seed")
     for s, c in checks.items():

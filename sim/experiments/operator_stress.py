@@ -12,7 +12,8 @@ Auto position requested, then runs 120 s. Criteria (docs/experiments.md, "Operat
   - 120 s after the last Auto position request the vessel holds within 0.3 m and 5° of its
     setpoint with |r| < 1°/s (checked over the last 10 s).
 A script whose environment needs, over any 10 s, more than 80 % of the thrust capacity on an axis
-is counted apart, with the reason: the vessel is then swept away whatever the DP system does. `--only N` replays script N of each scenario and prints its timeline.
+is counted apart, with the reason: the vessel is then swept away whatever the DP system does.
+`--only N` replays script N of each scenario and prints its timeline.
 """
 from __future__ import annotations
 
@@ -22,7 +23,7 @@ import math
 import os
 import sys
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -260,8 +261,9 @@ def report(s: dict) -> str:
     for w in s["worst"]:
         fp = "-" if w["final_position_m"] is None else f"{w['final_position_m']:.3f} m"
         fh = "-" if w["final_heading_deg"] is None else f"{w['final_heading_deg']:.2f}°"
-        lines.append(f"  {'pass' if w['pass'] else 'FAIL'} {w['scenario']} #{w['index']}: estimate {w['worst_estimate_m']:.3f} m, "
-                     f"final {fp} / {fh}, resets {w['resets']}, recovered after {w['recover_s']} s\n    {w['replay']}")
+        lines.append(f"  {'pass' if w['pass'] else 'FAIL'} {w['scenario']} #{w['index']}: "
+                     f"estimate {w['worst_estimate_m']:.3f} m, final {fp} / {fh}, resets {w['resets']}, "
+                     f"recovered after {w['recover_s']} s\n    {w['replay']}")
     return "\n".join(lines)
 
 

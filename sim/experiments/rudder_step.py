@@ -104,7 +104,8 @@ def summarise(r: Run, ref: np.ndarray) -> dict:
     at = {f"{tt:g}": float(np.interp(tt, r.t, r.eta[:, 1])) for tt in (10.0, 20.0, 40.0, r.t[-1])}
     return {"alpha_max_deg": r.alpha_max_deg, **s,
             "peak_omega": {n: float(np.abs(r.omega[:, i]).max()) for i, n in enumerate(NAMES)},
-            "delta_range_deg": {"port": [float(np.degrees(r.delta[:, 0].min())), float(np.degrees(r.delta[:, 0].max()))],
+            "delta_range_deg": {"port": [float(np.degrees(r.delta[:, 0].min())),
+                                         float(np.degrees(r.delta[:, 0].max()))],
                                 "starboard": [float(np.degrees(r.delta[:, 1].min())),
                                               float(np.degrees(r.delta[:, 1].max()))]},
             "final_position_error": float(math.hypot(err[0], err[1])),
