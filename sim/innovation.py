@@ -1,15 +1,19 @@
-"""Innovation supervision: reject a reference sample that disagrees with the estimate, and
-re-initialise the estimate when a consistent reference keeps disagreeing (docs/decisions.md,
-"Innovation supervisor").
+"""Innovation supervision: reject reference samples that do not move as the vessel does, and
+re-initialise the estimate when a consistent reference keeps disagreeing with it
+(docs/decisions.md, "Innovation supervisor").
 
-Per channel (position, heading) and control period the supervisor sees the innovation, the
-distance between the held sample and the estimate's prediction for the time the sample was taken.
-  - within the gate: the sample is used;
-  - beyond it: the sample is rejected (the observer dead-reckons), and the time is counted;
-  - beyond it for `reset_time`: if the rejected samples move smoothly (their second differences
-    stay within half the gate), the reference is consistent and the estimate is what is wrong:
-    the observer re-initialises from the measurement. Scattered samples (a noisy
-    reference) are never followed; they stay rejected until they agree again.
+Per channel (position, heading) and control period the supervisor sees the innovation (the held
+sample less the estimate's prediction for the time the sample was taken) and, for each new sample,
+its increment since the previous one against the increment predicted from a rate that does not
+depend on the estimate's own error: the gyro for the heading, the estimated velocity for the
+position (a 0.3 m/s velocity error is 3 cm over a 0.1 s sample interval).
+  - Consistent: the increment agrees within `scatter`. After `streak` consistent samples in a row
+    the reference is trusted and its samples are used even when the innovation is large, so an
+    estimate that has drifted in a violent manoeuvre keeps being corrected.
+  - Not yet trusted and beyond the gate: the sample is rejected (the observer dead-reckons). A
+    scattered reference (a jump, a noisy sensor) is never followed.
+  - Trusted and beyond the gate for `reset_time`: the estimate is what is wrong; the observer
+    re-initialises that channel from the measurement.
 """
 from __future__ import annotations
 
@@ -17,47 +21,59 @@ import math
 from dataclasses import dataclass
 
 OK, REJECT, RESET = "ok", "reject", "reset"
+STREAK = 3            # consistent samples in a row before a reference is trusted beyond the gate
+SCATTER = 0.4         # allowed increment mismatch, as a fraction of the gate
 
 
 @dataclass
 class ChannelGate:
     limit: float              # gate on the innovation [m or rad]
-    reset_time: float         # [s] beyond the gate before a consistent reference resets the estimate
-    bad_t: float = 0.0
-    spread: float = 0.0       # largest second difference of the rejected samples [m or rad]
+    reset_time: float         # [s] beyond the gate before a trusted reference resets the estimate
+    bad_t: float = 0.0        # time beyond the gate
     innovation: float = 0.0
-    inconsistent: bool = False
-    _hist: tuple = ()
+    streak: int = 0           # consistent samples in a row
+    _last: tuple | None = None
+    _pred: tuple | None = None    # predicted increment accumulated since the last sample
+
+    def advance(self, rate: tuple, h: float) -> None:
+        """Accumulate the predicted increment over one control period (rate in units/s)."""
+        p = self._pred or (0.0,) * len(rate)
+        self._pred = tuple(a + h * r for a, r in zip(p, rate))
 
     def check(self, innovation: float, meas: tuple, new: bool, h: float, angle: bool = False) -> str:
         """Verdict on this control period's sample: OK, REJECT or RESET."""
         self.innovation = innovation
-        if math.isfinite(innovation) and innovation <= self.limit:
-            self.clear()
-            return OK
         if new:
-            # A consistent reference moves smoothly: its second differences stay at the noise level
-            # (a ship accelerating at 1 m/s² moves 1 cm off a straight line in 0.1 s); a scattered
-            # one does not. The estimate is not used here, since it may be what is wrong.
-            if len(self._hist) == 2:
-                a, b = self._hist
-                d = [_diff(z, y, angle) - _diff(y, x, angle) for x, y, z in zip(a, b, meas)]
-                self.spread = max(self.spread, math.hypot(*d))
-            self._hist = (self._hist + (meas,))[-2:]
+            if self._last is not None and self._pred is not None:
+                d = [_diff(m, a, angle) - p for m, a, p in zip(meas, self._last, self._pred)]
+                ok = math.isfinite(math.hypot(*d)) and math.hypot(*d) <= SCATTER * self.limit
+                self.streak = self.streak + 1 if ok else 0
+            self._last, self._pred = meas, None
+        if math.isfinite(innovation) and innovation <= self.limit:
+            self.bad_t = 0.0
+            return OK
         self.bad_t += h
+        if not self.trusted:
+            return REJECT
         if self.bad_t >= self.reset_time:
-            if self.spread <= 0.5 * self.limit:
-                self.clear()
-                return RESET
-            # scattered: stay rejected and judge the next window afresh
-            self.inconsistent, self.bad_t, self.spread = True, h, 0.0
-        return REJECT
+            self.bad_t = 0.0
+            return RESET
+        return OK
 
     def clear(self) -> None:
-        self.bad_t, self.spread, self._hist, self.inconsistent = 0.0, 0.0, (), False
+        """The reference is invalid: forget its history."""
+        self.bad_t, self.streak, self._last, self._pred = 0.0, 0, None, None
+
+    @property
+    def trusted(self) -> bool:
+        return self.streak >= STREAK
 
     @property
     def rejecting(self) -> bool:
+        return self.bad_t > 0.0 and not self.trusted
+
+    @property
+    def beyond(self) -> bool:
         return self.bad_t > 0.0
 
 

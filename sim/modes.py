@@ -453,10 +453,10 @@ class DPSystem:
         out = []
         gates = (("position", obs.gate_pos, "m", 1.0), ("heading", obs.gate_head, "°", 180 / math.pi))
         for name, gate, unit, k in gates:
-            if gate.rejecting:
-                why = "samples scattered" if gate.inconsistent else \
-                    f"innovation {gate.innovation * k:.2f} {unit} beyond the gate {gate.limit * k:.2f} {unit}"
-                out.append(f"{name} reference rejected: {why}")
+            if gate.beyond:
+                size = f"innovation {gate.innovation * k:.2f} {unit} beyond the gate {gate.limit * k:.2f} {unit}"
+                out.append(f"{name} {size}: following the reference" if gate.trusted else
+                           f"{name} reference rejected: samples do not move as the vessel does ({size})")
         if obs.last_reset is not None and t - obs.last_reset[1] < 10.0:
             out.append(f"{obs.last_reset[0]} estimate reset from the reference")
         return out

@@ -498,6 +498,10 @@ class Observer:
         wf = self.gains.wave_filter
         c, s = math.cos(xl[14]), math.sin(xl[14])
         u, v, r = xl[30], xl[31], xl[32]
+        gyro = float(meas.gyro[2]) if meas.imu_valid and math.isfinite(float(meas.gyro[2])) else r
+        # increments predicted between samples, from rates that do not share the estimate's error
+        self.gate_pos.advance((c * u - s * v, s * u + c * v), h)
+        self.gate_head.advance((gyro,), h)
         if pos_ok:
             # prediction for the time the sample was taken: ŷ − age·η̇̂
             a = meas.position_age
@@ -511,7 +515,7 @@ class Observer:
         else:
             self.gate_pos.clear()
         if head_ok:
-            ph = xl[14] + (xl[8] if wf else 0.0) - meas.heading_age * r
+            ph = xl[14] + (xl[8] if wf else 0.0) - meas.heading_age * gyro
             mh = float(meas.heading)
             verdict = self.gate_head.check(abs(wrap(mh - ph)), (mh,), meas.heading_new, h, angle=True)
             if verdict == RESET:

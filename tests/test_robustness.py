@@ -70,16 +70,24 @@ def test_full_joystick_then_auto_position_recovers(scenario, joy, secs):
     assert abs(math.degrees(sim.x[5])) < 1.0
 
 
-def test_position_jump_is_rejected_then_the_estimate_resets():
+def test_position_jump_is_rejected_then_followed_then_reset():
+    """One reference that jumps 2 m: the jump sample is rejected, the reference moves as the vessel
+    does afterwards so it is followed, and 2 s beyond the gate the estimate resets onto it."""
     sim, dp = _dp()
     dp.request_mode("auto_position")
     sim.run(5.0)
     sim.set_fault("position", "jump", 2.0)           # the reference now reads 2 m North
-    sim.run(0.5)
-    assert any(a.startswith("position reference rejected") for a in dp.alarms)
-    sim.run(3.0)
+    kinds = {"position reference rejected": "rejected", "following the reference": "following",
+             "position estimate reset": "reset"}
+    seen = []
+    for _ in range(int(4.0 / sim.dt)):
+        sim.step()
+        for a in dp.alarms:
+            for text, kind in kinds.items():
+                if text in a and kind not in seen:
+                    seen.append(kind)
+    assert seen == ["rejected", "following", "reset"]
     assert dp.observer.resets["position"] == 1
-    assert any(a == "position estimate reset from the reference" for a in dp.alarms)
     assert abs(dp.estimate.eta[0] - (sim.x[0] + 2.0)) < 0.1    # it follows the (only) reference
 
 
