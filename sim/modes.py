@@ -23,7 +23,8 @@ from sim.allocation import METHODS, make_allocator
 from sim.config import ControlSettings, Scenario, Vessel, format_validation_error
 from sim.control import PRESETS, Controller, ControllerGains, preset
 from sim.interfaces import ActuatorCommand, Measurements
-from sim.names import MODES
+from sim.joystick import JoystickGains, RateOfTurn
+from sim.names import GAIN_GROUPS, MODES
 from sim.observer import ObserverGains, make_observer, position_only_gains, rot, vessel_matrices
 from sim.reference import ReferenceGains, ReferenceModel, wrap
 
@@ -34,6 +35,13 @@ AUTO_AXES = {"standby": (False, False, False), "joystick": (False, False, False)
 
 
 DEMAND_LIMIT = 2.0    # the demand is clipped at this multiple of the per-axis capacity
+
+
+def stopping_time(v0: float, m: float, d: float, f: float) -> float:
+    """Time to rest from speed v0 for m v̇ = −d v − f sign(v), a constant braking force f on top of
+    linear damping d: (m/d) ln(1 + d|v0|/f), or m|v0|/f without damping."""
+    a, f = abs(v0), max(f, 1e-9)
+    return m * a / f if d <= 1e-9 else (m / d) * math.log1p(d * a / f)
 
 
 def _validated(model: type[BaseModel], base: BaseModel, values: dict) -> BaseModel:
@@ -80,6 +88,7 @@ class DPSystem:
         self.capacity = axis_capacity(self.allocator)
         self.preset_name = ctl.controller_preset
         self.controller = Controller(self.M, self.D, preset(ctl.controller_preset), self.capacity, self.h)
+        self.rot = RateOfTurn(self.M[2, 2], self.D[2, 2])
         self._sync_capacity()
         self.mode = "standby"
         self._pending = (ctl.mode, tuple(ctl.setpoint)) if ctl.mode != "standby" else None
@@ -211,6 +220,10 @@ class DPSystem:
             g = _validated(ReferenceGains, self.reference.gains, values)
             self.reference.gains = g
             out = g.model_dump()
+        elif group == "joystick":
+            g = _validated(JoystickGains, self.rot.gains, values)
+            self.rot.gains = g
+            out = g.model_dump()
         elif group == "allocation":
             method = values.pop("method", None)
             if method is not None:
@@ -220,8 +233,7 @@ class DPSystem:
                 self._sync_capacity()
             out = {"method": self.allocation_method, **self.allocator.params.model_dump()}
         else:
-            raise ValueError(f"gain group: unknown group '{group}' (allowed: observer, controller, reference, "
-                             f"allocation)")
+            raise ValueError(f"gain group: unknown group '{group}' (allowed: {', '.join(GAIN_GROUPS)})")
         self.gains_version += 1
         return out
 
@@ -229,6 +241,7 @@ class DPSystem:
         return {"observer": self.observer.gains.model_dump(),
                 "controller": self.controller.gains.model_dump(),
                 "reference": self.reference.gains.model_dump(),
+                "joystick": self.rot.gains.model_dump(),
                 "allocation": {"method": self.allocation_method, **self.allocator.params.model_dump()}}
 
     def gain_schema(self) -> dict:
@@ -238,6 +251,7 @@ class DPSystem:
         return {"observer": ObserverGains.model_json_schema(),
                 "controller": ControllerGains.model_json_schema(),
                 "reference": ReferenceGains.model_json_schema(),
+                "joystick": JoystickGains.model_json_schema(),
                 "allocation": alloc}
 
     @staticmethod
@@ -293,11 +307,22 @@ class DPSystem:
         return cmd
 
     # ------------------------------------------------------------------ pieces
+    def _joystick_tau(self, est) -> np.ndarray:
+        """Surge and sway as shares of the capacity; yaw as a rate of turn (or a share, by option)."""
+        joy = self.joystick * self.capacity
+        if self.rot.gains.yaw_mode == "rate":
+            joy[2] = self.rot.moment(float(self.joystick[2]), float(est.nu[2]), self.h, float(self.capacity[2]))
+        return joy
+
     def _raw_tau(self, est, axes) -> np.ndarray:
         if not any(axes):
-            return self.joystick * self.capacity
+            return self._joystick_tau(est)
         if self.mode == "auto_position" and any(v != 0.0 for v in self.joystick.tolist()):
             self._nudge(est)
+        elif self.mode == "joystick_heading" and self.joystick[2] != 0.0:
+            # the yaw stick turns the heading setpoint at the commanded rate of turn
+            sp = self.reference.setpoint
+            sp[2] = wrap(sp[2] + self.rot.target(float(self.joystick[2])) * self.h)
         self.reference.step(self.h)
         if not axes[0]:
             self._track_estimate(est, heading=False)
@@ -310,6 +335,14 @@ class DPSystem:
         if self.mode == "auto_heading":
             return np.array([0.0, 0.0, tau_c[2]])
         return tau_c
+
+    def _rot_command(self) -> float:
+        """The rate of turn asked for now [rad/s]: the joystick's, or the reference model's in auto modes."""
+        if AUTO_AXES[self.mode][2]:
+            return float(self.reference.vel[2])
+        if self.mode == "joystick" and self.rot.gains.yaw_mode == "rate":
+            return self.rot.r_c
+        return 0.0
 
     def _bounded(self, tau: np.ndarray) -> np.ndarray:
         """The demand sent to the allocation: finite, and at most DEMAND_LIMIT × the capacity per axis
@@ -358,6 +391,8 @@ class DPSystem:
         self._entering = False
         tau_prev = self.tau_cmd.copy()
         axes = AUTO_AXES[self.mode]
+        if self.mode in ("joystick", "joystick_heading") and est.valid:
+            self.rot.reset(float(est.nu[2]))
         if self.mode == "standby":
             if self.last_command is not None:
                 self.direct_omega = np.asarray(self.last_command.omega, float).copy()
@@ -367,15 +402,19 @@ class DPSystem:
         if any(axes) and est.valid:
             ref = self.reference
             R = rot(est.eta[2])
+            # Entered at speed or turning: the reference starts at the present velocity and brakes
+            # within the limits; the setpoint is where it stops (docs/decisions.md, "Bumpless from
+            # any state"), so the vessel is never asked to turn back.
+            stop, ref.brake = self._stopping(est)
             if axes[0]:
-                ref.reset(est.eta, R @ est.nu, np.zeros(3))
+                ref.reset(est.eta, R @ est.nu, np.zeros(3), keep_speed=True)
                 sp = self._initial_setpoint
-                if sp is not None:
-                    ref.set_setpoint(*sp)
-                    self._initial_setpoint = None
+                ref.set_setpoint(*(sp if sp is not None else stop))
+                self._initial_setpoint = None
             else:
                 self._track_estimate(est, heading=True)
-                ref.vel[2] = float(np.clip(est.nu[2], -ref.gains.v_max[2], ref.gains.v_max[2]))
+                ref.vel[2] = float(est.nu[2])
+                ref.setpoint[2] = stop[2]
             eta_d, nu_d, nu_dot_d = ref.outputs()
             ctl = self.controller
             # a_f starts at Π ν̇̂_e so the AFB term does not step (controller.md §8)
@@ -389,9 +428,29 @@ class DPSystem:
         tau_raw = self._raw_tau_preview(est, axes)
         self._start_blend(tau_prev - tau_raw)
 
+    def _stopping(self, est) -> tuple[np.ndarray, tuple]:
+        """Where the reference comes to rest from the present velocity, and its deceleration.
+
+        The vessel could stop in surge, sway and yaw in stopping_time (half its thrust capacity
+        against its own linear damping); North and East share the longer of surge's and sway's time,
+        so the velocity vector shrinks along its own line. The deceleration is never below the
+        reference's own limit. A turn is capped below half a revolution, so the heading setpoint is
+        not reached the short way back."""
+        ref = self.reference
+        t = [stopping_time(float(est.nu[i]), self.M[i, i], self.D[i, i], 0.5 * self.capacity[i]) for i in range(3)]
+        vel = rot(est.eta[2]) @ est.nu
+        v = np.abs(vel)
+        T = (max(t[0], t[1]),) * 2 + (t[2],)
+        brake = tuple(float(max(a, vi / ti)) if ti > 1e-9 else float(a) for a, vi, ti in zip(ref.gains.a_max, v, T))
+        d = np.sign(vel) * v * v / (2 * np.array(brake))
+        d[2] = float(np.clip(d[2], -math.pi + 0.2, math.pi - 0.2))
+        return np.array([est.eta[0] + d[0], est.eta[1] + d[1], wrap(est.eta[2] + d[2])]), brake
+
     def _raw_tau_preview(self, est, axes) -> np.ndarray:
         """τ the new mode would command now, without advancing any state."""
         joy = self.joystick * self.capacity
+        if self.rot.gains.yaw_mode == "rate":
+            joy[2] = self.rot.d33 * self.rot.r_c
         if not any(axes):
             return joy
         eta_d, nu_d, nu_dot_d = self.reference.outputs()
@@ -457,6 +516,8 @@ class DPSystem:
                 size = f"innovation {gate.innovation * k:.2f} {unit} beyond the gate {gate.limit * k:.2f} {unit}"
                 out.append(f"{name} {size}: following the reference" if gate.trusted else
                            f"{name} reference rejected: samples do not move as the vessel does ({size})")
+        if getattr(obs, "imu_rejected", False):
+            out.append("IMU rejected: reading out of range")
         if obs.last_reset is not None and t - obs.last_reset[1] < 10.0:
             out.append(f"{obs.last_reset[0]} estimate reset from the reference")
         return out
@@ -486,6 +547,8 @@ class DPSystem:
                 "tau_cmd": self.tau_cmd.tolist(), "tau_achieved": self.tau_achieved.tolist(),
                 "tau_controller": self.tau_ctrl.tolist(), "saturated": self.saturated.tolist(),
                 "joystick": self.joystick.tolist(), "capacity": self.capacity.tolist(),
+                "rot": {"mode": self.rot.gains.yaw_mode, "command_deg_s": math.degrees(self._rot_command()),
+                        "limit_deg_s": self.rot.gains.rot_limit_deg},
                 "transfer_remaining_s": max(0.0, self.transfer_time - self._blend_t) if np.any(self._blend) else 0.0,
                 "alarms": list(self.alarms), "gains_version": self.gains_version,
                 "observer": {"kind": self.observer_kind, **self.observer.stability()},

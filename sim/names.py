@@ -15,7 +15,7 @@ AllocationMethod = Literal["pinv", "qp", "rudder"]
 ALLOCATION_METHODS: tuple[str, ...] = get_args(AllocationMethod)
 
 # Gain groups of DPSystem.set_gains (and of a saved preset).
-GainGroup = Literal["observer", "controller", "reference", "allocation"]
+GainGroup = Literal["observer", "controller", "reference", "joystick", "allocation"]
 GAIN_GROUPS: tuple[str, ...] = get_args(GainGroup)
 
 # What a fault can hit: the three sensors, the three thrusters, the two rudders.

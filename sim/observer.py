@@ -349,6 +349,7 @@ class Observer:
         self.gate_pos = ChannelGate(self.gains.gate_position, self.gains.reset_time)
         self.gate_head = ChannelGate(math.radians(self.gains.gate_heading_deg), self.gains.reset_time)
         self.resets = {"position": 0, "heading": 0}
+        self.imu_rejected = False
         self.last_reset: tuple[str, float] | None = None    # (channel, t)
 
     # -------------------------------------------------------------- gains
@@ -419,7 +420,8 @@ class Observer:
         g = self.gains
         pos_ok = bool(meas.position_valid)
         head_ok = bool(meas.heading_valid)
-        imu_ok = bool(meas.imu_valid) and all(map(math.isfinite, (*meas.accel_comp, *meas.gyro)))
+        imu_ok = bool(meas.imu_valid) and _imu_plausible(meas)
+        self.imu_rejected = bool(meas.imu_valid) and not imu_ok
         if not self.initialised:
             if pos_ok and head_ok:
                 self.reset(meas)
@@ -491,6 +493,9 @@ class Observer:
         nd[0] += ka * af[0]
         nd[1] += ka * af[1]
         self._nu_dot = np.array(nd)
+        if not (all(map(math.isfinite, zl)) and math.hypot(zl[30], zl[31]) < NU_MAX):
+            # last line of defence: never hand on an estimate that is not a number
+            self._restart(meas)
         return self.estimate()
 
     def _supervise(self, meas: Measurements, xl: list, pos_ok: bool, head_ok: bool, h: float) -> tuple[bool, bool]:
@@ -524,6 +529,17 @@ class Observer:
         else:
             self.gate_head.clear()
         return pos_ok, head_ok
+
+    def _restart(self, meas: Measurements) -> None:
+        """Start over from the measurements (or hold the last finite estimate without them)."""
+        if meas.position_valid and meas.heading_valid:
+            self.reset(meas)
+        else:
+            self.x[:] = 0.0
+            self.initialised = False
+        self._nu_dot = np.zeros(3)
+        self.resets["position"] += 1
+        self.last_reset = ("position", meas.t)
 
     def _reinit(self, meas: Measurements, channel: str) -> None:
         """Re-initialise one channel from its measurement. The wave and accelerometer states restart
@@ -569,6 +585,18 @@ def _rotate(xl: list, c: float, s: float, pairs) -> list:
         out[a] = c * xa + s * xb
         out[b] = -s * xa + c * xb
     return out
+
+
+ACC_MAX = 20.0    # [m/s²] 2 g: a ship's accelerometer reading beyond this is a sensor fault
+GYRO_MAX = 10.0   # [rad/s]
+NU_MAX = 50.0     # [m/s] an estimated speed beyond this means the estimate has failed
+
+
+def _imu_plausible(meas: Measurements) -> bool:
+    """Range check on the IMU (a jump fault of 955 m/s² once overflowed the observer to NaN)."""
+    a, w = meas.accel_comp, meas.gyro
+    return (all(math.isfinite(v) and abs(v) < ACC_MAX for v in a[:2])
+            and all(math.isfinite(v) and abs(v) < GYRO_MAX for v in w))
 
 
 class PassThrough:

@@ -64,6 +64,7 @@ class ReferenceModel:
         self.vel = np.zeros(3)
         self.acc = np.zeros(3)
         self.setpoint = np.zeros(3)  # η_sp of the COR (heading wrapped)
+        self.brake: np.ndarray | None = None   # deceleration beyond the velocity limits (default a_max)
 
     @property
     def bypass(self) -> bool:
@@ -74,12 +75,17 @@ class ReferenceModel:
         self.gains = ReferenceGains.model_validate({**self.gains.model_dump(), **values})
         return self.gains
 
-    def reset(self, eta: np.ndarray, eta_dot: np.ndarray | None = None, eta_ddot: np.ndarray | None = None) -> None:
-        """Start at the vessel-origin state η (Earth frame) with η̇ (default 0), setpoint = there."""
+    def reset(self, eta: np.ndarray, eta_dot: np.ndarray | None = None, eta_ddot: np.ndarray | None = None,
+              keep_speed: bool = False) -> None:
+        """Start at the vessel-origin state η (Earth frame) with η̇ (default 0), setpoint = there.
+
+        With `keep_speed` a velocity beyond the limits is kept; `step` then brakes it at `brake`
+        down to the limit instead of cutting it at once (entering DP at speed)."""
         eta = np.asarray(eta, dtype=float)
         self.pos = eta + rot(eta[2]) @ self.gains.cor       # COR position (5.8) inverted
         v_max, a_max = self.gains.v_max, self.gains.a_max
-        self.vel = np.zeros(3) if eta_dot is None else np.clip(np.asarray(eta_dot, float), -v_max, v_max)
+        v = np.zeros(3) if eta_dot is None else np.asarray(eta_dot, float)
+        self.vel = v.copy() if keep_speed else np.clip(v, -v_max, v_max)
         self.acc = np.zeros(3) if eta_ddot is None else np.clip(np.asarray(eta_ddot, float), -a_max, a_max)
         self.setpoint = self.pos.copy()
         self.setpoint[2] = wrap(self.setpoint[2])
@@ -117,7 +123,20 @@ class ReferenceModel:
         omega = (g.omega_x, g.omega_y, g.omega_psi)
         v_max = (g.v_max_x, g.v_max_y, math.radians(g.r_max_deg))
         a_max = (g.a_max_x, g.a_max_y, math.radians(g.rdot_max_deg))
+        brake = a_max if self.brake is None else self.brake
         for i, (w, vmax, amax) in enumerate(zip(omega, v_max, a_max)):
+            if abs(vel[i]) > vmax + 1e-12:
+                # beyond the limit (entered at speed): brake down to it, whatever the error. The
+                # deceleration ramps in over 1/ω_r so the feed-forward M ν̇_d does not step, and it is
+                # carried into the linear dynamics when the limit is reached.
+                target = -math.copysign(brake[i], vel[i])
+                ramp = brake[i] * w * h
+                a = min(max(target, acc[i] - ramp), acc[i] + ramp)
+                v = vel[i] + h * a
+                v = math.copysign(max(abs(v), vmax), vel[i]) if v * vel[i] > 0 else math.copysign(vmax, vel[i])
+                pos[i] += h * v
+                vel[i], acc[i] = v, a
+                continue
             jerk = w ** 3 * e[i] - (2 * z + 1) * w ** 2 * vel[i] - (2 * z + 1) * w * acc[i]
             a = min(max(acc[i] + h * jerk, -amax), amax)
             if abs(vel[i]) >= vmax - 1e-12 and (a > 0) - (a < 0) == (vel[i] > 0) - (vel[i] < 0):
