@@ -330,3 +330,30 @@ def test_every_page_shows_the_shared_header_and_its_links_carry_the_session(page
     xs = [x for x, _ in drawn["outline"]]
     assert max(xs) - min(xs) == pytest.approx(1.255)
     assert page.locator("#thr-port svg path").first.get_attribute("d").startswith("M84,12 L")
+
+
+def test_full_yaw_spin_then_auto_position_holds(page, srv):
+    """A trainee's first minute: the yaw key held 20 s on the raw-moment joystick (the vessel spins up
+    to ~120°/s at model scale), then Auto position. Within 120 s the deviation shown is under 0.3 m.
+    Session time runs at 5× to keep the test short; the console reads the rate of turn."""
+    sid = open_session(page, srv, "calm")
+    page.evaluate("dpLink.send('speed', {factor: 5})")
+    page.evaluate("dpLink.send('gains', {group: 'joystick', values: {yaw_mode: 'moment'}})")
+    page.click("[data-mode=joystick]")
+    page.wait_for_selector("[data-mode=joystick][aria-pressed=true]")
+    page.locator("#joy-pad").focus()
+    t0 = page_time(page)
+    page.keyboard.down("KeyE")
+    wait_until(lambda: page_time(page) > t0 + 20.0, timeout=30, what="20 s of full yaw")
+    r = abs(srv.state(sid)["nu"][2])
+    page.keyboard.up("KeyE")
+    page.keyboard.press("Space")
+    assert r > 1.0, f"the vessel should be spinning fast (r = {r:.2f} rad/s)"
+    page.click("[data-mode=auto_position]")
+    page.wait_for_selector("[data-mode=auto_position][aria-pressed=true]")
+    t1 = page_time(page)
+    wait_until(lambda: page_time(page) > t1 + 120.0, timeout=60, what="120 s of Auto position")
+    m = re.search(r"deviation ([\d.]+)", page.inner_text("#plot-read"))
+    assert m and float(m.group(1)) < 0.3, page.inner_text("#plot-read")
+    assert abs(srv.state(sid)["nu"][2]) < 0.02
+    assert re.match(r"-?[\d.]+/-?[\d.]+", page.inner_text("#rot")), page.inner_text("#rot")

@@ -3,7 +3,8 @@
     python -m sim.experiments.operator_stress --scenarios calm current training --scripts 200 --seed 1 \
         --json out/operator_stress.json
 
-A script mixes full joystick deflections on all three axes (held 1-20 s), mode switches at random
+A script mixes full joystick deflections on all three axes (held 1-20 s; in three scripts of ten
+with the raw-moment yaw axis, which spins the vessel up to ~120°/s), mode switches at random
 moments, setpoint jumps (up to 30 m and 180°), environment changes within the scenario schema's
 ranges and position-reference dropouts (up to 10 s). It ends with the joystick released and
 Auto position requested, then runs 120 s. Criteria (docs/experiments.md, "Operator stress"):
@@ -21,6 +22,7 @@ import argparse
 import json
 import math
 import os
+import re
 import sys
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
@@ -48,6 +50,9 @@ def make_script(rng: np.random.Generator) -> list[Action]:
     """The random part of a script: 30-120 s of operator actions after a 2 s start."""
     t, end, acts = 2.0, 2.0 + rng.uniform(30.0, 120.0), []
     dropout_until = 0.0
+    if rng.random() < 0.3:
+        # the raw-moment joystick: full yaw spins the vessel up to ~120°/s
+        acts.append(Action(t, "gains", {"group": "joystick", "values": {"yaw_mode": "moment"}}))
     while t < end:
         k = rng.choice(["joystick", "mode", "setpoint", "environment", "dropout"], p=[0.35, 0.2, 0.15, 0.15, 0.15])
         if k == "joystick":
@@ -98,6 +103,8 @@ def _apply(sim: Simulation, dp: DPSystem, a: Action) -> None:
     elif a.kind == "setpoint":
         sp = dp.reference.setpoint
         dp.set_setpoint(sp[0] + a.args["dn"], sp[1] + a.args["de"], math.radians(a.args["heading_deg"]))
+    elif a.kind == "gains":
+        dp.set_gains(a.args["group"], a.args["values"])
     elif a.kind == "environment":
         sim.set_environment(a.args)
     elif a.kind == "dropout":
@@ -155,7 +162,7 @@ def run_script(scenario: str, seed: int, index: int, trace: bool = False) -> dic
     res = {"scenario": scenario, "index": index, "seed": seed, "actions": len(acts),
            "worst_estimate_m": worst_est, "worst_estimate_t": worst_t,
            "resets": int(sum(dp.observer.resets.values())) if hasattr(dp.observer, "resets") else 0,
-           "alarms": sorted({a.split(":")[0] for a in alarms})}
+           "alarms": sorted({re.sub(r"-?\d+(\.\d+)?", "#", a) for a in alarms})}
     res.update(_final_verdict(final, t_auto, worst_env, dp.capacity))
     res["pass"] = (res["recovered"] and worst_est < EST_LIMIT_M and res["resets"] <= 1) and not res["exceeds"]
     res["replay"] = (f"python -m sim.experiments.operator_stress --scenarios {scenario} --seed {seed} "

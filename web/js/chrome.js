@@ -48,14 +48,19 @@ export function bindLink(link) {
   const conn = document.getElementById('conn');
   const clock = document.getElementById('clock');
   const label = document.getElementById('session-label');
+  // Before any session has streamed there is nothing to be disconnected from: the lamp says so,
+  // and the red banner is kept for a link that was up and dropped.
+  let ever = false;
   const setConn = (connected, text) => {
     if (!conn) return;
-    conn.dataset.state = connected ? 'up' : 'down';
-    conn.textContent = connected ? 'CONNECTED' : 'DISCONNECTED';
-    conn.title = text || '';
-    document.body.classList.toggle('stale', !connected);
+    ever = ever || connected;
+    const state = connected ? 'up' : ever ? 'down' : 'idle';
+    conn.dataset.state = state;
+    conn.textContent = { up: 'CONNECTED', down: 'DISCONNECTED', idle: link.id ? 'CONNECTING' : 'NO SESSION' }[state];
+    conn.title = state === 'idle' ? 'no session is running yet: pick a scenario' : text || '';
+    document.body.classList.toggle('stale', state === 'down');
   };
-  setConn(false, 'connecting');
+  setConn(false, '');
   link.addEventListener('status', (e) => setConn(e.detail.connected, e.detail.text));
   link.addEventListener('session', (e) => {
     const { id, scenario, renewed } = e.detail;

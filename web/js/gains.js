@@ -11,7 +11,7 @@ import { Trend } from './trends.js';
 import { DEG, el, estimate, fmt, isNum, parseNumber, setpoint, wrapPi } from './util.js';
 
 const $ = (id) => document.getElementById(id);
-const GROUP_TITLES = { observer: 'Observer', controller: 'Controller', reference: 'Reference model', allocation: 'Allocation' };
+const GROUP_TITLES = { observer: 'Observer', controller: 'Controller', reference: 'Reference model', joystick: 'Joystick', allocation: 'Allocation' };
 
 const link = boot({ rate: 10 });
 window.dpLink = link;

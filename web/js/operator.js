@@ -201,6 +201,12 @@ function renderJoyBars(s) {
     place(bar.querySelector('.ach'), ach[i] / JOY_FULL[i]);
     $(`tau-${ax}`).textContent = `${fmt(cmd[i], 2)}/${fmt(ach[i], 2)}`;
   });
+  // rate of turn: what the joystick (rate mode) or the reference model asks for, and the vessel's
+  const rot = s.gnc && s.gnc.rot;
+  const r = s.nu ? s.nu[2] * 180 / Math.PI : NaN;
+  const raw = rot && rot.mode === 'moment' && s.gnc.mode === 'joystick';
+  $('rot').textContent = `${raw ? 'moment' : fmt(rot ? rot.command_deg_s : NaN, 1)}/${fmt(r, 1)}`;
+  $('rot').title = rot ? `yaw axis: ${rot.mode === 'rate' ? `rate of turn, ±${rot.limit_deg_s}°/s at full deflection` : 'raw moment'}` : '';
 }
 function place(span, f) {
   const v = isNum(f) ? Math.max(-1, Math.min(1, f)) : 0;
