@@ -35,6 +35,7 @@ AUTO_AXES = {"standby": (False, False, False), "joystick": (False, False, False)
 
 
 DEMAND_LIMIT = 2.0    # the demand is clipped at this multiple of the per-axis capacity
+RAMP_SHARE = 0.03     # braking feed-forward change per control period, share of the capacity
 
 
 def stopping_time(v0: float, m: float, d: float, f: float) -> float:
@@ -106,6 +107,7 @@ class DPSystem:
         self._blend = np.zeros(3)
         self._blend_t = 0.0
         self._entering = False
+        self._blend_from: np.ndarray | None = None   # τ applied before a mode change, blended from
         self._initial_setpoint = None
         self.gains_version = 0
         self.alarms: list[str] = []
@@ -291,6 +293,9 @@ class DPSystem:
             self.tau_ctrl = np.zeros(3)
         else:
             tau_raw = self._raw_tau(est, axes)
+            if self._blend_from is not None:
+                self._start_blend(self._blend_from - tau_raw)
+                self._blend_from = None
             off = self._blend_offset(tau_raw)
             tau = self._bounded(tau_raw + off if off is not None else tau_raw)
             cmd = self.allocator.allocate(tau)
@@ -425,8 +430,8 @@ class DPSystem:
             want = f_i + (tau_prev - tau0)
             ctl.set_integral_force(np.where(axes, want, f_i), est.eta[2], dofs=axes)
             ctl._last = {}
-        tau_raw = self._raw_tau_preview(est, axes)
-        self._start_blend(tau_prev - tau_raw)
+        # blended from what was applied before to what the new mode gives on its first period
+        self._blend_from = tau_prev
 
     def _stopping(self, est) -> tuple[np.ndarray, tuple]:
         """Where the reference comes to rest from the present velocity, and its deceleration.
@@ -442,25 +447,16 @@ class DPSystem:
         v = np.abs(vel)
         T = (max(t[0], t[1]),) * 2 + (t[2],)
         brake = tuple(float(max(a, vi / ti)) if ti > 1e-9 else float(a) for a, vi, ti in zip(ref.gains.a_max, v, T))
-        d = np.sign(vel) * v * v / (2 * np.array(brake))
+        # the deceleration ramps in over τ (ReferenceModel.step): at least 1/ω_r, and slow enough that
+        # the feed-forward M a changes by at most RAMP_SHARE of the capacity per control period;
+        # v τ − a τ²/6 is covered meanwhile, then (v − a τ/2)²/2a at the full rate
+        a = np.array(brake)
+        tau = np.maximum(1.0 / ref.gains.omega, np.diag(self.M) * a * self.h / (RAMP_SHARE * self.capacity))
+        ref.brake_ramp = tuple(float(x) for x in tau)
+        v_after = np.maximum(v - a * tau / 2, 0.0)
+        d = np.sign(vel) * (v * tau - a * tau ** 2 / 6 + v_after ** 2 / (2 * a))
         d[2] = float(np.clip(d[2], -math.pi + 0.2, math.pi - 0.2))
         return np.array([est.eta[0] + d[0], est.eta[1] + d[1], wrap(est.eta[2] + d[2])]), brake
-
-    def _raw_tau_preview(self, est, axes) -> np.ndarray:
-        """τ the new mode would command now, without advancing any state."""
-        joy = self.joystick * self.capacity
-        if self.rot.gains.yaw_mode == "rate":
-            joy[2] = self.rot.d33 * self.rot.r_c
-        if not any(axes):
-            return joy
-        eta_d, nu_d, nu_dot_d = self.reference.outputs()
-        tau_c = self.controller.compute(est.eta, est.nu, est.nu_dot, eta_d, nu_d, nu_dot_d)
-        self.controller._last = {}
-        if self.mode == "joystick_heading":
-            return np.array([joy[0], joy[1], tau_c[2]])
-        if self.mode == "auto_heading":
-            return np.array([0.0, 0.0, tau_c[2]])
-        return tau_c
 
     def _start_blend(self, offset: np.ndarray) -> None:
         """Carry the force difference at a mode change and blend it out (raised cosine)."""

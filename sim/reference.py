@@ -64,7 +64,8 @@ class ReferenceModel:
         self.vel = np.zeros(3)
         self.acc = np.zeros(3)
         self.setpoint = np.zeros(3)  # η_sp of the COR (heading wrapped)
-        self.brake: np.ndarray | None = None   # deceleration beyond the velocity limits (default a_max)
+        self.brake: tuple | None = None        # deceleration beyond the velocity limits (default a_max)
+        self.brake_ramp: tuple | None = None   # [s] time to reach it (default 1/ω_r)
 
     @property
     def bypass(self) -> bool:
@@ -127,10 +128,10 @@ class ReferenceModel:
         for i, (w, vmax, amax) in enumerate(zip(omega, v_max, a_max)):
             if abs(vel[i]) > vmax + 1e-12:
                 # beyond the limit (entered at speed): brake down to it, whatever the error. The
-                # deceleration ramps in over 1/ω_r so the feed-forward M ν̇_d does not step, and it is
-                # carried into the linear dynamics when the limit is reached.
+                # deceleration ramps in over `brake_ramp` (default 1/ω_r) so the feed-forward M ν̇_d
+                # does not step, and it is carried into the linear dynamics when the limit is reached.
                 target = -math.copysign(brake[i], vel[i])
-                ramp = brake[i] * w * h
+                ramp = brake[i] * h / (1.0 / w if self.brake_ramp is None else self.brake_ramp[i])
                 a = min(max(target, acc[i] - ramp), acc[i] + ramp)
                 v = vel[i] + h * a
                 v = math.copysign(max(abs(v), vmax), vel[i]) if v * vel[i] > 0 else math.copysign(vmax, vel[i])

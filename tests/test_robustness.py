@@ -51,19 +51,23 @@ def _est_err(sim, dp):
 @pytest.mark.parametrize("scenario,joy,secs", [("calm", (0, 0, 1.0), 20), ("calm", (0.6, 0, 0.6), 10),
                                                ("training", (1.0, 0, 0), 15)])
 def test_full_joystick_then_auto_position_recovers(scenario, joy, secs):
+    """The raw-moment joystick (full yaw spins the vessel to ~120°/s), then Auto position at speed."""
     sim, dp = _dp(scenario)
+    dp.set_gains("joystick", {"yaw_mode": "moment"})
     dp.request_mode("joystick")
     dp.set_joystick(*joy)
     worst = 0.0
     for _ in range(int(secs / sim.dt)):
         sim.step()
         worst = max(worst, _est_err(sim, dp))
+    spin = abs(sim.x[5])
     dp.set_joystick(0, 0, 0)
     assert dp.request_mode("auto_position") == (True, "")
     for _ in range(int(90 / sim.dt)):
         sim.step()
         worst = max(worst, _est_err(sim, dp))
     sp = dp.reference.setpoint
+    assert joy[2] < 1.0 or spin > math.radians(90)
     assert worst < 0.2
     assert math.hypot(sim.x[0] - sp[0], sim.x[1] - sp[1]) < 0.3
     assert abs(math.degrees(math.remainder(sim.x[2] - sp[2], 2 * math.pi))) < 5.0
@@ -167,11 +171,44 @@ def test_random_valid_commands_keep_everything_finite_and_bounded(script):
 
 
 def test_operator_stress_short_run():
-    """Seven seeded scripts per scenario in fast time (the full run: docs/experiments.md)."""
-    results = [run_script(scn, 1, i) for scn in ("calm", "current", "training") for i in range(7)]
+    """Eight seeded scripts per scenario in fast time (the full run: docs/experiments.md)."""
+    results = [run_script(scn, 1, i) for scn in ("calm", "current", "training") for i in range(8)]
     judged = [r for r in results if not r["exceeds"]]
-    assert len(judged) >= 15
+    assert len(judged) >= 12
     for r in results:
         assert math.isfinite(r["worst_estimate_m"])
-    passed = sum(r["pass"] for r in judged)
-    assert passed >= 0.85 * len(judged), [r["replay"] for r in judged if not r["pass"]]
+    assert all(r["pass"] for r in judged), [r["replay"] for r in judged if not r["pass"]]
+
+
+def test_rate_joystick_holds_the_commanded_rate_of_turn():
+    sim, dp = _dp()
+    dp.request_mode("joystick")
+    dp.set_joystick(0, 0, 0.5)
+    sim.run(20.0)
+    assert math.degrees(sim.x[5]) == pytest.approx(0.5 * dp.rot.gains.rot_limit_deg, abs=0.5)
+    assert dp.snapshot()["rot"]["command_deg_s"] == pytest.approx(5.0)
+    dp.set_joystick(0, 0, 0)                         # centred stick: stop turning
+    sim.run(10.0)
+    assert abs(math.degrees(sim.x[5])) < 0.5
+
+
+def test_auto_position_at_speed_stops_ahead_without_turning_back():
+    """Bumpless from any state: entered at 1 m/s, the setpoint is where the vessel stops."""
+    sim, dp = _dp()
+    dp.request_mode("joystick")
+    dp.set_joystick(1.0, 0, 0)
+    sim.run(8.0)
+    u0, x0 = sim.x[3], sim.x[0]
+    assert u0 > 0.7
+    dp.set_joystick(0, 0, 0)
+    dp.request_mode("auto_position")
+    sim.run(2 * sim.control_period)                  # entry happens at the next control instant
+    sp = dp.reference.setpoint.copy()
+    assert sp[0] > x0 + 0.5                          # ahead, not at the entry point
+    xs = []
+    for _ in range(int(60 / sim.dt)):
+        sim.step()
+        xs.append(sim.x[0])
+    xs = np.array(xs)
+    assert xs.max() - sp[0] < 0.3                    # at most a small overshoot past the stop point
+    assert abs(xs[-1] - sp[0]) < 0.1 and abs(sim.x[1] - sp[1]) < 0.1

@@ -90,7 +90,8 @@ def test_joystick_changes_commanded_thrust_within_200_ms(srv, http):
         ack = wait_for(ws, lambda m: m["type"] in ("ack", "error"))
         assert ack["type"] == "ack" and ack["result"]["mode"] == "joystick", ack
         f = wait_for(ws, lambda m: m["type"] == "state")
-        assert f["gnc"]["tau_cmd"][0] == 0.0 and f["actuators"]["port"]["omega_cmd"] == 0.0
+        # centred stick: no surge force; yaw holds a zero rate of turn (a small moment, not zero)
+        assert f["gnc"]["tau_cmd"][0] == 0.0 and abs(f["gnc"]["tau_cmd"][2]) < 0.05 * f["gnc"]["capacity"][2]
         cap = f["gnc"]["capacity"][0]
         t_send = time.monotonic()
         ws.send(json.dumps({"type": "joystick", "surge": 0.5, "sway": 0.0, "yaw": 0.0}))
@@ -228,7 +229,7 @@ def test_rest_contract(srv, http):
         time.sleep(0.1)
     assert r.status_code == 200 and r.json()["result"]["mode"] == "auto_position", r.text
     g = http.get(f"/api/sessions/{s['id']}/gains").json()
-    assert set(g["values"]) == {"observer", "controller", "reference", "allocation"}
+    assert set(g["values"]) == {"observer", "controller", "reference", "joystick", "allocation"}
     assert g["schema"]["controller"]["properties"]["omega_x"]["maximum"] == 3.0 and "pid" in g["presets"]
     r = http.post("/api/presets", json={"name": "soft", "gains": {"controller": {"omega_x": 0.5}}})
     assert r.status_code == 201
