@@ -27,7 +27,7 @@ def test_shortened_replay_writes_the_documented_json_and_plot(tmp_path, capsys):
         assert 0 < r["s_x"] < 0.05 and r["tau1_rms"] >= abs(r["tau1_mean"])
     assert png.stat().st_size > 10_000
     text = capsys.readouterr().out
-    assert "Table 6.3" in text and "Table 6.2" in text and "AT-7" in text
+    assert "Table 6.3" in text and "Table 6.2" in text and "Drift-rejection criterion" in text
     # same wave seed for all three presets: the drift force each run saw is identical
     drift = {r["preset"]: r["drift_mean"] for r in res["runs"]}
     assert drift["pid"] == pytest.approx(drift["high"], rel=1e-12)

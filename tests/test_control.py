@@ -1,4 +1,6 @@
-"""DP controller with acceleration feedback: AT-1, AT-2, AT-4, AT-5, AT-6 (controller.md §7.6)."""
+"""DP controller with acceleration feedback: the gain-synthesis, closed-loop pole, discrete-time, frequency-response,
+sinusoidal-disturbance and heading-step criteria of docs/experiments.md (Ch. 6), and the controller's additions
+(docs/theory/controller.md)."""
 import math
 
 import numpy as np
@@ -28,8 +30,8 @@ M, D = vessel_matrices(load_vessel("cybership2"))
 Z3 = np.zeros(3)
 
 
-def test_at1_gains_from_omega_lambda_ki_gamma():
-    """AT-1: (6.1)-(6.4) through (5.55)-(5.64) reproduce §7.2 to 1e-9."""
+def test_gain_synthesis_criterion():
+    """(6.1)-(6.4) through (5.55)-(5.64) reproduce the presets of docs/theory/controller.md §6 to 1e-9."""
     K = synthesise(preset("pid"), M, D)
     assert np.allclose(K.Kp, np.diag([37.152, 16.562, 1.7664]), rtol=1e-9, atol=1e-12)
     assert np.allclose(K.Kd, [[59.92, 0, 0], [0, 40.32, -0.1], [0, -0.1, 3.916]], rtol=1e-9, atol=1e-12)
@@ -44,7 +46,7 @@ def test_at1_gains_from_omega_lambda_ki_gamma():
     assert not ch7.Ki.any()
 
 
-def test_at2_poles_and_the_sampled_loop():
+def test_closed_loop_pole_criterion():
     ev = np.sort(np.linalg.eigvals(closed_loop_matrix(synthesise(preset("pid"), M, D), M, D, afb=False)).real)
     expected = [-1.2252, -1.1743, -0.8902, -0.7285, -0.6981, -0.6703, -0.0117, -0.0012, -0.0005]
     assert np.allclose(ev, expected, atol=1e-3)
@@ -57,7 +59,7 @@ def test_at2_poles_and_the_sampled_loop():
     (0.1, 2.0, 0.5, False), (0.1, 1.0, 0.1, False), (0.1, 1.0, 0.2, True), (0.1, 0.78, 0.05, True),
     (0.05, 2.0, 0.1, False), (0.05, 2.0, 0.2, True), (0.02, 2.0, 0.05, True)])
 def test_discrete_time_matters(h, gamma, t_f, stable):
-    """controller.md §3: measured v̇, one-sample delay, exact filter update."""
+    """The discrete-time criterion (docs/theory/controller.md §5): measured v̇, one-sample delay, exact filter update."""
     g = ControllerGains(**{**PRESETS["pid"], "gamma_x": gamma, "t_f": t_f})
     K = synthesise(g, M, D)
     rho = np.abs(np.linalg.eigvals(discrete_loop_matrix(K, M, D, h))).max()
@@ -75,7 +77,7 @@ def _table(t_f):
     return {k: v / out["pid"] for k, v in out.items()}, out["pid"]
 
 
-def test_at4_frequency_response_and_table_6_2():
+def test_frequency_response_criterion_and_table_6_2():
     w = np.array([1e-4, 0.01, 0.1, 0.3, 1.0])
     base = None
     for name, gamma in (("pid", 0.0), ("low", 0.78), ("high", 2.0)):
@@ -89,13 +91,13 @@ def test_at4_frequency_response_and_table_6_2():
         assert np.all(r[1:] <= 1 / (1 + gamma) + 0.02)                     # on [0.01, 1] rad/s
         assert r[0] >= 0.85                                                # integrator wins at 1e-4 rad/s
     norm, pid = _table(0.5)
-    assert pid == pytest.approx([0.02692, 1.130, 0.01474, 1.193], rel=2e-3)   # §7.4 PID absolutes
+    assert pid == pytest.approx([0.02692, 1.130, 0.01474, 1.193], rel=2e-3)   # PID absolutes
     assert norm["low"] == pytest.approx([0.562, 0.939, 0.548, 1.418], abs=0.02)
     assert norm["high"] == pytest.approx([0.333, 0.915, 0.321, 1.950], abs=0.02)
     thesis = {"low": (0.56, 0.95, 0.56), "high": (0.34, 0.92, 0.33)}          # Table 6.2, columns 1-3
     for k, v in thesis.items():
         assert norm[k][:3] == pytest.approx(v, abs=0.02)
-    norm10, _ = _table(10.0)                                                  # column 4 needs T_f ≈ 10 s (E13)
+    norm10, _ = _table(10.0)               # column 4 needs T_f ≈ 10 s (docs/theory/errata.md, Table 6.2)
     assert norm10["low"][3] == pytest.approx(1.30, abs=0.02) and norm10["high"][3] == pytest.approx(1.65, abs=0.02)
 
 
@@ -109,8 +111,8 @@ def _plant(h):
 
 
 @pytest.mark.parametrize("name,amp_mm", [("pid", 2.675), ("low", 1.502), ("high", 0.891)])
-def test_at5_time_domain_surge_amplitude(name, amp_mm):
-    """AT-5: w1 = 0.1 sin(0.1 t) N, ideal states (measured ν̇ for the AFB), ψ ≡ 0."""
+def test_sinusoidal_disturbance_criterion(name, amp_mm):
+    """w1 = 0.1 sin(0.1 t) N, ideal states (measured ν̇ for the AFB), ψ ≡ 0."""
     h = 0.05
     Ad, Bd = _plant(h)
     c = Controller(M, D, preset(name), h=h)
@@ -134,7 +136,7 @@ def test_at5_time_domain_surge_amplitude(name, amp_mm):
 
 
 def _heading_step(name, seconds, h=0.05):
-    """AT-6: w = [0.2, 0.1, 0] N Earth-fixed, raw ψ_d = 90° from rest, true states (RK4 plant)."""
+    """The heading-step criterion: w = [0.2, 0.1, 0] N Earth-fixed, raw ψ_d = 90° from rest, true states (RK4 plant)."""
     c = Controller(M, D, preset(name), h=h)
     w_n = np.array([0.2, 0.1, 0.0])
     eta_d = np.array([0.0, 0.0, math.pi / 2])
@@ -176,7 +178,7 @@ def _extrapolate(c, x, t_more):
 
 
 @pytest.mark.parametrize("name", ["pid", "high"])
-def test_at6_heading_step_with_an_earth_fixed_disturbance(name):
+def test_heading_step_criterion_with_an_earth_fixed_disturbance(name):
     c, x, tau, r_peak = _heading_step(name, 1800.0)
     assert math.degrees(r_peak) == pytest.approx(26.7, rel=0.10)
     north_err_mm = 1e3 * abs(x[0])

@@ -1,4 +1,4 @@
-"""Thrust allocation for Cybership II: pseudo-inverse, constrained QP and rudder-assisted (issue 4).
+"""Thrust allocation for Cybership II: pseudo-inverse, constrained QP and rudder-assisted (docs/theory/allocation.md).
 
     alloc = make_allocator("rudder", vessel, alpha_max_deg=32.0)   # also "pinv", "qp"
     cmd = alloc.allocate(tau)          # sim.interfaces.ActuatorCommand

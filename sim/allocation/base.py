@@ -1,6 +1,6 @@
 """What every allocation method shares: parameters, the force vector u, and u -> ActuatorCommand.
 
-Force allocation produces the extended thrust in newtons (F_u = I, allocation.md §3.1)
+Force allocation produces the extended thrust in newtons (F_u = I, docs/theory/allocation.md §1)
     u = [u1x, u1y, u2x, u2y, u3]  (port unit, starboard unit, bow sway force),
 and the inverse actuator map (inverse.py) turns it into shaft speeds and rudder angles.
 """
@@ -17,7 +17,7 @@ from sim.interfaces import ActuatorCommand
 
 
 def configuration_matrix(vessel: Vessel) -> np.ndarray:
-    """B of (7.10)-(7.12) for u = [u1x, u1y, u2x, u2y, u3]; bow fixed at α₃ = 90° (allocation.md §3.2)."""
+    """B of (7.10)-(7.12) for u = [u1x, u1y, u2x, u2y, u3]; bow fixed at α₃ = 90°."""
     a = vessel.actuators
     (x1, y1), (x2, y2), x3 = a.port_xy, a.starboard_xy, a.bow_x
     return np.array([[1.0, 0.0, 1.0, 0.0, 0.0],
@@ -48,7 +48,7 @@ class Allocator:
 
     # -- parameters
     def _rebuild(self) -> None:
-        """Recompute the constant matrices after a parameter change (L2648)."""
+        """Recompute the constant matrices after a parameter change (Sec. 7.3.2)."""
 
     def configure(self, **changes) -> dict:
         """Validate and apply parameter changes atomically; returns the applied parameter set.

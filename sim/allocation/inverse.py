@@ -1,8 +1,9 @@
 """Inverse actuator map: desired unit force -> (shaft speed ω [rev/s], rudder angle δ [rad]).
 
-allocation.md §2 (App. D.4). The exact inverse runs Newton on the forward model (E.5)-(E.7),
-seeded by the closed form with the thesis' best velocity correction, variant c (Table D.4/D.5).
-The closed forms a, b, c themselves (≤ 2 % error, §2 "Accuracy") are available as options.
+Lindegaard (2003) App. D.4; docs/theory/allocation.md §4. The exact inverse runs Newton on the forward
+model (E.5)-(E.7), seeded by the closed form with the thesis' best velocity correction, variant c
+(Table D.4/D.5).
+The closed forms a, b, c themselves (≤ 2 % force error) are available as options.
 
 Scalar, plain-float code on purpose: the allocator calls this for two or three actuators per
 control step, where numpy's per-call overhead would dominate.
@@ -96,7 +97,7 @@ def _astern_or_plain(k_tp: float, k_tn: float, f: float) -> float:
 
 
 def closed_form(m: ActuatorModel, fx: float, fy_abs: float, variant: str = "c"):
-    """Steps 2-3 of §2: rudder angle x = |δ| from the quadratic, then T and ω.
+    """Steps 2-3 of docs/theory/allocation.md §4: rudder angle x = |δ| from the quadratic, then T and ω.
 
     Returns (ω, x) or None when the direction is not attainable (no positive root, 1 − C_D ΔD̂ ≤ 0).
     """
@@ -157,7 +158,8 @@ def _newton(m: ActuatorModel, fx: float, fy: float, w: float, x: float, tol: flo
 
 
 def _surge_at_max_rudder(m: ActuatorModel, fx: float, x: float, tol: float, iters: int) -> float:
-    """Step 4 of §2 with the exact model: keep F_x at |δ| = x, solve k ω²(1 − (1 + k_Dω ω) C_D) = F_x."""
+    """Step 4 of docs/theory/allocation.md §4 with the exact model: keep F_x at |δ| = x, solve
+    k ω²(1 − (1 + k_Dω ω) C_D) = F_x."""
     cd = m.d1 * x + m.d2 * x * x
     w = math.sqrt(fx / (m.k_tp * max(1.0 - cd, 1e-6)))
     for _ in range(iters + 2):
@@ -174,9 +176,10 @@ def _surge_at_max_rudder(m: ActuatorModel, fx: float, x: float, tol: float, iter
 
 def inverse_main(m: ActuatorModel, fx: float, fy: float, method: str = "exact",
                  tol: float = 1e-12, iters: int = 8) -> tuple[float, float, bool]:
-    """(F_x, F_y) of a propeller-rudder unit -> (ω, δ, saturated), allocation.md §2 steps 1-4.
+    """(F_x, F_y) of a propeller-rudder unit -> (ω, δ, saturated), (D.48)-(D.49) and
+    the steps 1-4 of docs/theory/allocation.md §4.
 
-    δ has the sign of F_y (L4308). `saturated` means the force could not be met: lateral force
+    δ has the sign of F_y (App. D.4.3). `saturated` means the force could not be met: lateral force
     asked with F_x ≤ 0, a direction beyond δ_max (surge kept, sway lost), or |ω| > ω_max.
     """
     w_max = m.omega_max[0]
@@ -212,7 +215,7 @@ def inverse_main(m: ActuatorModel, fx: float, fy: float, method: str = "exact",
 
 
 def inverse_bow(m: ActuatorModel, f: float) -> tuple[float, bool]:
-    """Bow sway force -> (ω₃, saturated); ω₃ > 0 pushes to starboard (§2, last line)."""
+    """Bow sway force -> (ω₃, saturated); ω₃ > 0 pushes to starboard (docs/theory/allocation.md §4)."""
     w = _astern_or_plain(m.bow_tp, m.bow_tn, f)
     w_max = m.omega_max[2]
     if abs(w) > w_max:

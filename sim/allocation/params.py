@@ -1,7 +1,7 @@
 """Allocation parameters: one flat pydantic model, defaults from config/allocation.toml.
 
 Flat so the server can show them as one gain group; every numeric field has a range and a unit
-(allocation.md §3.7). Invalid values raise sim.config.ConfigError (a ValueError) naming the field
+(docs/theory/allocation.md §3). Invalid values raise sim.config.ConfigError (a ValueError) naming the field
 and its allowed range.
 """
 from __future__ import annotations
@@ -17,7 +17,8 @@ PARAMS_FILE = CONFIG_DIR / "allocation.toml"
 class AllocationParams(Strict):
     alpha_max_deg: float = F(32.0, 0.0, 45.0, "deg", "rudder force-direction sector α_max (7.55)")
     sector: Literal["inward", "symmetric"] = "inward"
-    r0_x: float = F(1.5e-3, 0.0, 1.0, "N", "anti-chatter translation r° of the sector apex along x (7.56), E2")
+    r0_x: float = F(1.5e-3, 0.0, 1.0, "N", "anti-chatter translation r° of the sector apex along x (7.56), "
+                    "the printed mN read as N")
     gamma_r: float = F(0.3, 1e-3, 0.999, "-", "continuity sector width γ_r (7.50)")
     weighing: Literal["sat", "tanh", "erf"] = "sat"
     inverse: Literal["exact", "a", "b", "c"] = "exact"

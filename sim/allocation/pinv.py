@@ -1,9 +1,9 @@
 """Pseudo-inverse allocation without rudders: the baseline most simulators use.
 
 Rudders held at δ = 0, so each main unit is a fixed surge thruster and the configuration is the
-square 3×3 B₀ (columns u1x, u2x, u3 of allocation.md §3.2); its pseudo-inverse is its inverse.
+square 3×3 B₀ (columns u1x, u2x, u3 of B (7.10)-(7.12)); its pseudo-inverse is its inverse.
 The shaft speeds are then saturated at ω_max by the inverse map (no redistribution).
-The rudder method at α_max = 0 gives the same command (§3.6).
+The rudder method at α_max = 0 gives the same command (docs/theory/allocation.md §2).
 """
 from __future__ import annotations
 

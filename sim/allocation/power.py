@@ -1,4 +1,5 @@
-"""Normalised power and energy as the thesis reports them (L2835; allocation.md §4).
+"""Normalised power and energy as the thesis reports them (Sec. 7.4.2;
+docs/theory/allocation.md §6).
 
 Absorbed power ∝ |ω|³ with constant efficiency, so only ratios are meaningful:
     P̄_i(t) = (|ω_i(t)| / ω_ref,i)³,   E_i = ∫ P̄_i dt (trapezoid rule) [s].
@@ -13,7 +14,7 @@ from sim.config import Vessel
 
 
 def omega_ref(vessel: Vessel) -> np.ndarray:
-    """Default ω_ref: the configured ω_max per actuator (§4); ratios do not depend on it."""
+    """Default ω_ref: the configured ω_max per actuator; ratios do not depend on it."""
     return omega_limits(vessel)
 
 

@@ -5,13 +5,14 @@ Decision variables u = [u1x, u1y, u2x, u2y, u3] [N] (and a τ slack s when τ is
     min  uᵀ W u (+ ρ ‖s‖²)   s.t.  B u (+ s) = τ,   u_k ∈ piece of D_k,   bounds (and rate limits)
 
 A propeller-rudder unit's attainable set is not convex: a forward sector (apex at r°, as the
-rudder method's D_k, allocation.md §3.3) plus the whole x-axis (δ = 0, ahead or astern). Each is
-convex, so one QP is solved per combination of pieces (4, or 1 at α_max = 0) and the cheapest is
-kept. The sector piece is inscribed in the true attainable set: its angle is capped at the force
-direction reachable with δ_max at ω → 0 (where it is smallest, §1.5) and its outer edge is a set
-of chords of the ω = ω_max boundary, pushed inward until the boundary lies outside them.
+rudder method's D_k, docs/theory/allocation.md §3) plus the whole x-axis (δ = 0, ahead or astern).
+Each is convex, so one QP is solved per combination of pieces (4, or 1 at α_max = 0) and the
+cheapest is kept. The sector piece is inscribed in the true attainable set: its angle is capped at
+the force direction reachable with δ_max at ω → 0 (where it is smallest, see
+docs/theory/vessel-and-environment.md §2.2) and its outer edge is a set of chords of the
+ω = ω_max boundary, pushed inward until the boundary lies outside them.
 
-W: "power" weights each force by (k_Tp,main / k_Tp,i)^1.5, since P ∝ |ω|³ = (T/k_Tp)^1.5 (L2835);
+W: "power" weights each force by (k_Tp,main / k_Tp,i)^1.5, since P ∝ |ω|³ = (T/k_Tp)^1.5 (Sec. 7.4.2);
 "norm" is the thesis' ‖u‖² (F_u = I).
 """
 from __future__ import annotations
@@ -74,7 +75,7 @@ class QPAllocator(Allocator):
             unit = [("line", self.line_bounds, [])]
             lo, hi = sector_bounds(min(self.alpha_max, beta_lim), side, p.sector)
             if hi - lo > 1e-9 and r0x < t_ahead:
-                # Edges of the translated sector (§3.3): a⊥ᵀ(u_k − r°) sign conditions.
+                # Edges of the translated sector (Sec. 7.3.3): a⊥ᵀ(u_k − r°) sign conditions.
                 rows = [(-math.sin(hi), math.cos(hi), -math.sin(hi) * r0x),
                         (math.sin(lo), -math.cos(lo), math.sin(lo) * r0x)]
                 for sgn in ((1.0,) if lo >= 0 else (-1.0,) if hi <= 0 else (1.0, -1.0)):

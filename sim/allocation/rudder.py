@@ -1,11 +1,12 @@
-"""Rudder-assisted force allocation (thesis Ch. 7.3; allocation.md §3.3-3.6).
+"""Rudder-assisted force allocation (Lindegaard 2003, Sec. 7.3; docs/theory/allocation.md §3).
 
 `SectorAllocator` is the analytic algorithm for one sector-constrained unit k: pseudo-inverse,
 feasibility test in the translated B-frame, null-space step to the cheaper boundary ray, equicost
 line and continuity restoring (m ≥ 2 only). `RudderAllocator` runs it twice for Cybership II,
-once per rudder with the other locked at δ = 0, and keeps the smaller ‖u‖ (§3.6).
+once per rudder with the other locked at δ = 0, and keeps the smaller ‖u‖ (Sec. 7.4.2).
 
-The 2-D geometry is plain-float arithmetic: it is a handful of operations per call (T9).
+The 2-D geometry is plain-float arithmetic: it is a handful of operations per call (no iterations,
+Sec. 7.3.2).
 """
 from __future__ import annotations
 
@@ -21,21 +22,22 @@ _WEIGHING = {"sat": lambda s: min(s, 1.0),
 
 
 def sector_bounds(alpha_max: float, side: str, mode: str) -> tuple[float, float]:
-    """[θ_lo, θ_hi] of the force sector in the B-frame (§3.3): inward port [−α, 0], stbd [0, α]."""
+    """[θ_lo, θ_hi] of the force sector in the B-frame (Sec. 7.3.3): inward port [−α, 0], stbd [0, α]."""
     if mode == "symmetric":
         return -alpha_max, alpha_max
     return (-alpha_max, 0.0) if side == "port" else (0.0, alpha_max)
 
 
 class SectorAllocator:
-    """One sector-constrained unit k with columns k_cols of B (allocation.md §3.4, pseudocode §3.5).
+    """One sector-constrained unit k with columns k_cols of B (Sec. 7.3.6; the steps of
+    docs/theory/allocation.md §3, whose errata docs/theory/errata.md lists).
 
     D^b = {p : θ_lo ≤ atan2(p_y, p_x) ≤ θ_hi} ∪ {p : p_y = 0, p_x ≤ 0},  p = u_k − r°.
     """
 
     def __init__(self, B: np.ndarray, k_cols: tuple[int, int], theta_lo: float, theta_hi: float,
                  r0: tuple[float, float], gamma_r: float = 0.3, weighing: str = "sat"):
-        A = np.asarray(B, dtype=float)                         # A = B F_u with F_u = I (§3.1)
+        A = np.asarray(B, dtype=float)                         # A = B F_u with F_u = I (7.13)
         self.n = A.shape[1]
         self.k_cols = k_cols
         self.Ap = np.linalg.pinv(A)                            # A⁺ (7.18)
@@ -44,7 +46,7 @@ class SectorAllocator:
         self.N = vt[rank:].T                                   # orthonormal basis of null(A)
         self.m = self.N.shape[1]
         P = self.N[list(k_cols), :]                            # Π_k N, 2×m
-        winv = P @ P.T                                         # W_k⁻¹ (7.27), with Π_kᵀ (E4)
+        winv = P @ P.T                                         # W_k⁻¹ (7.27), with Π_kᵀ (erratum)
         self.winv = (float(winv[0, 0]), float(winv[0, 1]), float(winv[1, 1]))
         self.G = self.N @ np.linalg.pinv(P)                    # N (Π_k N)⁺ of (7.32), n×2
         self._ap = tuple(tuple(float(v) for v in row) for row in self.Ap)   # plain-float copies
@@ -56,9 +58,9 @@ class SectorAllocator:
         self.r0 = (float(r0[0]), float(r0[1]))
         self.gamma_r = gamma_r
         f = _WEIGHING[weighing]
-        f_end = f(1.0 / gamma_r)                               # rescale so f(1/γ_r) = 1 (E12)
+        f_end = f(1.0 / gamma_r)                               # rescale so f(1/γ_r) = 1 (Fig. 7.9 erratum)
         self.f = lambda s: min(f(s) / f_end, 1.0)
-        self.gamma = None                                      # γ and f of the last call (T8)
+        self.gamma = None                                      # γ and f of the last call, for the tests
         self.weight = None
 
     def contains(self, px: float, py: float) -> bool:
@@ -72,7 +74,7 @@ class SectorAllocator:
         """u for τ = (tx, ty, tn), as a list of n floats."""
         us = [a * tx + b * ty + c * tn for a, b, c in self._ap]   # step 1 (7.19)
         kx, ky = self.k_cols
-        px = us[kx] - self.r0[0]                               # B-frame, p = u*_k − r° (E4)
+        px = us[kx] - self.r0[0]                               # B-frame, p = u*_k − Π_kᵀr° (erratum)
         py = us[ky] - self.r0[1]
         self.gamma = self.weight = None
         if self.contains(px, py):                              # step 2
@@ -95,7 +97,7 @@ class SectorAllocator:
             if ax * (px + dpx) + ay * (py + dpy) >= -land_eps and (best is None or npr * s < best[0]):
                 best = (npr * s, dpx, dpy, ay == 0.0)
         on_axis = False
-        if best is None:                                       # apex, always feasible (§3.4 step 8)
+        if best is None:                                       # apex, always feasible (step 8)
             dx, dy = -px, -py
         else:
             _, dx, dy, on_axis = best
@@ -107,7 +109,7 @@ class SectorAllocator:
         return u
 
     def _equicost(self, px, py, a1, a2):
-        """Unit e_l of the equicost line inside the wedge (7.42)-(7.44), robust form of §3.4 step 5."""
+        """Unit e_l of the equicost line inside the wedge (7.42)-(7.44), robust form of step 5."""
         w11, w12, w22 = self.winv
         ns = []
         for ax, ay in (a1, a2):
@@ -129,7 +131,7 @@ class SectorAllocator:
         return ex, ey
 
     def _restore_continuity(self, px, py, dx, dy, a1, a2):
-        """Δp = (f(γ/γ_r) − 1) p + f(γ/γ_r) δp (7.45)-(7.50); falls back to δp when degenerate (E13)."""
+        """Δp = (f(γ/γ_r) − 1) p + f(γ/γ_r) δp (7.45)-(7.50); falls back to δp when degenerate."""
         el = self._equicost(px, py, a1, a2)
         ndp = math.hypot(dx, dy)
         if el is None or ndp == 0.0:
@@ -151,7 +153,7 @@ class SectorAllocator:
 
 
 class RudderAllocator(Allocator):
-    """Cybership II: two candidates, one rudder free and the other at δ = 0, min ‖u‖₂ (§3.6)."""
+    """Cybership II: two candidates, one rudder free and the other at δ = 0, min ‖u‖₂ (Sec. 7.4.2)."""
     method = "rudder"
     # Columns of u = [u1x, u1y, u2x, u2y, u3] each candidate keeps, and its unit's (x, y) among them.
     CANDIDATES = (("port", (0, 1, 2, 4), (0, 1)), ("starboard", (0, 2, 3, 4), (1, 2)))

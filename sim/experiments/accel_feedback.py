@@ -1,12 +1,13 @@
-"""Chapter 6 replay: PID vs Low/High acceleration feedback in the basin sea state (controller.md §7).
+"""Chapter 6 replay: PID vs Low/High acceleration feedback in the basin sea state (Lindegaard 2003, Sec. 6.3;
+criteria in docs/experiments.md).
 
     python -m sim.experiments.accel_feedback [--duration S] [--seeds 1 2 3] [--analyse-from S]
                                              --json out.json --plot out.png
 
 For every seed the three presets run on the same wave realisation ("thesis-ch6": JONSWAP head seas
 H_s = 2 cm, T_p = 0.75 s, γ = 3.3), with Observer B and the IMU in the loop, 30 min each; the
-window from `--analyse-from` (default 600 s) to the end is analysed. Also prints the frequency-
-response check of Table 6.2 (AT-4) and the AT-7 pass criteria.
+window from `--analyse-from` (default 600 s) to the end is analysed. Also prints Table 6.2 (the
+frequency-response criterion) and the drift-rejection criterion per seed.
 """
 from __future__ import annotations
 
@@ -34,7 +35,7 @@ COLUMNS = ("s_x", "x_rms", "s_tau1", "tau1_rms", "tau1_mean")
 
 
 class IdealStates:
-    """State feedback on the true LF states (controller.md §7.6 'ideal state feedback'), same
+    """State feedback on the true LF states ('ideal state feedback' of docs/experiments.md), same
     controller and allocation; the reference for what the observer costs."""
 
     def __init__(self, sim: Simulation, preset_name: str):
@@ -97,8 +98,8 @@ def run_one(preset_name: str, seed: int, duration: float, analyse_from: float,
 
 
 def table_62(t_f: float = 0.5) -> dict:
-    """AT-4: normalised induced gains from surge disturbance (state feedback), plus the ratio
-    |h_xw|_AFB / |h_xw|_PID at 0.1 rad/s and at 10⁻⁴ rad/s."""
+    """Table 6.2, the frequency-response criterion: normalised induced gains from surge disturbance
+    (state feedback), plus the ratio |h_xw|_AFB / |h_xw|_PID at 0.1 rad/s and at 10⁻⁴ rad/s."""
     M, D = vessel_matrices(load_vessel("cybership2"))
     out, base, base_w = {}, None, None
     w = np.array([1e-4, 0.01, 0.1, 1.0])
@@ -131,8 +132,8 @@ def summarise(runs: list[dict]) -> dict:
     return {"per_seed": ratios, "mean": mean}
 
 
-def at7_checks(runs: list[dict]) -> dict:
-    """AT-7 pass criteria (controller.md §7.6) per seed."""
+def drift_rejection_checks(runs: list[dict]) -> dict:
+    """The drift-rejection criterion (Table 6.3, docs/experiments.md) per seed."""
     out = {}
     for s in sorted({r["seed"] for r in runs}):
         by = {r["preset"]: r for r in runs if r["seed"] == s}
@@ -163,7 +164,7 @@ def print_report(runs, summary, t62, checks, file=None) -> None:
     for r in runs:
         p(f"{r['preset']:6s} {r['seed']:4d} {1e3*r['s_x']:8.3f} {1e3*r['s_y']:8.3f} {1e3*r['x_rms']:9.3f} "
           f"{1e3*r['s_x_total']:10.3f} {r['s_tau1']:9.4f} {r['tau1_rms']:8.4f} {r['tau1_mean']:9.4f}")
-    p("\nTable 6.2 / AT-4 (state feedback, surge, T_f = 0.5 s; simulated | thesis)")
+    p("\nTable 6.2 / frequency-response criterion (state feedback, surge, T_f = 0.5 s; simulated | thesis)")
     p(f"{'':6s}{'Hinf x':>16s}{'Hinf tau':>16s}{'H2 x':>16s}{'H2 tau':>16s}{'|h|@0.1':>9s}{'|h|@1e-4':>9s}")
     for name in PRESETS:
         t = t62[name]
@@ -171,7 +172,7 @@ def print_report(runs, summary, t62, checks, file=None) -> None:
         keys = ("hinf_x", "hinf_tau", "h2_x", "h2_tau")
         p(f"{name:6s}" + "".join(f"{t[k]:8.3f} | {v:4.2f} " for k, v in zip(keys, th))
           + f"{t['ratio_w0.1']:9.4f}{t['ratio_w1e-4']:9.4f}")
-    p("\nAT-7 checks per seed")
+    p("\nDrift-rejection criterion per seed")
     for s, c in checks.items():
         p(f"seed {s}: order {c['order']}, s_x High/PID {c['s_x_high_ratio']:.3f} in [0.30, 0.90]: "
           f"{c['s_x_high_in_range']}, tau1_rms ratios {np.round(c['tau1_rms_ratios'], 3).tolist()} in range: "
@@ -221,7 +222,8 @@ def run(duration: float = 1800.0, seeds=(1, 2, 3), analyse_from: float | None = 
     over = {"sensors": {"position": {"noise": position_noise}}} if position_noise is not None else None
     runs = [run_one(p, s, duration, analyse_from, scenario, overrides=over) for s in seeds for p in PRESETS]
     summary = summarise(runs)
-    res = {"runs": runs, "summary": summary, "table_6_2": table_62(), "at7": at7_checks(runs),
+    res = {"runs": runs, "summary": summary, "table_6_2": table_62(),
+           "drift_rejection": drift_rejection_checks(runs),
            "thesis_table_6_3": THESIS_63, "thesis_table_6_2": THESIS_62, "position_noise": position_noise}
     if ideal:
         iruns = [run_one(p, s, duration, analyse_from, scenario, ideal=True) for s in seeds for p in PRESETS]
@@ -244,7 +246,7 @@ def main(argv=None) -> int:
     t0 = time.time()
     res = run(args.duration, tuple(args.seeds), args.analyse_from, ideal=args.ideal,
               position_noise=args.position_noise)
-    print_report(res["runs"], res["summary"], res["table_6_2"], res["at7"])
+    print_report(res["runs"], res["summary"], res["table_6_2"], res["drift_rejection"])
     if args.ideal:
         print("\nIdeal state feedback (true LF states, same controller and allocation), mean ratios to PID")
         for name in PRESETS:

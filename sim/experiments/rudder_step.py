@@ -2,15 +2,17 @@
 
     python -m sim.experiments.rudder_step --alpha-max 0 10 20 32 --json out.json --plot out.png
 
-Closed loop per α_max (allocation.md §5.1): scenario `thesis-ch7-sway-step` (calm water, setpoint
-steps from [0, 0, 0] to [0, 0.30, 0] at t = 2 s, no reference filter), DPSystem with the "ch7"
-controller preset (K_i = 0, K_p = diag(0.5, 0.8, 0.5), K_d = diag(8, 6, 1), (7.52)-(7.54)) and the
-position/heading-only observer on the simulated (noisy) position and heading sensors, and the
-rudder-assisted allocation with inward sectors and r° = 1.5 mN. The scenario's actuators are
-ideal (no shaft lag, no rudder rate; the thesis' models have none, §1.5); `--lag` turns the lag on.
+Closed loop per α_max (Lindegaard 2003, Sec. 7.4.2; docs/experiments.md): scenario
+`thesis-ch7-sway-step` (calm water, setpoint steps from [0, 0, 0] to [0, 0.30, 0] at t = 2 s, no
+reference filter), DPSystem with the "ch7" controller preset (K_i = 0, K_p = diag(0.5, 0.8, 0.5),
+K_d = diag(8, 6, 1), (7.52)-(7.54)) and the position/heading-only observer on the simulated (noisy)
+position and heading sensors, and the rudder-assisted allocation with inward sectors and r° = 1.5 mN.
+The scenario's actuators are ideal (no shaft lag, no rudder rate; the thesis' models have none,
+Sec. 7.1); `--lag` turns the lag on.
 
-Power is normalised as the thesis does (§4): P̄ = (|ω|/ω_ref)³ with ω_ref = ω_max, energy its
-time integral; only ratios against the α_max = 0 run are compared with the thesis.
+Power is normalised as the thesis does (Sec. 7.4.2; docs/theory/allocation.md §6): P̄ = (|ω|/ω_ref)³
+with ω_ref = ω_max, energy its time integral; only ratios against the α_max = 0 run are compared
+with the thesis.
 """
 from __future__ import annotations
 
@@ -28,8 +30,10 @@ from sim.allocation.power import normalised_power, omega_ref, power_summary
 from sim.simulation import Simulation
 
 SCENARIO = "thesis-ch7-sway-step"
-THESIS = {"peak_main_32": 0.15, "peak_bow_32": 0.50}          # L2839-2848, the only printed figures
-REF_SIM = {  # allocation.md §5.4 (true states, RK4, dt = 0.05 s): α: (peak main, sum, E_main, peak bow, E_bow)
+THESIS = {"peak_main_32": 0.15, "peak_bow_32": 0.50}          # Sec. 7.4.3, the only printed figures
+# The reference simulation of docs/theory/allocation.md §7 (true states, RK4, dt = 0.05 s):
+# α: (peak main, sum, E_main, peak bow, E_bow)
+REF_SIM = {
     10: (0.328, 0.321, 0.325, 0.649, 0.658),
     20: (0.193, 0.179, 0.184, 0.551, 0.562),
     32: (0.153, 0.127, 0.131, 0.496, 0.509),
@@ -86,7 +90,7 @@ def run(alpha_max_deg: float, seed: int = 1, duration: float = 60.0, noise: bool
 
 
 def rudder_activity(r: Run) -> dict:
-    """Chatter measures (L2850): zero/non-zero switches of the rudder commands over the run, and in
+    """Chatter measures (Sec. 7.4.3): zero/non-zero switches of the rudder commands over the run, and in
     the second half (vessel near its setpoint, τ_c mostly noise) the largest change of a rudder
     command between control instants and the time share with |δ| > 20°."""
     on = np.abs(r.delta_cmd) > 0.0
@@ -124,7 +128,7 @@ def ratios(s: dict, s0: dict) -> dict:
 
 
 def acceptance(runs: list[Run], summaries: list[dict], rat: dict) -> list[tuple[str, str, bool]]:
-    """allocation.md §5.4 criteria and issue 4 "Checked by"; only those the α set allows."""
+    """The acceptance criteria (Ch. 7) of docs/experiments.md; only those the α set allows."""
     out = []
     alphas = [s["alpha_max_deg"] for s in summaries]
     if 32.0 in rat:
@@ -148,7 +152,7 @@ def acceptance(runs: list[Run], summaries: list[dict], rat: dict) -> list[tuple[
 
 
 def table(summaries: list[dict], rat: dict) -> str:
-    lines = ["ratios to α_max = 0 (ours | ref-sim §5.4, true states)",
+    lines = ["ratios to α_max = 0 (ours | reference simulation, true states)",
              f"{'α_max':>6} {'peak main':>15} {'peak main sum':>15} {'E main':>15} {'peak bow':>15} {'E bow':>15}"]
     for s in summaries:
         a = s["alpha_max_deg"]
@@ -158,7 +162,7 @@ def table(summaries: list[dict], rat: dict) -> str:
         cells = [f"{rat[a][k]:.3f} | {ref[i]:.3f}" if ref else f"{rat[a][k]:.3f} |   -  "
                  for i, k in enumerate(RATIO_KEYS)]
         lines.append(f"{a:6g} " + " ".join(f"{c:>15}" for c in cells))
-    lines.append(f"thesis (L2839-2848): at 32° main-propeller peak power {THESIS['peak_main_32']:.0%} of α_max = 0, "
+    lines.append(f"thesis (Sec. 7.4.3): at 32° main-propeller peak power {THESIS['peak_main_32']:.0%} of α_max = 0, "
                  f"bow-thruster peak about {THESIS['peak_bow_32']:.0%}; no other numbers printed")
     return "\n".join(lines)
 
