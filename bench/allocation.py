@@ -6,7 +6,7 @@ All three methods get the same τ sequence (seeded): the Ch. 7 sway-step demand 
 plus random demands inside the attainable set, so both "rudder needed" and "rudder idle" paths
 run. Each repeat times every method once, interleaved; medians are reported. Two figures per
 method: the whole `allocate(tau)` (force allocation + inverse map + command τ), which is what the
-loop pays, and the force-allocation stage alone. Goals (issue 4): rudder ≤ 0.5× QP and ≤ 10× pinv.
+loop pays, and the force-allocation stage alone. Goals (docs/benchmarks.md): rudder ≤ 0.5× QP and ≤ 10× pinv.
 """
 from __future__ import annotations
 

@@ -1,23 +1,30 @@
 """Load the peer simulator (PythonVehicleSimulator, MIT) for benchmarking only.
 
-The stored copy in ../shared/baselines lacks its `lib/` package (its .gitignore drops `lib/`).
-When the real package is not importable, this module registers stand-ins for the few textbook
-helpers its `supply` vessel uses (sat, ssa, Rzyx, Tzyx, attitudeEuler and the pole-placement
-DP PID of Fossen 2021, Alg. 12.x), written here from the equations, so that one step of the
-peer's DP loop does the same arithmetic as upstream: DP PID + pseudo-inverse allocation +
-Euler dynamics + 6-DOF Euler-angle kinematics. No peer code is copied into this project.
+The peer is not part of this repository: set PEER_SIM_SRC to the `src` folder of a checkout of
+https://github.com/cybergalactic/PythonVehicleSimulator. A copy may lack its `lib/` package (its
+.gitignore drops `lib/`). When the real package is not importable, this module registers
+stand-ins for the few textbook helpers its `supply` vessel uses (sat, ssa, Rzyx, Tzyx,
+attitudeEuler and the pole-placement DP PID of Fossen 2021, Alg. 12.x), written here from the
+equations, so that one step of the peer's DP loop does the same arithmetic as upstream: DP PID +
+pseudo-inverse allocation + Euler dynamics + 6-DOF Euler-angle kinematics. No peer code is copied
+into this project.
 """
 from __future__ import annotations
 
 import importlib.util
 import math
+import os
 import sys
 import types
 from pathlib import Path
 
 import numpy as np
 
-BASELINE = Path(__file__).resolve().parents[2] / "shared" / "baselines" / "PythonVehicleSimulator" / "src"
+ENV = "PEER_SIM_SRC"
+
+
+class PeerMissing(RuntimeError):
+    """PEER_SIM_SRC is unset or does not hold the peer's supply vessel."""
 
 
 def _sat(x, lo, hi):
@@ -68,9 +75,14 @@ def _dp_pole_placement(e_int, M3, D3, eta3, nu3, x_d, y_d, psi_d, wn, zeta, eta_
 
 
 def load():
-    """Return (supply class, attitudeEuler, 'upstream' | 'stand-in lib')."""
-    if str(BASELINE) not in sys.path:
-        sys.path.insert(0, str(BASELINE))
+    """Return (supply class, attitudeEuler, 'upstream' | 'stand-in lib'); PeerMissing without the peer."""
+    baseline = Path(os.environ.get(ENV, ""))
+    path = baseline / "python_vehicle_simulator" / "vehicles" / "supply.py"
+    if not os.environ.get(ENV) or not path.is_file():
+        raise PeerMissing(f"set {ENV} to the src/ folder of a PythonVehicleSimulator checkout "
+                          f"(no {path} found)")
+    if str(baseline) not in sys.path:
+        sys.path.insert(0, str(baseline))
     try:
         from python_vehicle_simulator.lib.gnc import attitudeEuler  # noqa: F401
         origin = "upstream"
@@ -85,7 +97,6 @@ def load():
                             "python_vehicle_simulator.lib.control": control})
         origin = "stand-in lib"
     # Load supply.py on its own: the package __init__ imports every vehicle and their helpers.
-    path = BASELINE / "python_vehicle_simulator" / "vehicles" / "supply.py"
     spec = importlib.util.spec_from_file_location("pvs_supply", path)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)

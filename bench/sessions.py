@@ -13,7 +13,7 @@ times the first frame whose commanded thrust (gnc.tau_cmd) shows the new value.
 Baseline, measured in the same run: the bare cost of one real-time session in-process (50 steps
 of Simulation + DPSystem in auto_position and 20 snapshots as JSON per second). The ratio
 server-CPU-per-session / bare cost is the server's overhead factor.
-Goals (issue 5): 100 sessions with p99 lateness below one control period (40 ms); joystick p99 < 100 ms.
+Goals (docs/benchmarks.md): 100 sessions with p99 lateness below one control period (40 ms); joystick p99 < 100 ms.
 The clients run on the same 2-core machine, so their CPU competes with the server's (reported).
 """
 from __future__ import annotations

@@ -7,6 +7,7 @@ motion and drift) + sensors (position, heading, IMU), scenario thesis-ch6 with t
 running. Peer: PythonVehicleSimulator `supply('DPcontrol')`: DP PID + pseudo-inverse allocation +
 Euler dynamics + 6-DOF kinematics, h = 0.02 s. Both measured interleaved in one run; the ratio uses
 the minimum over repeats of each (least disturbed by other load), the medians are printed beside it.
+The peer is found through PEER_SIM_SRC (bench/peer.py); without it only ours is measured.
 """
 from __future__ import annotations
 
@@ -65,7 +66,13 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=4000)
     ap.add_argument("--repeats", type=int, default=7)
     args = ap.parse_args()
-    supply, attitude_euler, origin = peer.load()
+    try:
+        supply, attitude_euler, origin = peer.load()
+    except peer.PeerMissing as e:
+        print(f"peer skipped: {e}")
+        print(f"ours, physics step (vessel+actuators+environment+sensors): "
+              f"{min(ours(args.steps) for _ in range(args.repeats)) * 1e6:8.1f} us")
+        return
     a, b, c = [], [], []
     for _ in range(args.repeats):
         a.append(ours(args.steps))

@@ -1,4 +1,4 @@
-"""The A/B view's thesis-run button, timed end to end against the real server (issue 7).
+"""The A/B view's thesis-run button, timed end to end against the real server (docs/benchmarks.md).
 
     .venv/bin/python bench/thesis_run.py [--repeat 2] [--sessions 2]
 

@@ -51,7 +51,7 @@ def thesis_job(args: dict, progress: Callable[[float], None]) -> dict:
 
 def thesis_csv(runs, result) -> str:
     """Per α_max: shaft speeds, rudder angles, normalised power P̄ = (|ω|/ω_ref)³ and its running
-    integral (allocation.md §4, ω_ref as in the JSON), position; one row per physics step."""
+    integral (docs/theory/allocation.md §6, ω_ref as in the JSON), position; one row per physics step."""
     import numpy as np
 
     from sim.allocation.power import normalised_power

@@ -1,7 +1,7 @@
 """Cybership II actuators: two stern propellers with Becker rudders and a bow tunnel thruster.
 
 Order everywhere: omega = [port, starboard, bow] in rev/s, delta = [port, starboard] in rad.
-Forward model (E.5)-(E.8), generalised force (7.5), power ∝ |ω|³ (L2835).
+Forward model (E.5)-(E.8), generalised force (7.5), power ∝ |ω|³ (Sec. 7.4.2).
 """
 from __future__ import annotations
 
@@ -86,7 +86,7 @@ def power_coefficients(vessel: Vessel) -> tuple[float, float, float]:
 
 
 def shaft_power(vessel: Vessel, omega) -> np.ndarray:
-    """Absolute shaft power [W] per actuator, ∝ |ω|³ (L2835)."""
+    """Absolute shaft power [W] per actuator, ∝ |ω|³ (Sec. 7.4.2; docs/theory/vessel-and-environment.md §2.2)."""
     return np.asarray(power_coefficients(vessel)) * np.abs(np.asarray(omega, dtype=float)) ** 3
 
 

@@ -1,4 +1,4 @@
-"""Heave, roll and pitch for the 3D view (vessel-environment.md §4, §6) [A].
+"""Heave, roll and pitch for the 3D view (docs/theory/vessel-and-environment.md §4) [A].
 
 Decoupled second-order modes: the LF part is driven by the thrust moments of (2.59)-(2.60),
 τ4 = −z_bt τ2 and τ5 = z_bt τ1, against the linear restoring G of (C.46)-(C.69); WF heave,

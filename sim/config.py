@@ -73,7 +73,7 @@ class Damping(Strict):
 
 
 class Hydrostatics(Strict):
-    """Decoupled heave/roll/pitch for the 3D view only (vessel-environment.md §4) [A]."""
+    """Decoupled heave/roll/pitch for the 3D view only (docs/theory/vessel-and-environment.md §4) [A]."""
     awp: float = F(0.29, 1e-4, 1e5, "m^2", "waterplane area A_wp ≈ 0.8 L B")
     gm_t: float = F(0.03, 1e-4, 100, "m", "transverse metacentric height GM_T")
     gm_l: float = F(1.4, 1e-3, 1e4, "m", "longitudinal metacentric height GM_L")
@@ -102,7 +102,7 @@ class Rudder(Strict):
     k_dw: float = F(9.64e-3, 0, 10, "s", "k_Dω (Table E.3)")
     k_dd1: float = F(0.079, 0, 10, "1/rad", "k_Dδ1 (Table E.3)")
     k_dd2: float = F(0.615, 0, 10, "1/rad^2", "k_Dδ2 (Table E.3)")
-    delta_max_deg: float = F(45.0, 0.0, 60.0, "deg", "rudder-angle limit δ_max [A] (allocation.md §1.5)")
+    delta_max_deg: float = F(45.0, 0.0, 60.0, "deg", "rudder-angle limit δ_max [A]")
     rate_max_deg: float = F(0.0, 0.0, 1000.0, "deg/s", "rudder rate limit [A]; 0 = none")
 
 
@@ -239,7 +239,7 @@ class InitialState(Strict):
 
 
 class ControlSettings(Strict):
-    """What the DP system starts with (issues 3/4 read these)."""
+    """What the DP system starts with (sim/modes.py and sim/allocation read these)."""
     mode: Mode = "standby"
     setpoint: Vec3 = (0.0, 0.0, 0.0)          # η_sp: N [m], E [m], ψ [rad]
     controller_preset: str = "default"

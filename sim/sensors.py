@@ -1,8 +1,8 @@
-"""Sensors: position reference, heading and IMU, each with fault hooks (vessel-environment.md §3, §6).
+"""Sensors: position reference, heading and IMU, each with fault hooks (docs/theory/sensors.md).
 
 Each sensor samples on its own grid of physics steps (rate rounded to a whole number of steps),
 draws its noise from its own seeded stream, and holds its latest sample in between.
-Faults (the L235 signal-quality list): dropout, freeze, jump, drift, noisy.
+Faults (the signal-quality list of Sec. 1.1.1): dropout, freeze, jump, drift, noisy.
   - position: jump/drift magnitude in m (m/s) added to North
   - heading: jump/drift magnitude in deg (deg/s)
   - imu: jump/drift magnitude in m/s² (m/s³) added to the surge accelerometer bias

@@ -1,4 +1,5 @@
-"""Actuator forward model against the spec's numbers (allocation.md §1-2, vessel-environment.md §6.11)."""
+"""Actuator forward model (E.5)-(E.8), (7.5) against hand-derivable numbers
+(docs/theory/vessel-and-environment.md §2.2)."""
 import math
 
 import pytest
@@ -22,8 +23,8 @@ def test_thrust_branches():
     assert thrust(0.0, 1.0, 2.0) == 0.0
 
 
-def test_rudder_sample_point_matches_spec():
-    # allocation.md §2: (ω, δ) = (20, 0.5) -> F = (1.1512, 0.6888) N.
+def test_rudder_sample_point_by_hand():
+    # (E.5)-(E.8) at (ω, δ) = (20, 0.5): F = (1.1512, 0.6888) N.
     f = unit_forces(V, [20.0, 0.0, 0.0], [0.5, 0.0])
     assert f[0] == pytest.approx([1.1512, 0.6888], abs=1e-4)
     assert f[1] == pytest.approx([0.0, 0.0])

@@ -1,4 +1,5 @@
-"""Inverse actuator map (allocation.md §2, T11) and the scalar forward copy it relies on."""
+"""Inverse actuator map (App. D.4; docs/theory/allocation.md §4, round trip §8) and the scalar forward copy it
+relies on."""
 import math
 
 import numpy as np
@@ -25,7 +26,7 @@ def test_scalar_forward_equals_sim_actuators():
 
 
 def test_spec_sample_point_closed_forms():
-    # §2 "Accuracy": (20, 0.5) -> F = (1.1512, 0.6888) N -> c gives (20.014, 0.5016), a (19.985, 0.4981).
+    # Closed-form accuracy: (20, 0.5) -> F = (1.1512, 0.6888) N -> c gives (20.014, 0.5016), a (19.985, 0.4981).
     fx, fy = main_forces(M, 20.0, 0.5)
     assert (fx, fy) == pytest.approx((1.1512, 0.6888), abs=1e-4)
     w, x = closed_form(M, fx, fy, "c")
@@ -47,7 +48,7 @@ def test_exact_inverse_round_trip():
 
 @pytest.mark.parametrize("variant", ["a", "b", "c"])
 def test_t11_closed_form_round_trip_within_2_percent(variant):
-    # T11: forward(inverse(F)) within 2 % of F for F_x in [0.01, 2] N and β inside the 32° sector.
+    # Round trip: forward(inverse(F)) within 2 % of F for F_x in [0.01, 2] N and β inside the 32° sector.
     worst = 0.0
     for fx in np.linspace(0.01, 2.0, 25):
         for beta in np.radians(np.linspace(-32, 32, 17)):
@@ -85,4 +86,4 @@ def test_shaft_speed_limits_clip_and_flag():
     w, sat = inverse_bow(M, -10.0)
     assert sat and w == -M.omega_max[2]
     w, sat = inverse_bow(M, 0.24)
-    assert not sat and w == pytest.approx(36.116, abs=1e-3)   # §5.3, α_max = 0 row
+    assert not sat and w == pytest.approx(36.116, abs=1e-3)   # static vectors, α_max = 0 row

@@ -1,4 +1,4 @@
-"""The allocation contract for all three methods (issue 4 "Checked by"), the QP, parameters, power."""
+"""The allocation contract for all three methods (docs/architecture.md, Allocation API), the QP, parameters, power."""
 import math
 
 import numpy as np
@@ -152,7 +152,7 @@ def test_input_validation():
 
 def test_qp_norm_cost_against_the_rudder_method():
     # With the thesis' cost the QP is the optimum over all pieces, both rudders allowed. Inward
-    # sectors push the stern opposite ways, so one rudder at a time loses nothing (§3.6); with
+    # sectors push the stern opposite ways, so one rudder at a time loses nothing (docs/theory/allocation.md §3); with
     # symmetric sectors both rudders can push the same way and the QP is cheaper.
     for sector, strictly_better in (("inward", False), ("symmetric", True)):
         qp = make_allocator("qp", V, alpha_max_deg=32.0, qp_cost="norm", sector=sector)
@@ -196,7 +196,8 @@ def test_qp_rate_limit():
 
 
 def test_qp_matches_rudder_on_the_step_vector():
-    # τ = [0, 0.24, 0] fixes u once the starboard force sits on the sector edge: same as §5.3.
+    # τ = [0, 0.24, 0] fixes u once the starboard force sits on the sector edge: the static vectors of
+    # docs/theory/allocation.md §7.
     for cost in ("norm", "power"):
         qp = make_allocator("qp", V, alpha_max_deg=32.0, qp_cost=cost)
         qp.allocate([0.0, 0.24, 0.0])

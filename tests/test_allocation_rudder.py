@@ -1,4 +1,5 @@
-"""Rudder-assisted allocation against allocation.md §6 (T1-T8, T10) and the issue's continuity checks."""
+"""Rudder-assisted allocation against the properties and reference numbers of docs/theory/allocation.md §7-§8,
+including continuity across sector boundaries."""
 import math
 
 import daqp
@@ -18,7 +19,8 @@ SCALE = np.array([0.3, 0.3, 0.1])          # random τ: |X|, |Y| ≤ 0.3 N, |N| 
 
 
 def synthetic(gamma_r=0.3, weighing="sat", r0=R0):
-    """T5/T8: full 5-variable CS2, unit 2 with a symmetric ±32° sector, unit 1 free (m = 2)."""
+    """The synthetic m = 2 case of docs/theory/allocation.md §7: full 5-variable CS2, unit 2 with a symmetric ±32°
+    sector, unit 1 free."""
     return SectorAllocator(B, (2, 3), -A32, A32, r0, gamma_r, weighing)
 
 
@@ -34,9 +36,9 @@ def in_sector(u2, lo, hi, r0=R0, tol=1e-9):
     return lo - tol <= th <= hi + tol
 
 
-# ----------------------------------------------------------------- T1-T3
+# ----------------------------------------------------------------- exactness, feasibility, identity
 
-def test_t1_exact_force_balance():
+def test_exact_force_balance():
     rng = np.random.default_rng(1)
     rud, syn = make_allocator("rudder", V), synthetic()
     for tau in rand_tau(rng, 2000):
@@ -45,7 +47,7 @@ def test_t1_exact_force_balance():
         assert np.abs(B @ syn.allocate(tau) - tau).max() <= tol
 
 
-def test_t2_feasible_one_rudder_inward_only():
+def test_feasible_one_rudder_inward_only():
     rng = np.random.default_rng(2)
     for alpha in (10.0, 20.0, 32.0):
         rud = make_allocator("rudder", V, alpha_max_deg=alpha)
@@ -55,11 +57,11 @@ def test_t2_feasible_one_rudder_inward_only():
             assert u[1] <= 0.0 <= u[3]                       # port pushes to port, stbd to starboard
             assert u[1] == 0.0 or u[3] == 0.0                # one rudder at a time
             assert in_sector(u[0:2], -a, 0.0) and in_sector(u[2:4], 0.0, a)
-            for fx, fy in (u[0:2], u[2:4]):                  # lateral only with F_x > r°_x (§3.3)
+            for fx, fy in (u[0:2], u[2:4]):                  # lateral only with F_x > r°_x (Sec. 7.3.3)
                 assert abs(fy) <= math.tan(a) * max(fx - R0[0], 0.0) + 1e-12
 
 
-def test_t3_feasible_unconstrained_solution_is_returned():
+def test_feasible_unconstrained_solution_is_returned():
     rng = np.random.default_rng(3)
     syn = synthetic()
     hits = 0
@@ -71,9 +73,9 @@ def test_t3_feasible_unconstrained_solution_is_returned():
     assert hits > 100
 
 
-# ----------------------------------------------------------------- T4 optimality
+# ----------------------------------------------------------------- optimality
 
-def test_t4_m1_minimal_over_feasible_null_space_line():
+def test_m1_minimal_over_feasible_null_space_line():
     # Each CS2 candidate has m = 1: scan u* + Nσ and find the smallest feasible |σ|.
     rng = np.random.default_rng(4)
     rud = make_allocator("rudder", V, alpha_max_deg=32.0)
@@ -113,7 +115,7 @@ def _ray_qp(sub, tau, a):
     return np.array(x), flag
 
 
-def test_t4_m2_with_f_one_matches_qp_on_best_ray():
+def test_m2_with_f_one_matches_qp_on_best_ray():
     # f ≡ 1 (γ_r → 0): the thesis' step is the global 2-norm optimum over D_k.
     rng = np.random.default_rng(5)
     syn = synthetic(gamma_r=1e-12)
@@ -132,7 +134,7 @@ def test_t4_m2_with_f_one_matches_qp_on_best_ray():
     assert compared > 150
 
 
-# ----------------------------------------------------------------- T5 continuity
+# ----------------------------------------------------------------- continuity
 
 def lipschitz(f, paths, steps):
     """Largest |Δu|∞ / |Δτ|₂ along straight τ paths sampled with `steps` steps."""
@@ -145,7 +147,7 @@ def lipschitz(f, paths, steps):
     return worst
 
 
-def test_t5_cs2_command_is_continuous_across_sector_boundaries():
+def test_cs2_command_is_continuous_across_sector_boundaries():
     rng = np.random.default_rng(6)
     paths = [(x, y) for x, y in zip(rand_tau(rng, 40), rand_tau(rng, 40))]
     rud = make_allocator("rudder", V, alpha_max_deg=32.0)
@@ -156,7 +158,7 @@ def test_t5_cs2_command_is_continuous_across_sector_boundaries():
     assert fine < 10.0                                        # largest |Δu|/|Δτ| = 6.49 (docs/decisions.md)
 
 
-def test_t5_m2_continuity_needs_gamma_r():
+def test_m2_continuity_needs_gamma_r():
     rng = np.random.default_rng(7)
     paths = [(x, y) for x, y in zip(rand_tau(rng, 40), rand_tau(rng, 40))]
     smooth = synthetic(gamma_r=0.3)
@@ -165,7 +167,7 @@ def test_t5_m2_continuity_needs_gamma_r():
     assert lipschitz(optimal.allocate, paths, 400) > 4.0 * lipschitz(optimal.allocate, paths, 50)
 
 
-# ----------------------------------------------------------------- T6 anti-chatter
+# ----------------------------------------------------------------- anti-chatter
 
 def rudder_angles_under_noise(r0_x, tau0=(0.0, 0.0, 0.0), k=4000, seed=8):
     rng = np.random.default_rng(seed)
@@ -173,15 +175,15 @@ def rudder_angles_under_noise(r0_x, tau0=(0.0, 0.0, 0.0), k=4000, seed=8):
     return np.array([rud.allocate(np.asarray(tau0) + rng.normal(0, 1e-4, 3)).delta for _ in range(k)])
 
 
-def test_t6_translation_removes_rudder_chatter():
-    # σ = 1e-4 noise on τ_c around zero; fractions per rudder sample, as ref-sim counts them.
+def test_translation_removes_rudder_chatter():
+    # σ = 1e-4 noise on τ_c around zero; fractions per rudder sample, as the reference simulation counts them.
     d = np.degrees(np.abs(rudder_angles_under_noise(1.5e-3)))
-    assert (d == 0).mean() >= 0.95 and d.max() < 8.0         # ref-sim: 98 %, max 5.2°
+    assert (d == 0).mean() >= 0.95 and d.max() < 8.0         # reference: 98 %, max 5.2°
     d0 = np.degrees(np.abs(rudder_angles_under_noise(0.0)))
-    assert (d0 > 0).mean() >= 0.4 and (d0 > 30).mean() >= 0.4   # ref-sim: 49 %, 46 % > 30°
+    assert (d0 > 0).mean() >= 0.4 and (d0 > 30).mean() >= 0.4   # reference: 49 %, 46 % > 30°
 
 
-def test_t6_sector_edge_rises_continuously_with_surge():
+def test_sector_edge_rises_continuously_with_surge():
     # On the translated edge, β = atan(tan α (1 − r°_x / F_x)).
     rud = make_allocator("rudder", V, alpha_max_deg=32.0)
     sub = rud.candidates[1][1]
@@ -209,9 +211,9 @@ def test_no_chatter_with_noise_on_boundaries():
             assert np.abs(rud.allocate_forces(tau0 + n) - u0).max() <= 10.0 * np.linalg.norm(n)
 
 
-# ----------------------------------------------------------------- T7 homogeneity and symmetry
+# ----------------------------------------------------------------- homogeneity and symmetry
 
-def test_t7_homogeneous_without_translation():
+def test_homogeneous_without_translation():
     rng = np.random.default_rng(10)
     rud = make_allocator("rudder", V, alpha_max_deg=32.0, r0_x=0.0)
     for tau in rand_tau(rng, 300):
@@ -219,7 +221,7 @@ def test_t7_homogeneous_without_translation():
         assert np.allclose(rud.allocate_forces(c * tau), c * rud.allocate_forces(tau), rtol=1e-10, atol=1e-15)
 
 
-def test_t7_mirror_swaps_port_and_starboard():
+def test_mirror_swaps_port_and_starboard():
     rud = make_allocator("rudder", V, alpha_max_deg=32.0)
     u = rud.allocate_forces(np.array([0.0, -0.24, 0.0]))
     assert u == pytest.approx([0.1449, -0.0896, -0.1449, 0.0, -0.1504], abs=1e-4)
@@ -230,9 +232,9 @@ def test_t7_mirror_swaps_port_and_starboard():
         assert np.allclose(b, [a[2], -a[3], a[0], -a[1], -a[4]], atol=1e-12)
 
 
-# ----------------------------------------------------------------- T8 equicost
+# ----------------------------------------------------------------- equicost line
 
-def test_t8_equicost_line_and_continuity_numbers():
+def test_equicost_line_and_continuity_numbers():
     syn = synthetic()
     w11, w12, w22 = syn.winv
     assert (w11, w12, w22) == pytest.approx((0.4918, -0.0367, 0.5027), abs=1e-4)
@@ -262,13 +264,13 @@ def test_t8_equicost_line_and_continuity_numbers():
 
 @pytest.mark.parametrize("weighing", ["tanh", "erf"])
 def test_weighing_functions_are_rescaled_to_reach_one(weighing):
-    # E12: f(1/γ_r) = 1, so the boundary point is reached exactly (no jump at ∂D_k).
+    # Fig. 7.9 erratum: f(1/γ_r) = 1, so the boundary point is reached exactly (no jump at ∂D_k).
     syn = synthetic(weighing=weighing)
     assert syn.f(1 / 0.3) == 1.0 and 0 < syn.f(1.0) < 1.0
     assert syn.f(0.0) == 0.0
 
 
-# ----------------------------------------------------------------- T10 static vectors (§5.3)
+# ----------------------------------------------------------------- static vectors (docs/theory/allocation.md §7)
 
 STATIC = {  # α_max: (u, ω with inverse c, δ₂ [deg], P_main/P₀, P_bow/P₀)
     0: ([-0.7456, 0, 0.7456, 0, 0.2400], [-12.151, 14.119, 36.116], 0.0, 1.0, 1.0),
@@ -280,23 +282,23 @@ TAU_STEP = np.array([0.0, 0.24, 0.0])
 
 
 @pytest.mark.parametrize("alpha", sorted(STATIC))
-def test_t10_static_vectors_at_the_step(alpha):
+def test_static_vectors_at_the_step(alpha):
     u_ref, w_ref, d_ref, pm, pb = STATIC[alpha]
     ref0 = STATIC[0][1]
-    rud = make_allocator("rudder", V, alpha_max_deg=alpha, inverse="c")   # ref-sim used variant c
+    rud = make_allocator("rudder", V, alpha_max_deg=alpha, inverse="c")   # the reference used variant c
     cmd = rud.allocate(TAU_STEP)
     assert rud.last_forces == pytest.approx(u_ref, abs=1e-4)
     assert cmd.omega == pytest.approx(w_ref, abs=1.5e-3)
     assert math.degrees(cmd.delta[1]) == pytest.approx(d_ref, abs=0.01) and cmd.delta[0] == 0.0
     assert max(abs(cmd.omega[:2])) ** 3 / ref0[1] ** 3 == pytest.approx(pm, abs=1e-3)
     assert abs(cmd.omega[2]) ** 3 / ref0[2] ** 3 == pytest.approx(pb, abs=1e-3)
-    # The exact inverse changes the ratios by ≤ 0.002 (§5.4 "Sensitivity").
+    # The exact inverse changes the ratios by ≤ 0.002 (docs/theory/allocation.md §7, sensitivity).
     ex = make_allocator("rudder", V, alpha_max_deg=alpha).allocate(TAU_STEP)
     assert max(abs(ex.omega[:2])) ** 3 / ref0[1] ** 3 == pytest.approx(pm, abs=2e-3)
     assert ex.tau == pytest.approx(TAU_STEP, abs=1e-12)
 
 
-def test_t10_before_the_sector_step():
+def test_before_the_sector_step():
     sub = make_allocator("rudder", V).candidates[1][1]
     assert sub.Ap @ TAU_STEP == pytest.approx([0.0013, -0.0013, 0.1114, 0.1286], abs=1e-4)
     assert sub.N[:, 0] * np.sign(sub.N[1, 0]) == pytest.approx([-0.6994, 0.6994, -0.1043, 0.1043], abs=1e-4)
@@ -304,7 +306,7 @@ def test_t10_before_the_sector_step():
     assert (w11, w12, w22) == pytest.approx((0.4891, -0.0729, 0.0109), abs=1e-4)
 
 
-def test_t10_printed_bow_position():
+def test_printed_bow_position():
     v = V.model_copy(deep=True)
     v.actuators.bow_x = 1.14
     r0 = make_allocator("rudder", v, alpha_max_deg=0.0, inverse="c")

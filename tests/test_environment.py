@@ -1,4 +1,4 @@
-"""Waves, drift, wind and current against hand-derivable numbers (vessel-environment.md §6, tests 7-9)."""
+"""Waves, drift, wind and current against hand-derivable numbers (docs/theory/vessel-and-environment.md §3)."""
 import math
 
 import numpy as np

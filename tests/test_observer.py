@@ -1,4 +1,4 @@
-"""Observer B and the position-only variant (observer.md; sim/observer.py)."""
+"""Observer B and the position-only variant (docs/theory/observer.md; sim/observer.py)."""
 import math
 
 import numpy as np
@@ -45,7 +45,7 @@ def _notch_structure(g, omega_c, s):
 
 
 def test_tuning_reproduces_h_d_and_the_42_62_dB_notch():
-    """observer.md §6.4: δ = 10, ζ = 0.1, ω_c = 1.1ω, p = 2 gives −42.62 dB at ω (−40 notch, −2.62 LP)."""
+    """docs/theory/observer.md §4: δ = 10, ζ = 0.1, ω_c = 1.1ω, p = 2 gives −42.62 dB at ω (−40 notch, −2.62 LP)."""
     wc = 1.1 * W0
     g = tune(0.75, 10.0, 0.1, wc)
     assert g.omega == pytest.approx(8.37758, rel=1e-5)
@@ -68,7 +68,7 @@ def test_printed_4_108_without_the_factor_2_misses_the_notch():
 
 
 def test_acceleration_notch_k53_is_the_pure_notch():
-    """K53 = L⁻¹c with ω_c = 0: ỹ3/y3 = ((s²+βs+α)/(s²+δβs+α))² (observer.md §4, [D])."""
+    """K53 = L⁻¹c with ω_c = 0: ỹ3/y3 = ((s²+βs+α)/(s²+δβs+α))² (docs/theory/observer.md §4, [D])."""
     g = tune(0.75, 10.0, 0.1, 1.1 * W0)
     Acl = wave_block(W0, 0.1) - np.outer(g.k53, [1.0, 0, 0, 0])
     a, b = W0 ** 2, 0.2 * W0
@@ -85,7 +85,7 @@ def _y1_to_eta(g, i, w):
 
 @pytest.mark.parametrize("gains", [position_only_gains(cutoff_ratio=1.1), ObserverGains(cutoff_ratio=1.1)])
 def test_full_observer_keeps_the_notch_depth_with_the_lf_loop_on(gains):
-    """With K31, K61 and the model in the loop the depth at ω stays −42.6 dB (observer.md §6.4)."""
+    """With K31, K61 and the model in the loop the depth at ω stays −42.6 dB (docs/theory/observer.md §4)."""
     for i in range(3):
         assert 20 * math.log10(abs(_y1_to_eta(gains, i, W0))) == pytest.approx(-42.62, abs=0.2)
         assert abs(_y1_to_eta(gains, i, 1e-3)) == pytest.approx(1.0, abs=0.01)   # unity at DC

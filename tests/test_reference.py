@@ -1,4 +1,4 @@
-"""Third-order reference model (controller.md §1.2; sim/reference.py)."""
+"""Third-order reference model (docs/theory/controller.md §2; sim/reference.py)."""
 import math
 
 import numpy as np

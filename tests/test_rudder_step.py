@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-pytest.importorskip("sim.modes")   # the loop's DP system (issue 3)
+pytest.importorskip("sim.modes")   # the loop's DP system
 
 from sim.experiments import rudder_step as rs  # noqa: E402
 
@@ -22,7 +22,8 @@ def test_peak_ratios_and_rudder_signs(short):
     assert 0.40 <= r["peak_bow"] <= 0.60 and r["peak_bow"] == pytest.approx(0.496, abs=0.01)
     checks = {c["check"]: c["pass"] for c in result["acceptance"]}
     assert checks["tracking differs by < 5 mm"] and checks["port rudder ≤ 0, starboard ≥ 0 throughout"]
-    # The step demand τ_y ≈ 0.24 N right after t = 2 s (§5.3) and the α = 0 run has no rudder at all.
+    # The step demand τ_y ≈ 0.24 N right after t = 2 s (docs/theory/allocation.md §7) and the α = 0 run has no
+    # rudder at all.
     base, r32 = runs
     k = np.searchsorted(base.t, 2.0) + 2
     assert base.tau_cmd[k, 1] == pytest.approx(0.24, abs=0.02)
@@ -30,7 +31,7 @@ def test_peak_ratios_and_rudder_signs(short):
 
 
 def test_static_equivalence_of_the_peak(short):
-    # At the peak the ratio is a static property of allocation + inverse map (§5.3): the α = 0
+    # At the peak the ratio is a static property of allocation + inverse map (docs/theory/allocation.md §7): the α = 0
     # peak starboard shaft speed is the 3×3 solution for the τ_c the loop produced at that instant.
     runs, _ = short
     base = runs[0]

@@ -29,7 +29,7 @@ ALLOWED = {
 
 # Written with character classes so this file does not contain the strings it forbids.
 # Outside material anywhere: digest folders, tracker issues, acceptance-test IDs, lines of a transcription.
-OUTSIDE = re.compile(r"shared[/]|spec[/]|[Ii]ssue [0-9]|AT-[0-9]|(?<![\w.])L[0-9]{3,4}\b")
+OUTSIDE = re.compile(r"shared[/]|spec[/]|[Ii]ssues? #?[0-9]|AT-[0-9]|(?<![\w.])L[0-9]{3,4}\b")
 # Digest file names in code (pages are checked, link-aware, by tests/test_docs.py). Three of them are also pages of
 # docs/theory/; a mention of those is fine only as a path under theory/.
 DIGESTS = re.compile(r"(?<![\w/-])(vessel-environment|console|anchors|stack|style|fossen-unified-model"
@@ -79,8 +79,8 @@ def test_allow_list_names_existing_files():
 
 
 def test_patterns_catch_what_they_should():
-    bad = ["see " + "shared" + "/spec", "(" + "issue" + " 7)", "AT" + "-7 checks", "(L" + "2835)",
-           "allocation" + ".md §5.4", "console" + ".md §3", "vessel-environment" + ".md §6"]
+    bad = ["see " + "shared" + "/spec", "(" + "issue" + " 7)", "(" + "issues" + " 3/4)", "AT" + "-7 checks",
+           "(L" + "2835)", "allocation" + ".md §5.4", "console" + ".md §3", "vessel-environment" + ".md §6"]
     good = ["docs/theory/allocation.md §7", "Lindegaard (2003) eq. (3.29)", "L2-induced gain", "Table E.1",
             "web/css/console.css"]
     assert all(OUTSIDE.search(s) or DIGESTS.search(s) for s in bad)

@@ -51,7 +51,7 @@ def test_attitude_heel_from_thrust_and_roll_period():
     # (2.59): τ4 = −z_bt τ2, static heel φ = τ4 / (ρ g V0 GM_T).
     assert sim.attitude.roll == pytest.approx(-v.hydrostatics.z_thrust * sim.tau_thr[1] / k_roll, rel=1e-3)
     period = 2 * math.pi * math.sqrt(v.hydrostatics.ix / k_roll)
-    assert 1.2 < period < 1.4   # ≈1.3 s at model scale (vessel-environment.md §4)
+    assert 1.2 < period < 1.4   # ≈1.3 s at model scale (docs/theory/vessel-and-environment.md §4)
 
 
 def test_bad_files_name_file_field_and_range(tmp_path):

@@ -1,5 +1,5 @@
-"""Twin simulation (sim/twin.py, issue 7): lock-step, identical environments, the energy ratio shown
-against the one computed from the energy logs, Froude scaling, command fan-out, export."""
+"""Twin simulation (sim/twin.py; the A/B twin criteria of docs/experiments.md): lock-step, identical environments,
+the energy ratio shown against the one computed from the energy logs, Froude scaling, command fan-out, export."""
 import math
 
 import numpy as np

@@ -1,4 +1,4 @@
-"""3-DOF vessel model against hand-derivable numbers (vessel-environment.md §6 acceptance tests 1-6)."""
+"""3-DOF vessel model against hand-derivable numbers (docs/theory/vessel-and-environment.md §1)."""
 import math
 
 import numpy as np

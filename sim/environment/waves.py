@@ -7,7 +7,7 @@
   its exact time derivatives. Surge/sway/yaw RAO gains are [A] (the thesis models WF motion, not
   forces, and gives no RAO); they hold at ω_p and roll off as 2/(1+(ω/ω_p)^n), since waves much
   shorter than the hull move it little.
-- Slowly varying drift (2.82) in the form the spec recommends, f = H_W |Σ a_k e^{jθ_k}|²
+- Slowly varying drift (2.82) summed over all pairs (docs/theory/errata.md), f = H_W |Σ a_k e^{jθ_k}|²
   with a constant H_W [A]: mean H_W Σ a_k², difference-frequency content only.
 """
 from __future__ import annotations

@@ -175,7 +175,7 @@ def plot(runs: list[Run], ref: np.ndarray, path: str | Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     base = next((r for r in runs if r.alpha_max_deg == 0.0), None)
-    # Normalise so the α_max = 0 peak is 1, as the thesis' figures (E10); ratios are unchanged.
+    # Normalise so the α_max = 0 peak is 1, as the thesis' figures (Sec. 7.4.2); ratios are unchanged.
     norm = (np.abs(base.omega).max(axis=0) if base is not None else ref)
     b = normalised_power((base if base is not None else runs[0]).omega, norm)
     main_peak = float((b[:, 0] + b[:, 1]).max())

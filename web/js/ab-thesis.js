@@ -93,7 +93,7 @@ export class ThesisPanel {
     $('thesis-json').href = st.links['result.json'];
     $('thesis-downloads').hidden = false;
     const checks = st.result.acceptance || [];
-    $('thesis-checks').replaceChildren(el('b', { text: `acceptance (allocation.md §5.4): ${checks.filter((c) => c.pass).length}/${checks.length} pass` }),
+    $('thesis-checks').replaceChildren(el('b', { text: `acceptance (Ch. 7 criteria): ${checks.filter((c) => c.pass).length}/${checks.length} pass` }),
       ...checks.map((c) => el('div', { class: c.pass ? 'ok-text' : 'err', text: `${c.pass ? '✓' : '✗'} ${c.check}${c.value ? `: ${c.value}` : ''}` })));
     window.thesisResult = st;    // for tests
   }

@@ -1,4 +1,4 @@
-// The A/B view (issue 7): one twin session (POST /api/sessions with "twin") runs two copies of a
+// The A/B view (ab.html): one twin session (POST /api/sessions with "twin") runs two copies of a
 // scenario and seed in lock-step, differing only in the thrust allocation. Every command from this
 // page goes to the twin, which hands it to both runs. Shown: both vessels, their errors, per-actuator
 // power, energy since the start (Wh at model scale and, by Froude scaling, at full scale), the running

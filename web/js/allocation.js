@@ -1,6 +1,6 @@
-// The allocation page (console.md §4): method (pseudo-inverse, constrained QP, rudder-assisted with
+// The allocation page (an engineering page): method (pseudo-inverse, constrained QP, rudder-assisted with
 // α_max), live power per actuator, energy since a reset, and the A/B comparison: a button that starts
-// a twin session (same scenario and seed, lock-step) in the A/B view (ab.html, issue 7).
+// a twin session (same scenario and seed, lock-step) in the A/B view (ab.html).
 
 import { get } from './api.js';
 import { boot } from './boot.js';
@@ -83,7 +83,7 @@ link.addEventListener('state', (e) => {
 });
 
 // ------------------------------------------------------------------ A/B comparison
-// A twin session (issue 7) on this scenario and seed, in the A/B view (ab.html), started there at once.
+// A twin session (sim/twin.py) on this scenario and seed, in the A/B view (ab.html), started there at once.
 $('ab-start').addEventListener('click', () => {
   const alpha = parseNumber($('ab-alpha').value);
   $('ab-alpha').classList.toggle('invalid', !isNum(alpha));

@@ -1,5 +1,5 @@
 // Compass rose, north up (like the position plot): heading needle with a ship symbol, heading setpoint
-// marker on the rim, rate-of-turn arc from the heading (console.md §3, obc-compass conventions).
+// marker on the rim, rate-of-turn arc from the heading (operator screen, obc-compass conventions).
 
 import { DEG, fmt, fmtHeading, fmtSigned, isNum, setpoint, svg, wrapPi } from './util.js';
 

@@ -1,4 +1,4 @@
-// The gains page (console.md §4): every observer, controller, reference-model and allocation parameter
+// The gains page (an engineering page): every observer, controller, reference-model and allocation parameter
 // from the DP system's JSON schema, grouped, with unit, allowed range and default; a change is applied
 // live on Enter / leaving the field, and a refusal shows the server's reason next to the field while the
 // simulation goes on. Reset to defaults per group or for all; named presets load from and save to the

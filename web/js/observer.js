@@ -1,4 +1,4 @@
-// The observer page (console.md §4): measured versus estimated position and heading (with the true
+// The observer page (an engineering page): measured versus estimated position and heading (with the true
 // low-frequency position the simulator knows), true versus estimated wave-frequency motion, bias
 // estimates, and the IMU bias page of the Cybership II station (App. E): estimate the accelerometer and
 // gyro biases while the vessel lies still, then freeze them.

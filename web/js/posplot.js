@@ -1,7 +1,7 @@
 // The position / deviation plot: north-up, east-right, vessel outline at true scale, setpoint,
 // estimated and measured positions, deviation circle against the alarm limits, footprint trail and
-// arrows for thrust, wind and current (K-Pos performance view, console.md §3). Canvas 2D: there is no
-// library for this view; everything is drawn from one snapshot so a frame costs well under 1 ms.
+// arrows for thrust, wind and current (the K-Pos performance view of the operator screen). Canvas 2D:
+// there is no library for this view; everything is drawn from one snapshot so a frame costs well under 1 ms.
 
 import { vessel } from './vessel.js';
 import { cssVar, estimate, fitCanvas, fmt, isNum, measured, setpoint } from './util.js';

@@ -1,4 +1,4 @@
-// Scrolling trends on uPlot (small and fast; console.md §3 asks for a library, not hand-drawn canvas).
+// Scrolling trends on uPlot (small and fast; a charting library rather than hand-drawn canvas).
 // Each Trend keeps its own column buffers, samples at most every `every` seconds of sim time, and
 // redraws only when `redraw()` is called (the pages call it a few times a second, so a 20 Hz stream
 // never turns into 20 Hz chart work).
