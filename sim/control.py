@@ -1,5 +1,5 @@
 """DP controller: PID in the reference-parallel frame with feedforward, anti-windup and acceleration
-feedback (Lindegaard 2003, Ch. 5-6; spec: shared/spec/controller.md §2-§4, §6).
+feedback (Lindegaard 2003, Ch. 5-6; docs/theory/controller.md §3-§5).
 
 Output feedback law (5.68)-(5.72), certainty equivalence on the observer's η̂, ν̂, ν̇̂:
     η̂_e = η̂ − η_d,   ν̂_e = ν̂ − Rᵀ(ψ̂_e)ν_d
@@ -28,7 +28,7 @@ def _f(default, lo, hi, unit, desc):
 
 
 class ControllerGains(BaseModel):
-    """Operator-tunable controller parameters (controller.md §6): unit, default, allowed range."""
+    """Operator-tunable controller parameters (docs/theory/controller.md §6): unit, default, allowed range."""
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     synthesis: Literal["poles", "direct"] = Field(
@@ -135,7 +135,7 @@ def closed_loop_matrix(K: GainMatrices, M: np.ndarray, D: np.ndarray, afb: bool 
 
 
 def discrete_loop_matrix(K: GainMatrices, M: np.ndarray, D: np.ndarray, h: float) -> np.ndarray:
-    """Sampled loop at period h (controller.md §3 'Discrete time matters'): ZOH plant, measured ν̇,
+    """Sampled loop at period h (docs/theory/controller.md §5): ZOH plant, measured ν̇,
     one-sample compute delay, exact filter update α = e^{−h/T_f}. State [η, ν, ξ, a_f, u]."""
     Mi = np.linalg.inv(M)
     Ac = np.zeros((6, 6))
@@ -194,7 +194,7 @@ def r_max_frozen(A: np.ndarray, St: np.ndarray, r_hi: float = 100.0) -> float:
 
 
 def validate_gains(K: GainMatrices, M: np.ndarray, D: np.ndarray, h: float) -> dict:
-    """Validation order of controller.md §6: (1) A_c Hurwitz, (2) discrete spectral radius < 1 at
+    """Validation order (docs/theory/controller.md §5): (1) A_c Hurwitz, (2) discrete spectral radius < 1 at
     the actual rate, (3) soft warning on T_f, (4) r_max (simple Lyapunov bound). Raises ValueError
     on (1) or (2)."""
     keep = active_states(K)
@@ -219,7 +219,7 @@ def validate_gains(K: GainMatrices, M: np.ndarray, D: np.ndarray, h: float) -> d
 
 
 def surge_loop(K: GainMatrices, m: float, d: float):
-    """1-DOF surge with ideal states (controller.md §7.4): states [ξ, x, v, a_f], input w1.
+    """1-DOF surge with ideal states (thesis Sec. 6.2; docs/theory/controller.md §5): states [ξ, x, v, a_f], input w1.
 
     ẋ = v, m v̇ = −d v + τ + w1, ȧ_f = (v̇ − a_f)/T_f, τ = −K_i ξ − K_p x − K_d v − K_a a_f.
     Returns (A, B, Cx, Ctau)."""

@@ -1,6 +1,6 @@
 """The DP system: observer + reference model + controller + allocation, and the operating modes.
 
-Modes (console.md §2, controller.md §8):
+Modes (docs/theory/controller.md §8):
     standby           direct actuator set-points (thesis App. E "Init"); observer runs
     joystick          operator τ per axis, straight to allocation (thesis "Manual")
     joystick_heading  joystick surge/sway, heading held by the yaw row of the controller
@@ -163,7 +163,7 @@ class DPSystem:
         elif AUTO_AXES[self.mode][2]:
             sp = self.reference.setpoint - rot(self.reference.setpoint[2]) @ self.reference.gains.cor
             self.reference.set_setpoint(sp[0], sp[1], vals[2])
-        # otherwise ignored: entering DP takes the current estimate as the setpoint (console.md §2)
+        # otherwise ignored: entering DP takes the current estimate as the setpoint (as DP consoles do)
 
     def set_joystick(self, surge: float, sway: float, yaw: float) -> None:
         j = np.array([surge, sway, yaw], dtype=float)
@@ -422,7 +422,7 @@ class DPSystem:
                 ref.setpoint[2] = stop[2]
             eta_d, nu_d, nu_dot_d = ref.outputs()
             ctl = self.controller
-            # a_f starts at Π ν̇̂_e so the AFB term does not step (controller.md §8)
+            # a_f starts at Π ν̇̂_e so the AFB term does not step (docs/theory/controller.md §8)
             ctl.reset_filter(est.nu_dot - nu_dot_d)
             tau0 = ctl.compute(est.eta, est.nu, est.nu_dot, eta_d, nu_d, nu_dot_d)
             # the integrator takes over the force applied before, where K_i allows it

@@ -1,4 +1,4 @@
-"""Wave-filtering DP observers (Lindegaard 2003, Ch. 4; spec: shared/spec/observer.md).
+"""Wave-filtering DP observers (Lindegaard 2003, Ch. 4; docs/theory/observer.md).
 
 `Observer` is the simplified passive observer "Observer B" (§4.4, (4.61)-(4.80)) with
     y1 = [N, E, ψ] (camera), y2 = r (gyro yaw rate), y3 = [u̇, v̇] (g-compensated IMU),
@@ -62,7 +62,7 @@ def wave_block(omega: float, zeta: float) -> np.ndarray:
 
 
 def notch_gain(omega: float, zeta: float, delta: float, omega_c: float) -> np.ndarray:
-    """k11 = L⁻¹c of (4.105)-(4.108), corrected (observer.md §4): with k21 = ω_c the map
+    """k11 = L⁻¹c of (4.105)-(4.108), corrected (docs/theory/errata.md): with k21 = ω_c the map
     y → η̂ is h_d(s) = ω_c (s²+βs+α)² / ((s²+δβs+α)² (s+ω_c)) (4.101), p = 2.
     With ω_c = 0 the same formula gives the pure notch used for acceleration (K53)."""
     a, b, d, wc = omega * omega, 2.0 * zeta * omega, delta, omega_c
@@ -181,7 +181,7 @@ def build_observer(M: np.ndarray, D: np.ndarray, g: ObserverGains,
     """Continuous ψ = 0 observer ẋ = A x + B_u u' (closed loop, innovations injected), (4.77)-(4.80).
 
     Returns (A, Bu) with u' = [y1 (3), y2, y3 (2), τ (3)]. Invalid sensors get zero gain columns
-    (dead reckoning, observer.md §6.9); the bias is then held (T_b⁻¹ → 0)."""
+    (dead reckoning, docs/theory/observer.md §7); the bias is then held (T_b⁻¹ → 0)."""
     Minv = np.linalg.inv(M)
     wg = tune(g.wave_period, g.delta, g.zeta, g.omega_c)
     wc = g.omega_c
@@ -210,7 +210,7 @@ def build_observer(M: np.ndarray, D: np.ndarray, g: ObserverGains,
     A[NU, out] = ka * np.eye(3)[:, :2]                          # K_f = [0; K_a] (4.80)
     Bt[NU] = Minv
 
-    # outputs ŷ = C x + D_y τ (corrected C_y, observer.md §4)
+    # outputs ŷ = C x + D_y τ (corrected C_y, docs/theory/errata.md)
     C = np.zeros((6, NX))
     Dy = np.zeros((6, 3))
     for i in range(3):
@@ -385,7 +385,7 @@ class Observer:
                                  "lower lf_bandwidth or raise cutoff_ratio")
 
     def stability(self, r_max: float = 1.0) -> dict:
-        """Frozen-r eigenvalues of A_z + r S_z at ±r_max (observer.md §6.5); cached per gain set."""
+        """Frozen-r eigenvalues of A_z + r S_z at ±r_max (docs/theory/observer.md §6); cached per gain set."""
         key = r_max
         if self._stab is None or self._stab[0] != key:
             self._stab = (key, self._stability(r_max))
@@ -482,7 +482,7 @@ class Observer:
         z = Phi @ np.array(_rotate(xl, c, s, pairs)) + Gam @ u
         zl = z.tolist()
         self.x = np.array(_rotate(zl, c, -s, pairs))
-        # LF acceleration estimate: model + K_a a_f (observer.md §7 suggestion), body frame
+        # LF acceleration estimate: model + K_a a_f (docs/theory/observer.md §3.1), body frame
         ka = g.accel_weight if (g.use_accel and imu_ok) else 0.0
         nu = zl[30:33]
         D, Mi = self._D, self._Minv

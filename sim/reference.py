@@ -1,4 +1,4 @@
-"""Third-order reference model per DOF with velocity and acceleration limits (controller.md §1.2).
+"""Third-order reference model per DOF with velocity and acceleration limits (docs/theory/controller.md §2).
 
     η_d⃛ + (2ζ_r+1)ω_r η̈_d + (2ζ_r+1)ω_r² η̇_d + ω_r³ η_d = ω_r³ η_sp
 
@@ -21,7 +21,7 @@ def _f(default, lo, hi, unit, desc):
 
 
 class ReferenceGains(BaseModel):
-    """Reference-model parameters (model scale defaults, controller.md §1.2)."""
+    """Reference-model parameters (model scale defaults, docs/theory/controller.md §2)."""
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     enabled: bool = Field(True, description="smooth setpoint changes; off = raw steps (thesis Ch. 7)")

@@ -14,18 +14,8 @@ FILES = ("README.md", "Makefile", "pyproject.toml", "Dockerfile")
 TEXT = {".py", ".js", ".html", ".css", ".md", ".toml", ".json", ".txt", ".cfg", ".ini", ".sh", ".yml", ".yaml"}
 SKIP = {"node_modules", "__pycache__", ".pytest_cache"}
 
-# Not checked for now: another change is rewriting these files and cleans them there; it removes these entries.
-ALLOWED = {
-    "sim/observer.py",
-    "sim/modes.py",
-    "sim/innovation.py",
-    "sim/control.py",
-    "sim/reference.py",
-    "sim/experiments/operator_stress.py",
-    "web/js/operator.js",
-    "web/js/joystick.js",
-    "web/index.html",
-}
+# Files exempt from the check (none today); each entry needs a reason beside it.
+ALLOWED: set[str] = set()
 
 # Written with character classes so this file does not contain the strings it forbids.
 # Outside material anywhere: digest folders, tracker issues, acceptance-test IDs, lines of a transcription.

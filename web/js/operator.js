@@ -1,4 +1,4 @@
-// The operator screen (console.md §3): wires the session stream to the instruments and the operator's
+// The operator screen: wires the session stream to the instruments and the operator's
 // inputs (modes, joystick, setpoint, Init set-points) to commands. Rendering is coalesced to one
 // animation frame per received state; trends redraw at 4 Hz.
 
