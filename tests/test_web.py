@@ -290,6 +290,9 @@ def test_refused_mode_shows_reason_and_alarm_is_acknowledged(page, srv):
 def test_scenario_picker_starts_a_session(page, srv):
     page.goto(f"{srv.url}/?view3d=0")
     page.locator("#picker[open]").wait_for()
+    # nothing has been tried yet: the lamp says so, and there is no red "disconnected" banner
+    assert page.inner_text("#conn") == "NO SESSION"
+    assert not page.locator("#disconnected").is_visible()
     page.locator("#pick-scenarios button[data-scenario=calm]").click()
     page.wait_for_function("window.dpLink && window.dpLink.connected")
     sid = page.evaluate("dpLink.id")
