@@ -50,6 +50,8 @@ lint: install-test
 experiments: install
 	$(PY) -m sim.experiments.rudder_step --alpha-max 0 10 20 32 --json out/rudder_step.json --plot docs/img/rudder_step.png
 	$(PY) -m sim.experiments.accel_feedback --seeds 1 2 3 --json out/accel_feedback.json --plot docs/img/accel_feedback.png
+	$(PY) -m sim.experiments.wind_feedforward --seed 1 --json out/wind_feedforward.json
+	$(PY) -m sim.experiments.operator_stress --scenarios calm current training --scripts 200 --seed 1 --json out/operator_stress.json
 
 bench: install-test
 	$(PY) bench/step.py

@@ -227,10 +227,19 @@ class ImuSensor(Strict):
     fault: FaultSettings = FaultSettings()
 
 
+class WindSensor(Strict):
+    """Anemometer: true wind speed and direction (the ship's motion already taken out) [A]."""
+    rate: float = F(2.0, 0.1, 50.0, "Hz", "update rate")
+    noise: float = F(0.1, 0.0, 5.0, "m/s", "speed noise std")
+    noise_deg: float = F(2.0, 0.0, 45.0, "deg", "direction noise std")
+    fault: FaultSettings = FaultSettings()
+
+
 class SensorSettings(Strict):
     position: PositionSensor = PositionSensor()
     heading: HeadingSensor = HeadingSensor()
     imu: ImuSensor = ImuSensor()
+    wind: WindSensor = WindSensor()
 
 
 class InitialState(Strict):
@@ -247,6 +256,7 @@ class ControlSettings(Strict):
     reference_model: bool = True
     allocation: AllocationMethod = "rudder"
     alpha_max_deg: float = F(32.0, 0.0, 45.0, "deg", "rudder force-direction sector α_max (7.55)")
+    wind_feedforward: bool = True             # the thesis' experiments run without it
 
 
 class TimedEvent(Strict):

@@ -58,6 +58,7 @@ class ControllerGains(BaseModel):
     t_f: float = _f(0.5, 0.05, 5.0, "s", "AFB low-pass time constant T_f (5.52)")
     t_aw: float = _f(10.0, 0.1, 1000.0, "s", "anti-windup back-calculation time T_aw")
     integral_limit: float = _f(0.5, 0.0, 1.0, "-", "integral force limit per DOF, fraction of thrust capacity")
+    wind_feedforward: bool = Field(True, description="cancel the measured wind's load (anemometer, Sec. 2.6)")
 
 
 PRESETS: dict[str, dict] = {

@@ -23,6 +23,9 @@ class Measurements:
     imu_valid: bool
     position_age: float = 0.0     # [s] since the held position sample was taken
     heading_age: float = 0.0      # [s] since the held heading sample was taken
+    wind_speed: float = 0.0       # [m/s] anemometer, true wind
+    wind_direction: float = 0.0   # [rad] the direction the wind blows toward
+    wind_valid: bool = False
 
 
 @dataclass

@@ -21,7 +21,9 @@ from pydantic import BaseModel, ValidationError
 from sim.actuators import actuator_forces, delta_limit, omega_limits
 from sim.allocation import METHODS, make_allocator
 from sim.config import ControlSettings, Scenario, Vessel, format_validation_error
+from sim.config import Wind as WindConfig
 from sim.control import PRESETS, Controller, ControllerGains, preset
+from sim.feedforward import WindFeedforward
 from sim.interfaces import ActuatorCommand, Measurements
 from sim.joystick import JoystickGains, RateOfTurn
 from sim.names import GAIN_GROUPS, MODES
@@ -88,7 +90,11 @@ class DPSystem:
         self.allocator = make_allocator(ctl.allocation, vessel, ctl.alpha_max_deg)
         self.capacity = axis_capacity(self.allocator)
         self.preset_name = ctl.controller_preset
-        self.controller = Controller(self.M, self.D, preset(ctl.controller_preset), self.capacity, self.h)
+        gains = preset(ctl.controller_preset).model_copy(update={"wind_feedforward": ctl.wind_feedforward})
+        self.controller = Controller(self.M, self.D, gains, self.capacity, self.h)
+        wind_model = scenario.environment.wind if scenario is not None else WindConfig()
+        self.wind_ff = WindFeedforward(wind_model, vessel.hull.length)
+        self.tau_wind_ff = np.zeros(3)
         self.rot = RateOfTurn(self.M[2, 2], self.D[2, 2])
         self._sync_capacity()
         self.mode = "standby"
@@ -211,7 +217,9 @@ class DPSystem:
             out = self.observer.gains.model_dump()
         elif group == "controller":
             name = values.pop("preset", None)
-            base = preset(name) if name is not None else self.controller.gains
+            base = self.controller.gains
+            if name is not None:      # a preset sets the gains; the feedforward switch stays as it is
+                base = preset(name).model_copy(update={"wind_feedforward": base.wind_feedforward})
             g = _validated(ControllerGains, base, values)
             psi = float(self.estimate.eta[2]) if self.estimate is not None else 0.0
             self.controller.set_gains(g.model_dump(), psi)
@@ -267,6 +275,7 @@ class DPSystem:
         self.meas = meas
         self.controller.set_rate(dt)
         est = self.observer.update(meas, self.tau_achieved, dt)
+        self.wind_ff.update(meas, dt)
         self.estimate = est
         if self._pending is not None and est.valid:
             mode, sp = self._pending
@@ -334,6 +343,11 @@ class DPSystem:
         eta_d, nu_d, nu_dot_d = self.reference.outputs()
         tau_c = self.controller.compute(est.eta, est.nu, est.nu_dot, eta_d, nu_d, nu_dot_d)
         self.tau_ctrl = tau_c
+        if self.controller.gains.wind_feedforward:
+            self.tau_wind_ff = np.array(self.wind_ff.force(float(est.eta[2]), float(est.nu[0]), float(est.nu[1])))
+            tau_c = tau_c + self.tau_wind_ff
+        else:
+            self.tau_wind_ff = np.zeros(3)
         if self.mode == "joystick_heading":
             joy = self.joystick * self.capacity
             return np.array([joy[0], joy[1], tau_c[2]])
@@ -541,7 +555,8 @@ class DPSystem:
         ref = self.reference.snapshot()
         return {"mode": self.mode, "setpoint": ref["setpoint"], "reference": ref, "estimate": e,
                 "tau_cmd": self.tau_cmd.tolist(), "tau_achieved": self.tau_achieved.tolist(),
-                "tau_controller": self.tau_ctrl.tolist(), "saturated": self.saturated.tolist(),
+                "tau_controller": self.tau_ctrl.tolist(),
+                "tau_wind_ff": self.tau_wind_ff.tolist(), "saturated": self.saturated.tolist(),
                 "joystick": self.joystick.tolist(), "capacity": self.capacity.tolist(),
                 "rot": {"mode": self.rot.gains.yaw_mode, "command_deg_s": math.degrees(self._rot_command()),
                         "limit_deg_s": self.rot.gains.rot_limit_deg},

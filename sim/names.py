@@ -18,8 +18,9 @@ ALLOCATION_METHODS: tuple[str, ...] = get_args(AllocationMethod)
 GainGroup = Literal["observer", "controller", "reference", "joystick", "allocation"]
 GAIN_GROUPS: tuple[str, ...] = get_args(GainGroup)
 
-# What a fault can hit: the three sensors, the three thrusters, the two rudders.
-FaultTarget = Literal["position", "heading", "imu", "port", "starboard", "bow", "port_rudder", "starboard_rudder"]
+# What a fault can hit: the four sensors, the three thrusters, the two rudders.
+FaultTarget = Literal["position", "heading", "imu", "wind",
+                      "port", "starboard", "bow", "port_rudder", "starboard_rudder"]
 FAULT_TARGETS: tuple[str, ...] = get_args(FaultTarget)
 
 # Fault modes of a sensor (sim/sensors.py), and all fault modes: a thruster trips, a rudder sticks.

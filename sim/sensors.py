@@ -167,6 +167,24 @@ class Imu(_Sampled):
         return np.array(self._gyro)
 
 
+class Anemometer(_Sampled):
+    """True wind speed and direction with noise (faults: jump/drift on the speed in m/s)."""
+
+    def __init__(self, cfg, dt: float, rng: np.random.Generator):
+        super().__init__(steps_per_sample(cfg.rate, dt), rng, cfg.fault.mode, cfg.fault.magnitude)
+        self.noise, self.noise_dir = cfg.noise, math.radians(cfg.noise_deg)
+        self.value = (0.0, 0.0)
+
+    def sample(self, step: int, t: float, speed: float, direction: float) -> None:
+        n = self.fresh(step, 2)
+        if n is None:
+            return
+        k = self.fault.noise_factor()
+        self.value = (max(0.0, speed + n[0] * self.noise * k + self.fault.offset(t)),
+                      direction + n[1] * self.noise_dir * k)
+        self.stamp(t)
+
+
 def _gravity(g: float, roll: float, pitch: float) -> tuple[float, float, float]:
     """g^b = g [−sin θ, sin φ cos θ, cos φ cos θ] (3.17)."""
     cp = math.cos(pitch)
@@ -178,12 +196,13 @@ class Sensors:
         self.position = PositionReference(cfg.position, dt, rngs[0])
         self.heading = HeadingSensor(cfg.heading, dt, rngs[1])
         self.imu = Imu(cfg.imu, dt, rngs[2], g, lever_arm)
+        self.wind = Anemometer(cfg.wind, dt, rngs[3])
 
     def by_name(self, name: str) -> _Sampled:
         try:
-            return {"position": self.position, "heading": self.heading, "imu": self.imu}[name]
+            return {"position": self.position, "heading": self.heading, "imu": self.imu, "wind": self.wind}[name]
         except KeyError:
-            raise ValueError(f"sensor: must be one of position, heading, imu, got {name!r}") from None
+            raise ValueError(f"sensor: must be one of position, heading, imu, wind, got {name!r}") from None
 
     def measurements(self, t: float) -> Measurements:
         """The GNC's view at a control instant; clears the 'new sample' flags."""
@@ -191,7 +210,9 @@ class Sensors:
         m = Measurements(t=t, position=p.value.copy(), position_valid=p.valid, position_new=p.new and p.valid,
                          heading=h.value, heading_valid=h.valid, heading_new=h.new and h.valid,
                          accel=i.accel, accel_comp=i.accel_comp, gyro=i.gyro,
-                         imu_valid=i.valid, position_age=_age(t, p.t_sample), heading_age=_age(t, h.t_sample))
+                         imu_valid=i.valid, position_age=_age(t, p.t_sample), heading_age=_age(t, h.t_sample),
+                         wind_speed=self.wind.value[0], wind_direction=self.wind.value[1],
+                         wind_valid=self.wind.valid)
         p.new = h.new = i.new = False
         return m
 
@@ -203,6 +224,7 @@ class Sensors:
             "heading": {"value": h.value, "valid": h.valid},
             "imu": {"accel": i.accel.tolist(), "accel_comp": i.accel_comp.tolist(), "gyro": i.gyro.tolist(),
                     "valid": i.valid},
+            "wind": {"speed": self.wind.value[0], "direction": self.wind.value[1], "valid": self.wind.valid},
             "faults": {n: {"mode": s.fault.mode, "magnitude": s.fault.magnitude}
-                       for n, s in (("position", p), ("heading", h), ("imu", i))},
+                       for n, s in (("position", p), ("heading", h), ("imu", i), ("wind", self.wind))},
         }

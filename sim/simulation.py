@@ -27,7 +27,8 @@ from sim.sensors import Sensors
 from sim.vessel import VesselModel
 
 # Independent random streams, spawned from the seed in this fixed order.
-STREAMS = ("waves", "current", "wind", "position", "heading", "imu")
+# Appending a stream leaves the earlier ones unchanged (SeedSequence children are per index).
+STREAMS = ("waves", "current", "wind", "position", "heading", "imu", "anemometer")
 RESYNC = 1000   # re-evaluate the wave phasors from t every RESYNC steps (bounds rounding drift)
 
 
@@ -55,7 +56,8 @@ class Simulation:
         self.waves = Waves(env.waves, rngs["waves"])
         self.current = Current(env.current, self.dt, rngs["current"])
         self.wind = Wind(env.wind, self.dt, rngs["wind"], self.vessel.hull.length)
-        self.sensors = Sensors(scenario.sensors, self.dt, [rngs["position"], rngs["heading"], rngs["imu"]],
+        sensor_rngs = [rngs["position"], rngs["heading"], rngs["imu"], rngs["anemometer"]]
+        self.sensors = Sensors(scenario.sensors, self.dt, sensor_rngs,
                                self.vessel.g, self.vessel.sensors.imu_xyz)
         self.step_count = 0
         self.x = tuple(float(v) for v in (*scenario.initial.eta, *scenario.initial.nu))
@@ -214,6 +216,7 @@ class Simulation:
         tilt_comp = (att.lf[1], att.lf[2]) if self._gravity_leak else tilt
         gyro = (att.rates[1], att.rates[2], r + self.nu_wf[2])
         self.sensors.imu.sample(k, t, acc_b, gyro, nd[2] + aw[2], tilt, tilt_comp)
+        self.sensors.wind.sample(k, t, self.wind.speed, self.wind.direction)
 
     def run(self, seconds: float) -> Simulation:
         """Advance by `seconds` of simulated time, as fast as it goes."""
