@@ -7,7 +7,8 @@ sample less the estimate's prediction for the time the sample was taken) and, fo
 its increment since the previous one against the increment predicted from a rate that does not
 depend on the estimate's own error: the gyro for the heading, the estimated velocity for the
 position (a 0.3 m/s velocity error is 3 cm over a 0.1 s sample interval).
-  - Consistent: the increment agrees within `scatter`. After `streak` consistent samples in a row
+  - Consistent: the increment agrees within `scatter`, or it agrees with the previous increment (a
+    smooth reference; the estimated velocity may be what went wrong). After `streak` consistent samples in a row
     the reference is trusted and its samples are used even when the innovation is large, so an
     estimate that has drifted in a violent manoeuvre keeps being corrected.
   - Not yet trusted and beyond the gate: the sample is rejected (the observer dead-reckons). A
@@ -32,23 +33,37 @@ class ChannelGate:
     bad_t: float = 0.0        # time beyond the gate
     innovation: float = 0.0
     streak: int = 0           # consistent samples in a row
+    measured_rate: tuple | None = None   # the reference's own rate, averaged over its last samples
     _last: tuple | None = None
     _pred: tuple | None = None    # predicted increment accumulated since the last sample
+    _dt: float = 0.0              # time since the last sample
+    _inc: tuple | None = None     # the last sample increment
 
     def advance(self, rate: tuple, h: float) -> None:
         """Accumulate the predicted increment over one control period (rate in units/s)."""
         p = self._pred or (0.0,) * len(rate)
         self._pred = tuple(a + h * r for a, r in zip(p, rate))
+        self._dt += h
 
     def check(self, innovation: float, meas: tuple, new: bool, h: float, angle: bool = False) -> str:
         """Verdict on this control period's sample: OK, REJECT or RESET."""
         self.innovation = innovation
         if new:
             if self._last is not None and self._pred is not None:
-                d = [_diff(m, a, angle) - p for m, a, p in zip(meas, self._last, self._pred)]
-                ok = math.isfinite(math.hypot(*d)) and math.hypot(*d) <= SCATTER * self.limit
+                tol = SCATTER * self.limit
+                inc = [_diff(m, a, angle) for m, a in zip(meas, self._last)]
+                d = math.hypot(*(i - p for i, p in zip(inc, self._pred)))
+                # or smooth on its own: the second difference of the samples (the estimated velocity may
+                # itself be what has gone wrong after a violent manoeuvre)
+                d2 = math.hypot(*(i - p for i, p in zip(inc, self._inc))) if self._inc is not None else math.inf
+                ok = (math.isfinite(d) and d <= tol) or (math.isfinite(d2) and d2 <= tol)
                 self.streak = self.streak + 1 if ok else 0
-            self._last, self._pred = meas, None
+                self._inc = tuple(inc)
+                if ok and self._dt > 0.0:
+                    rate = tuple(_diff(m, a, angle) / self._dt for m, a in zip(meas, self._last))
+                    old = self.measured_rate or rate
+                    self.measured_rate = tuple(0.5 * (x + y) for x, y in zip(old, rate))
+            self._last, self._pred, self._dt = meas, None, 0.0
         if math.isfinite(innovation) and innovation <= self.limit:
             self.bad_t = 0.0
             return OK
@@ -62,7 +77,8 @@ class ChannelGate:
 
     def clear(self) -> None:
         """The reference is invalid: forget its history."""
-        self.bad_t, self.streak, self._last, self._pred = 0.0, 0, None, None
+        self.bad_t, self.streak, self._last, self._pred, self._dt, self._inc = 0.0, 0, None, None, 0.0, None
+        self.measured_rate = None
 
     @property
     def trusted(self) -> bool:

@@ -23,7 +23,7 @@ from scipy.linalg import expm
 
 from sim.config import Vessel
 from sim.frames import TWO_PI, rot, wrap
-from sim.innovation import REJECT, RESET, ChannelGate
+from sim.innovation import OK, REJECT, RESET, ChannelGate
 from sim.interfaces import Measurements
 from sim.vessel import VesselModel
 
@@ -339,8 +339,8 @@ class Observer:
         self.dr_time = 0.0
         self._cache: dict = {}
         self._stab = None
-        self._pos_ok_prev = True
-        self._head_ok_prev = True
+        self._pos_lost = False       # the reference dropped out since its last use (blend it back in)
+        self._head_lost = False
         self._blend = np.zeros(3)        # measurement offset being blended out after a dropout
         self._blend_t = 0.0
         self._blend_T = 0.0
@@ -448,18 +448,21 @@ class Observer:
             pos = (xl[12], xl[13])
         y1 = [pos[0], pos[1], y_psi_hat + wrap(psi_y - y_psi_hat)]
         # a returning reference is blended in: feed y1 − Δ·s(t), s: 1 → 0 (raised cosine)
-        if (pos_ok and not self._pos_ok_prev) or (head_ok and not self._head_ok_prev):
+        ret_p, ret_h = pos_ok and self._pos_lost, head_ok and self._head_lost
+        if ret_p or ret_h:
             x = self.x
             yhat = x[ETA] + (x[[0, 4, 8]] if g.wave_filter else 0.0)
             d = np.array(y1) - yhat
-            mask = np.array([pos_ok and not self._pos_ok_prev] * 2 + [head_ok and not self._head_ok_prev])
+            mask = np.array([ret_p] * 2 + [ret_h])
             self._blend = np.where(mask, d, self._blend)
             self._blend_t, self._blend_T = 0.0, g.recovery_time
         if self._blend_T > 0 and self._blend_t < self._blend_T:
             s = 0.5 * (1 + math.cos(math.pi * self._blend_t / self._blend_T))
             y1 = (np.array(y1) - self._blend * s).tolist()
             self._blend_t += h
-        self._pos_ok_prev, self._head_ok_prev = pos_ok, head_ok
+        # lost: the sensor said invalid (a dropout), not a rejection by the gate
+        self._pos_lost = (self._pos_lost and not pos_ok) or not meas.position_valid
+        self._head_lost = (self._head_lost and not head_ok) or not meas.heading_valid
         self.dr_time = 0.0 if pos_ok else self.dr_time + h
 
         # (4.75): the accelerometer measures ν̇ + r S ν; remove r S ν = [−r v, r u] (Sec. 3.3)
@@ -514,6 +517,8 @@ class Observer:
             pe = xl[13] + (xl[4] if wf else 0.0) - a * (s * u + c * v)
             mn, me = float(meas.position[0]), float(meas.position[1])
             verdict = self.gate_pos.check(math.hypot(mn - pn, me - pe), (mn, me), meas.position_new, h)
+            if verdict == RESET and self._blend_T > 0.0 and self._blend_t < self._blend_T:
+                verdict = OK      # a returning reference is being blended in (dead-reckoning drift): no reset
             if verdict == RESET:
                 self._reinit(meas, "position")
             pos_ok = verdict != REJECT
@@ -543,8 +548,9 @@ class Observer:
 
     def _reinit(self, meas: Measurements, channel: str) -> None:
         """Re-initialise one channel from its measurement. The wave and accelerometer states restart
-        at zero; the velocity is kept if plausible; the bias is kept, since the environment it
-        stands for has not changed, unless it exceeds `bias_limit` (what the thrusters can hold)."""
+        at zero; the velocity is the reference's own (position) or kept (heading); the bias is kept,
+        since the environment it stands for has not changed, unless it exceeds `bias_limit` (what
+        the thrusters can hold)."""
         x = self.x
         x[AW] = 0.0
         x[AF] = 0.0
@@ -558,6 +564,11 @@ class Observer:
             x[14] = float(meas.heading)
             if meas.imu_valid and math.isfinite(float(meas.gyro[2])):
                 x[32] = float(meas.gyro[2])
+        if channel == "position" and self.gate_pos.measured_rate is not None:
+            # the estimate's velocity may be what went wrong: take the reference's own rate
+            vn, ve = self.gate_pos.measured_rate
+            c, s = math.cos(x[14]), math.sin(x[14])
+            x[30], x[31] = c * vn + s * ve, -s * vn + c * ve
         if not np.all(np.isfinite(x[NU])) or np.hypot(x[30], x[31]) > 10.0:
             x[NU] = 0.0
         # A second reset within a minute means the kept bias did not help: drop it then too.

@@ -91,6 +91,7 @@ def test_position_jump_is_rejected_then_followed_then_reset():
                 if text in a and kind not in seen:
                     seen.append(kind)
     assert seen == ["rejected", "following", "reset"]
+    sim.run(6.0)
     assert dp.observer.resets["position"] == 1
     assert abs(dp.estimate.eta[0] - (sim.x[0] + 2.0)) < 0.1    # it follows the (only) reference
 
