@@ -1,0 +1,1 @@
+"""Hydrodynamic data (ShipX/VERES output as shipped with the MSS toolbox) and fluid-memory identification."""
