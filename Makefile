@@ -46,6 +46,7 @@ test: install-test
 experiments: install
 	$(PY) -m sim.experiments.rudder_step --alpha-max 0 10 20 32 --json out/rudder_step.json --plot docs/img/rudder_step.png
 	$(PY) -m sim.experiments.accel_feedback --seeds 1 2 3 --json out/accel_feedback.json --plot docs/img/accel_feedback.png
+	$(PY) -m sim.experiments.unified_model --vessel s175 --duration 1800 --seed 1
 
 bench: install-test
 	$(PY) bench/step.py

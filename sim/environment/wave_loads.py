@@ -108,8 +108,10 @@ class WaveLoads:
                 phase: float = 0.0) -> "WaveLoads":
         return cls(data, [omega], [amplitude], [chi], [phase], U=U, drift=False)
 
+    HEADING_TOL = math.radians(0.25)   # re-interpolate the 10°-grid RAOs only past this change of ψ
+
     def _update_heading(self, psi: float) -> None:
-        if self._psi is not None and abs(psi - self._psi) < 1e-4:
+        if self._psi is not None and abs(psi - self._psi) < self.HEADING_TOL:
             return
         self._psi = psi
         beta = self.chi - psi

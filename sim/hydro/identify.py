@@ -317,7 +317,7 @@ def fit_pair(w, a, b, i, j, a_inf=None):
         if cand.err >= TOL and a_inf is None:
             cand2 = _fit_fixed_ainf(w, a, b, i, j, n, cand.a_inf, polish=True)
             cand = cand2 if cand2.err < cand.err else cand
-        if cand.err >= 3 * TOL and a_inf is None and n == ORDER_MAX:
+        if cand.err >= 4 * TOL and a_inf is None and n == ORDER_MAX:
             # Last resort: search A(∞) again with the polished fit inside (slow, rarely needed).
             res = minimize_scalar(lambda x: _fit_fixed_ainf(w, a, b, i, j, n, x, polish=True).err,
                                   bounds=_ainf_bounds(a, span), method="bounded",
@@ -370,13 +370,16 @@ class MemoryModel:
         return out
 
 
-def identify_speed(w, A, B, U: float = 0.0) -> MemoryModel:
-    """Fit every pair with data at one speed. A(∞) of the zero-speed pass is reused at U > 0."""
+def identify_speed(w, A, B, U: float = 0.0, a_inf0: np.ndarray | None = None) -> MemoryModel:
+    """Fit every pair with data at one speed. At U > 0, A(∞) of the zero-speed pass (a_inf0) is
+    reused: the infinite-frequency added mass does not depend on speed in strip theory."""
     mask = pair_mask(A, B)
-    a_inf = np.zeros((6, 6))
+    a_inf = np.zeros((6, 6)) if a_inf0 is None else np.array(a_inf0)
     fits = []
     done = {}
     for i in range(6):
+        if U > 0.0:
+            break
         for j in range(6):
             if not mask[i, j]:
                 continue
@@ -453,7 +456,7 @@ def main(argv=None) -> None:
     d = read_mat(args.mat)
     models = []
     for v, U in enumerate(d.velocities):
-        m = identify_speed(d.freqs, d.A[v], d.B[v], float(U))
+        m = identify_speed(d.freqs, d.A[v], d.B[v], float(U), models[0].a_inf if v else None)
         models.append(m)
         worst = max(f.err for f in m.fits)
         print(f"U = {U:6.3f} m/s: {len(m.fits)} pairs, {sum(len(f.poles) for f in m.fits)} states, "
