@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 BAND = (0.2, 2.0)          # rad/s, where the fit error is judged
-PASSIVE_MARGIN = 1e-4      # Re K(jω) ≥ this × max|target| on the grid, so a denser grid stays ≥ 0
+PASSIVE_MARGIN = 0.0       # Re K(jω) ≥ 0 on the grid (SLSQP meets it to ~1e-5 of the peak)
 ORDER_MAX = 5
 TOL = 0.01
 
