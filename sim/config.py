@@ -12,6 +12,8 @@ from typing import Any, Literal
 import annotated_types
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from sim.names import AllocationMethod, Mode, SensorFaultMode
+
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
 VESSEL_DIR = CONFIG_DIR / "vessels"
 SCENARIO_DIR = CONFIG_DIR / "scenarios"
@@ -178,9 +180,10 @@ class Waves(Strict):
     rao_surge: float = F(0.5, 0.0, 5.0, "m/m", "WF surge motion per wave amplitude [A]")
     rao_sway: float = F(0.5, 0.0, 5.0, "m/m", "WF sway motion per wave amplitude [A]")
     rao_yaw: float = F(0.02, 0.0, 5.0, "rad/m", "WF yaw per wave amplitude [A]")
-    rao_rolloff: float = F(4.0, 0.0, 8.0, "-", "RAO shape 2/(1+(ω/ω_p)^n): the rao_* values hold at ω_p, waves much shorter "
-                           "than the hull move it less [A]; 0 = flat")
-    drift_coefficient: float = F(700.0, 0.0, 1e9, "N/m^2", "H_W: mean drift force per squared wave amplitude [A] (≈ ½ρgB·R², R² = 0.5)")
+    rao_rolloff: float = F(4.0, 0.0, 8.0, "-", "RAO shape 2/(1+(ω/ω_p)^n): the rao_* values hold at ω_p, waves "
+                           "much shorter than the hull move it less [A]; 0 = flat")
+    drift_coefficient: float = F(700.0, 0.0, 1e9, "N/m^2", "H_W: mean drift force per squared wave amplitude [A] (≈ "
+                                                           "½ρgB·R², R² = 0.5)")
 
 
 class Environment(Strict):
@@ -191,7 +194,7 @@ class Environment(Strict):
 
 class FaultSettings(Strict):
     """Initial fault state of one sensor (later changed live)."""
-    mode: Literal["none", "dropout", "freeze", "jump", "drift", "noisy"] = "none"
+    mode: SensorFaultMode = "none"
     magnitude: float = F(0.0, -1e3, 1e3, "", "jump offset / drift rate / noise factor")
 
 
@@ -233,10 +236,6 @@ class SensorSettings(Strict):
 class InitialState(Strict):
     eta: Vec3 = (0.0, 0.0, 0.0)   # x N [m], y E [m], ψ [rad]
     nu: Vec3 = (0.0, 0.0, 0.0)    # u, v [m/s], r [rad/s]
-
-
-Mode = Literal["standby", "joystick", "joystick_heading", "auto_heading", "auto_position"]
-AllocationMethod = Literal["pinv", "qp", "rudder"]
 
 
 class ControlSettings(Strict):

@@ -23,14 +23,17 @@ from sim.allocation import METHODS, make_allocator
 from sim.config import ControlSettings, Scenario, Vessel, format_validation_error
 from sim.control import PRESETS, Controller, ControllerGains, preset
 from sim.interfaces import ActuatorCommand, Measurements
+from sim.names import MODES
 from sim.observer import ObserverGains, make_observer, position_only_gains, rot, vessel_matrices
 from sim.reference import ReferenceGains, ReferenceModel, wrap
 
-MODES = ("standby", "joystick", "joystick_heading", "auto_heading", "auto_position")
 # controller axes per mode (surge, sway, yaw)
 AUTO_AXES = {"standby": (False, False, False), "joystick": (False, False, False),
              "joystick_heading": (False, False, True), "auto_heading": (False, False, True),
              "auto_position": (True, True, True)}
+
+
+DEMAND_LIMIT = 2.0    # the demand is clipped at this multiple of the per-axis capacity
 
 
 def _validated(model: type[BaseModel], base: BaseModel, values: dict) -> BaseModel:
@@ -97,6 +100,9 @@ class DPSystem:
         self._initial_setpoint = None
         self.gains_version = 0
         self.alarms: list[str] = []
+        self.overload_time = 10.0             # [s] demand beyond capacity before the alarm
+        self._overload_t = 0.0
+        self._overload_msg = ""
         self._dropped: str | None = None      # why an auto mode was left, shown until the next mode request
 
     # ================================================================== operator commands
@@ -214,7 +220,8 @@ class DPSystem:
                 self._sync_capacity()
             out = {"method": self.allocation_method, **self.allocator.params.model_dump()}
         else:
-            raise ValueError(f"gain group: unknown group '{group}' (allowed: observer, controller, reference, allocation)")
+            raise ValueError(f"gain group: unknown group '{group}' (allowed: observer, controller, reference, "
+                             f"allocation)")
         self.gains_version += 1
         return out
 
@@ -271,7 +278,7 @@ class DPSystem:
         else:
             tau_raw = self._raw_tau(est, axes)
             off = self._blend_offset(tau_raw)
-            tau = tau_raw + off if off is not None else tau_raw
+            tau = self._bounded(tau_raw + off if off is not None else tau_raw)
             cmd = self.allocator.allocate(tau)
             if any(axes):
                 # anti-windup sees what the allocation could not give on the controller's share
@@ -303,6 +310,24 @@ class DPSystem:
         if self.mode == "auto_heading":
             return np.array([0.0, 0.0, tau_c[2]])
         return tau_c
+
+    def _bounded(self, tau: np.ndarray) -> np.ndarray:
+        """The demand sent to the allocation: finite, and at most DEMAND_LIMIT × the capacity per axis
+        (more cannot be given anyway; 1e27 N made the QP fail). A demand held beyond the capacity
+        for `overload_time` raises an alarm: the loop is unstable or the environment too strong."""
+        lim = DEMAND_LIMIT * self.capacity
+        if not np.all(np.isfinite(tau)):
+            self._overload_t = max(self._overload_t, self.overload_time)
+            self._overload_msg = "DP demand not finite: thrust zeroed; check the gains"
+            return np.zeros(3)
+        over = np.abs(tau) > self.capacity
+        self._overload_t = self._overload_t + self.h if over.any() else 0.0
+        if over.any():
+            j = int(np.argmax(np.abs(tau) / self.capacity))
+            self._overload_msg = (f"DP demand beyond the thrust capacity for {self._overload_t:.0f} s "
+                                  f"({('surge', 'sway', 'yaw')[j]} {abs(tau[j]) / self.capacity[j]:.1f}×): "
+                                  "loop unstable or environment too strong")
+        return np.clip(tau, -lim, lim)
 
     def _nudge(self, est) -> None:
         """Joystick in DP moves the setpoint (body-axis nudges at half the reference speed limit)."""
@@ -415,6 +440,8 @@ class DPSystem:
         if self.mode != "standby" and any(self.saturated.tolist()):
             a.append("thrust saturated")
         a.extend(self._estimate_alarms(meas.t))
+        if self.mode != "standby" and self._overload_t >= self.overload_time:
+            a.append(self._overload_msg)
         if self._dropped is not None:
             a.append(self._dropped)
         self.alarms = a
@@ -424,7 +451,8 @@ class DPSystem:
         if not hasattr(obs, "gate_pos"):
             return []
         out = []
-        for name, gate, unit, k in (("position", obs.gate_pos, "m", 1.0), ("heading", obs.gate_head, "°", 180 / math.pi)):
+        gates = (("position", obs.gate_pos, "m", 1.0), ("heading", obs.gate_head, "°", 180 / math.pi))
+        for name, gate, unit, k in gates:
             if gate.rejecting:
                 why = "samples scattered" if gate.inconsistent else \
                     f"innovation {gate.innovation * k:.2f} {unit} beyond the gate {gate.limit * k:.2f} {unit}"
@@ -440,7 +468,8 @@ class DPSystem:
         obs = self.observer
         if hasattr(obs, "gate_head") and obs.gate_head.rejecting and obs.gate_head.bad_t > obs.gate_head.reset_time:
             return "heading estimate not trusted: heading reference rejected"
-        if axes[0] and hasattr(obs, "gate_pos") and obs.gate_pos.rejecting and obs.gate_pos.bad_t > obs.gate_pos.reset_time:
+        gp = getattr(obs, "gate_pos", None)
+        if axes[0] and gp is not None and gp.rejecting and gp.bad_t > gp.reset_time:
             return "position estimate not trusted: position reference rejected"
         return ""
 

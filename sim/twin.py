@@ -18,13 +18,13 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
 from sim.actuators import NAMES
 from sim.config import F, Scenario, format_validation_error
+from sim.names import AllocationMethod
 from sim.simulation import Simulation
 
 RUNS = ("a", "b")
@@ -35,7 +35,7 @@ J_PER_WH = 3600.0
 class TwinRun(BaseModel):
     """How one run of the twin allocates thrust (the only thing that differs between the runs)."""
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
-    allocation: Literal["pinv", "qp", "rudder"]
+    allocation: AllocationMethod
     alpha_max_deg: float | None = F(None, 0.0, 45.0, "deg",
                                     "rudder force-direction sector α_max (7.55); the scenario's when omitted")
 
@@ -287,7 +287,7 @@ class TwinSimulation:
             raise RuntimeError(f"twin out of lock-step: {self.a.step_count} vs {self.b.step_count}")
         self._log_row()
 
-    def run(self, seconds: float) -> "TwinSimulation":
+    def run(self, seconds: float) -> TwinSimulation:
         for _ in range(int(round(seconds / self.dt))):
             self.step()
         return self
@@ -397,7 +397,8 @@ def log_table(data: np.ndarray, froude: dict) -> tuple[list[str], np.ndarray]:
                   f"{r}_power_port_W", f"{r}_power_starboard_W", f"{r}_power_bow_W", f"{r}_power_total_W",
                   f"{r}_energy_port_J", f"{r}_energy_starboard_J", f"{r}_energy_bow_J", f"{r}_energy_total_J",
                   f"{r}_energy_total_Wh", f"{r}_energy_total_Wh_fullscale"]
-        cols += [c["north"], c["east"], np.degrees(c["heading"]), c["sp_north"], c["sp_east"], np.degrees(c["sp_heading"]),
+        cols += [c["north"], c["east"], np.degrees(c["heading"]),
+                 c["sp_north"], c["sp_east"], np.degrees(c["sp_heading"]),
                  pos_err, hdg_err, c["power_port"], c["power_starboard"], c["power_bow"], p_tot,
                  c["energy_port"], c["energy_starboard"], c["energy_bow"], e_tot,
                  e_tot / J_PER_WH, e_tot / J_PER_WH * froude["energy"]]

@@ -1,4 +1,4 @@
-"""Twin (A/B) sessions and the thesis run through the real server (issue 7): one clock for both runs,
+"""Twin (A/B) sessions and the thesis run through the real server: one clock for both runs,
 commands to both, the ratio in the frames against the CSV export's energy log, replay of a twin's
 event log, the thesis run in the background with numbers equal to the CLI's."""
 from __future__ import annotations
@@ -8,7 +8,6 @@ import io
 import json
 import time
 
-import httpx
 import numpy as np
 import pytest
 from websockets.sync.client import connect
@@ -16,22 +15,12 @@ from websockets.sync.client import connect
 pytest.importorskip("sim.modes")
 
 from server.replay import replay  # noqa: E402
-from server.testing import ServerProcess  # noqa: E402
 from sim.experiments import rudder_step as rs  # noqa: E402
 
 TWIN = {"a": {"allocation": "pinv"}, "b": {"allocation": "rudder", "alpha_max_deg": 32}}
 
 
-@pytest.fixture(scope="module")
-def srv():
-    with ServerProcess(["--workers", "1", "--no-viser", "--scenario", "calm"]) as s:
-        yield s
-
-
-@pytest.fixture
-def http(srv):
-    with httpx.Client(base_url=srv.url, timeout=20.0) as c:
-        yield c
+SERVER_ARGS = ["--workers", "1", "--no-viser", "--scenario", "calm"]
 
 
 def new_twin(http, scenario="training", seed=4, twin=TWIN) -> dict:
@@ -41,7 +30,8 @@ def new_twin(http, scenario="training", seed=4, twin=TWIN) -> dict:
 
 
 def command(http, s, kind, body, status=200):
-    r = http.post(f"/api/sessions/{s['id']}/commands/{kind}", json=body, headers={"X-Control-Token": s["control_token"]})
+    r = http.post(f"/api/sessions/{s['id']}/commands/{kind}", json=body,
+                  headers={"X-Control-Token": s["control_token"]})
     assert r.status_code == status, r.text
     return r.json()
 
@@ -58,8 +48,8 @@ def auto_position(http, s) -> None:
 
 
 def test_twin_spec_is_validated(http):
-    r = http.post("/api/sessions", json={"scenario": "calm", "twin": {"a": {"allocation": "rudder", "alpha_max_deg": 60},
-                                                                       "b": {"allocation": "pinv"}}})
+    twin = {"a": {"allocation": "rudder", "alpha_max_deg": 60}, "b": {"allocation": "pinv"}}
+    r = http.post("/api/sessions", json={"scenario": "calm", "twin": twin})
     assert r.status_code == 422 and r.json()["detail"].startswith("twin.a.alpha_max_deg")
     assert "[0, 45] deg" in r.json()["detail"]
     r = http.post("/api/sessions", json={"scenario": "calm", "twin": {"a": {"allocation": "pinv"}}})

@@ -12,7 +12,8 @@ Auto position requested, then runs 120 s. Criteria (docs/experiments.md, "Operat
   - 120 s after the last Auto position request the vessel holds within 0.3 m and 5° of its
     setpoint with |r| < 1°/s (checked over the last 10 s).
 A script whose environment needs, over any 10 s, more than 80 % of the thrust capacity on an axis
-is counted apart, with the reason: the vessel is then swept away whatever the DP system does. `--only N` replays script N of each scenario and prints its timeline.
+is counted apart, with the reason: the vessel is then swept away whatever the DP system does.
+`--only N` replays script N of each scenario and prints its timeline.
 """
 from __future__ import annotations
 
@@ -22,7 +23,7 @@ import math
 import os
 import sys
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -75,8 +76,10 @@ def make_script(rng: np.random.Generator) -> list[Action]:
             acts.append(Action(t + dur, "restore"))
             dropout_until = t + dur
         t += rng.uniform(0.5, 8.0)
-    # the trainee lets go of the stick and presses Auto position
+    # the trainee takes the stick, lets go and presses Auto position (so the final setpoint is where
+    # the vessel stops, not a 30 m jump still being travelled at the reference model's speed)
     t_final = max(t, dropout_until) + 0.5
+    acts.append(Action(t_final, "mode", {"mode": "joystick"}))
     acts.append(Action(t_final, "joystick", {"axes": [0.0, 0.0, 0.0]}))
     acts.append(Action(t_final, "auto"))
     return sorted(acts, key=lambda a: a.t)
@@ -118,6 +121,7 @@ def run_script(scenario: str, seed: int, index: int, trace: bool = False) -> dic
             a = acts[i]
             i += 1
             if a.kind == "auto":
+                ok, _ = dp.request_mode("auto_position")
                 t_auto, t_end = sim.t, sim.t + FINAL_S
             else:
                 _apply(sim, dp, a)
@@ -136,13 +140,13 @@ def run_script(scenario: str, seed: int, index: int, trace: bool = False) -> dic
             if not math.isfinite(e) or e > worst_est:
                 worst_est, worst_t = e, sim.t
         alarms.update(dp.alarms)
-        env_sum += sim.tau_env              # body frame, like the capacity; 10 s block means
+        env_sum += np.abs(env_load(sim))   # body frame, like the capacity; 10 s block means
         env_n += 1
         if env_n * sim.control_period >= 10.0:
-            share = np.abs(env_sum / env_n) / dp.capacity
+            share = env_sum / env_n / dp.capacity
             if worst_env is None or share.max() > worst_env[0].max():
                 worst_env = (share, env_sum / env_n, sim.t)
-            env_sum, env_n, worst_env = np.zeros(3), 0, None
+            env_sum, env_n = np.zeros(3), 0
         if t_auto is not None and dp.mode == "auto_position":
             sp = dp.reference.setpoint
             final.append((sim.t, math.hypot(sim.x[0] - sp[0], sim.x[1] - sp[1]),
@@ -159,6 +163,15 @@ def run_script(scenario: str, seed: int, index: int, trace: bool = False) -> dic
     if trace:
         res["trace"] = log
     return res
+
+
+def env_load(sim: Simulation) -> np.ndarray:
+    """Environmental force the thrusters must counter to hold still: wind and wave drift plus the
+    current's drag on a vessel at rest, D_L ν_c (the plant's linear damping acts on ν_r)."""
+    c, s = math.cos(sim.x[2]), math.sin(sim.x[2])
+    vn = sim.current.velocity_n
+    nu_c = np.array([c * vn[0] + s * vn[1], -s * vn[0] + c * vn[1], 0.0])
+    return np.asarray(sim.tau_env) + sim.model.D @ nu_c
 
 
 def _final_verdict(final: list[tuple], t_auto, worst_env, capacity: np.ndarray) -> dict:
@@ -248,8 +261,9 @@ def report(s: dict) -> str:
     for w in s["worst"]:
         fp = "-" if w["final_position_m"] is None else f"{w['final_position_m']:.3f} m"
         fh = "-" if w["final_heading_deg"] is None else f"{w['final_heading_deg']:.2f}°"
-        lines.append(f"  {'pass' if w['pass'] else 'FAIL'} {w['scenario']} #{w['index']}: estimate {w['worst_estimate_m']:.3f} m, "
-                     f"final {fp} / {fh}, resets {w['resets']}, recovered after {w['recover_s']} s\n    {w['replay']}")
+        lines.append(f"  {'pass' if w['pass'] else 'FAIL'} {w['scenario']} #{w['index']}: "
+                     f"estimate {w['worst_estimate_m']:.3f} m, final {fp} / {fh}, resets {w['resets']}, "
+                     f"recovered after {w['recover_s']} s\n    {w['replay']}")
     return "\n".join(lines)
 
 
