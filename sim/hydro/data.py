@@ -54,24 +54,33 @@ class HydroData:
             raise ValueError(f"U: {U} m/s has no data (allowed: {np.round(self.velocities, 3).tolist()} m/s)")
         return i
 
+    # The wave tables dominate the file; single precision (7 digits) keeps it small and loses nothing
+    # of data printed by ShipX to 5-6 digits. Everything else is stored in double.
+    SINGLE = ("force_rao", "motion_rao", "drift")
+
     def save(self, path: str | Path) -> None:
         arrays = {}
         for f in fields(self):
             if f.name == "extra":
                 continue
-            arrays[f.name] = np.asarray(getattr(self, f.name))
+            a = np.asarray(getattr(self, f.name))
+            if f.name in self.SINGLE:
+                a = a.astype(np.complex64 if np.iscomplexobj(a) else np.float32)
+            arrays[f.name] = a
         for k, v in self.extra.items():
             arrays["x_" + k] = np.asarray(v)
         np.savez_compressed(path, **arrays)
 
     @classmethod
-    def load(cls, path: str | Path) -> "HydroData":
+    def load(cls, path: str | Path) -> HydroData:
         with np.load(path, allow_pickle=False) as z:
             kw = {}
             for f in fields(cls):
                 if f.name == "extra":
                     continue
                 v = z[f.name]
+                if f.name in cls.SINGLE:
+                    v = v.astype(np.complex128 if np.iscomplexobj(v) else np.float64)
                 kw[f.name] = str(v) if f.name == "name" else (float(v) if v.ndim == 0 else v)
             kw["extra"] = {k[2:]: z[k] for k in z.files if k.startswith("x_")}
         return cls(**kw)
@@ -107,11 +116,15 @@ def read_mat(path: str | Path) -> HydroData:
         A, B, C = A[..., None], B[..., None], C[..., None]
     A = np.transpose(A, (3, 2, 0, 1))
     B = np.transpose(B, (3, 2, 0, 1))
-    # A and B are symmetric to rounding in the data; symmetrise so the fits of (i, j) and (j, i) agree.
-    A = 0.5 * (A + np.swapaxes(A, -1, -2))
-    B = 0.5 * (B + np.swapaxes(B, -1, -2))
+    # At U = 0, A and B are symmetric to 1e-18; symmetrise so the fits of (i, j) and (j, i) agree.
+    # At U > 0 they are not (the strip-theory speed terms, e.g. A35 = A35⁰ − (U/ω²) B33⁰): kept as given.
+    i0 = int(np.argmin(np.abs(vel)))
+    if vel[i0] == 0.0:
+        A[i0] = 0.5 * (A[i0] + A[i0].swapaxes(-1, -2))
+        B[i0] = 0.5 * (B[i0] + B[i0].swapaxes(-1, -2))
     Cs = np.asarray(C[:, :, -1, 0])                       # hydrostatics: the same at every frequency
-    Bv = np.transpose(np.asarray(v.Bv, dtype=float)[..., :] if np.ndim(v.Bv) == 3 else np.asarray(v.Bv)[..., 0], (2, 0, 1))
+    Bv = np.asarray(v.Bv, dtype=float)
+    Bv = np.transpose(Bv[..., 0] if Bv.ndim == 4 else Bv, (2, 0, 1))    # zero-speed viscous damping
     freqs = np.asarray(v.freqs, dtype=float)
     heads = np.asarray(v.headings, dtype=float)
     cg = np.array([float(m.CG[0]), 0.0, float(m.T) - float(m.CG[2])])   # CG given from L_pp/2 and the keel

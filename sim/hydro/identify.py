@@ -1,20 +1,26 @@
-"""Fluid-memory identification: K(t) and a stable, passive state-space fit per DOF pair.
+"""Fluid-memory identification: K(t), A(∞) and a stable, passive state-space fit per DOF pair.
 
     python -m sim.hydro.identify <file.mat> -o config/vessels/<name>-hydro.npz [--mss <fileABC.mat>]
 
-Target (Fossen (2005) eqs. (220), (221), (226)): K(jω) = [B(ω) − B(∞)] + jω[A(ω) − A(∞)], the
-transfer function of μ = ∫K(t−τ)ν(τ)dτ. B(∞) = 0 (potential damping decays as β/ω³, Fig. 15), so
-D_r = 0 and the DC gain is B(0). A(∞) is unknown for strip-theory data: it is fitted jointly,
-H(s) = s A(∞) + K(s), with K(s) = Σ r_k/(s − p_k) by vector fitting (Gustavsen–Semlyen 1999,
-own implementation): poles relocated by linear least squares, unstable poles reflected, residues
-and A(∞) refitted with the poles fixed. Order ≤ 5 per pair, the lowest that reaches 1 % error.
-A(∞) is cross-checked with Ogilvie's relation (220) in the experiment (docs/experiments.md).
-Passivity: Re K(jω) ≥ 0 on a dense grid for every diagonal pair, enforced (if violated) by a
-least-squares fit of the residues under those linear constraints (SLSQP).
+Zero speed. Target (Fossen (2005) eqs. (220), (221), (226)): K(jω) = [B(ω) − B(∞)] + jω[A(ω) − A(∞)],
+the transfer function of μ = ∫K(t−τ)ν(τ)dτ, with B(∞) = 0 (potential damping decays as β/ω³,
+Fig. 15), so D_r = 0 and the DC gain is B(0).
+- A(∞) by Ogilvie's relation (220) with K from (226): A(∞) = A(ω) + (1/ω)∫K(t) sin ωt dt, which is
+  A(ω) − (2/π) PV∫ B(x)/(x² − ω²) dx (Kramers–Kronig); the median over the judged band of the
+  per-frequency values (they are flat to 1 % where the data are causal, docs/unified-model.md §4).
+- K(s) = Σ r_k/(s − p_k), order 2..7 per pair: vector fitting (Gustavsen–Semlyen 1999, own code)
+  for starting poles, then the poles by bounded nonlinear least squares (damping ratio ≥ ZETA_MIN,
+  so no near-undamped artefacts ring in K(t)) with the residues solved linearly inside, the band rows
+  reweighted toward the minimax error (Lawson). The lowest order within TOL, else the best.
+- Passivity: Re D_mem(jω) positive semidefinite on a dense grid for every coupled block ({1},
+  {2, 4, 6}, {3, 5}), enforced by the smallest weighted change of the residues (eigenvalue
+  linearisation, least-distance programming by NNLS), iterated until the grid is clean.
 
-Forward speed (U > 0, Fossen (2005) eq. (108) with J* = I, O on the waterline): the real part of the
-target is Ñ(ω) − Ñ(∞), Ñ = B + U A L*; the imaginary part keeps ω[A − A(∞)] and drops the
-−(U/ω²) B L* term of (107), which is singular at ω = 0 (docs/unified-model.md §5).
+Forward speed (U > 0, eqs. (108), (110) with J* = I, O on the waterline): the data's A, B at speed are
+the seakeeping-frame strip-theory coefficients. The memory is defined by Ñ(ω) − Ñ(∞), Ñ = B + U A L*
+(bounded as ω → 0: the U/ω² terms cancel), through the cosine transform (110); its frequency response
+is Ñ − Ñ(∞) + jω·KK[Ñ − Ñ(∞)], the causal completion, which is fitted. Ñ(∞) = U A(∞) L* with A(∞) of
+the zero-speed pass (the U/ω² terms vanish at ∞). Not symmetric, not required passive.
 """
 from __future__ import annotations
 
@@ -25,12 +31,16 @@ from pathlib import Path
 import numpy as np
 
 BAND = (0.2, 2.0)          # rad/s, where the fit error is judged
-PASSIVE_MARGIN = 0.0       # Re K(jω) ≥ 0 on the grid (SLSQP meets it to ~1e-5 of the peak)
-ORDER_MAX = 5
-TOL = 0.01
+ORDER_MAX = 7
+TOL = 0.005                # stop raising the order once the band error is below this
+ZETA_MIN = 0.05            # least damping ratio of a fitted pole pair
+POLE_RANGE = (0.01, 30.0)  # rad/s, bounds of the fitted pole magnitudes
+W_OUT, W_TAIL = 0.3, 0.1   # least-squares weights of the data outside the band and of the tail pseudo-data
+PASSIVE_EPS = 1e-6         # margin of the passivity constraint (scaled units, decaying as 1/ω² above ω_N)
+PASSIVITY_GRID = np.concatenate([np.linspace(0.0, 6.0, 1201), np.geomspace(6.0, 1e4, 400)[1:]])
 
 
-# --- retardation functions -------------------------------------------------------------------------
+# --- retardation functions and the Kramers–Kronig relation --------------------------------------------
 
 def extended_grid(w: np.ndarray, y: np.ndarray, w_max: float = 40.0, dw: float = 0.005):
     """y(ω) on a uniform grid 0..w_max: linear inside the data, constant below ω_1, β/ω³ tail above ω_N."""
@@ -64,7 +74,235 @@ def kernel_sin(w, a, t, a_inf: float) -> np.ndarray:
     return -(2.0 / np.pi) * (body + tail)
 
 
-# --- rational fits ---------------------------------------------------------------------------------
+def kramers_kronig(w, re, w_eval, tail_power: float = 3.0, dx: float = 5e-4) -> np.ndarray:
+    """A(ω) − A(∞) implied by a damping curve R(ω): (2/π) PV∫₀^∞ R(x)/(x² − ω²) dx, which is Ogilvie's
+    −(1/ω)∫K(t) sin ωt dt with K from R by (226). Written as (2/π)∫[R(x) − R(ω)]/(x² − ω²) dx (the PV
+    of ∫dx/(x² − ω²) over (0, ∞) is zero), so the integrand is regular; midpoint rule on R interpolated
+    linearly (constant below ω_1), R_N (ω_N/x)^p above ω_N up to X = 50 ω_N, the rest in closed form."""
+    w_eval = np.atleast_1d(np.asarray(w_eval, dtype=float))
+    X = 50.0 * w[-1]
+    x_in = np.arange(dx / 2, w[-1], dx)
+    x_out = np.geomspace(w[-1], X, 4001)
+    xo = 0.5 * (x_out[1:] + x_out[:-1])
+    x = np.concatenate([x_in, xo])
+    dxs = np.concatenate([np.full(len(x_in), dx), np.diff(x_out)])
+    dxs[len(x_in) - 1] = w[-1] - (x_in[-1] - dx / 2)            # the last partial cell
+    r = np.where(x <= w[-1], np.interp(x, w, re), re[-1] * (w[-1] / x) ** tail_power)
+    r_w = np.interp(w_eval, w, re)
+    out = np.empty(len(w_eval))
+    for k, om in enumerate(w_eval):
+        den = x * x - om * om
+        f = np.where(np.abs(den) > 1e-14, (r - r_w[k]) / np.where(den == 0.0, 1.0, den), 0.0)
+        out[k] = np.sum(f * dxs) - r_w[k] * np.log((X + om) / (X - om)) / (2.0 * om)
+    return (2.0 / np.pi) * out
+
+
+def ogilvie_a_inf(w, a, b) -> tuple[float, np.ndarray]:
+    """A(∞) = A(ω) − KK[B](ω) per data frequency (Fossen (2005) eq. (220)); the median over BAND and
+    the per-frequency values."""
+    est = a - kramers_kronig(w, b, w)
+    m = (w >= BAND[0]) & (w <= BAND[1])
+    return float(np.median(est[m])), est
+
+
+# --- rational basis -----------------------------------------------------------------------------------
+
+def _is_real(p) -> bool:
+    return abs(p.imag) < 1e-12 * max(1.0, abs(p))
+
+
+def _basis(s: np.ndarray, poles: np.ndarray) -> np.ndarray:
+    """Real-parameter partial-fraction basis: one column per real pole, two per conjugate pair."""
+    cols, k = [], 0
+    while k < len(poles):
+        p = poles[k]
+        if _is_real(p):
+            cols.append(1.0 / (s - p.real))
+            k += 1
+        else:
+            cols.append(1.0 / (s - p) + 1.0 / (s - np.conj(p)))
+            cols.append(1j / (s - p) - 1j / (s - np.conj(p)))
+            k += 2
+    return np.array(cols).T
+
+
+def _residues_from(x: np.ndarray, poles: np.ndarray) -> np.ndarray:
+    r, k, m = [], 0, 0
+    while k < len(poles):
+        if _is_real(poles[k]):
+            r.append(x[m] + 0j)
+            k, m = k + 1, m + 1
+        else:
+            c = x[m] + 1j * x[m + 1]
+            r += [c, np.conj(c)]
+            k, m = k + 2, m + 2
+    return np.array(r)
+
+
+def _params_from(residues: np.ndarray, poles: np.ndarray) -> np.ndarray:
+    """Inverse of _residues_from."""
+    x, k = [], 0
+    while k < len(poles):
+        if _is_real(poles[k]):
+            x.append(residues[k].real)
+            k += 1
+        else:
+            x += [residues[k].real, residues[k].imag]
+            k += 2
+    return np.array(x)
+
+
+def _stack(M: np.ndarray) -> np.ndarray:
+    return np.vstack([M.real, M.imag])
+
+
+def realise(poles, residues):
+    """Modal real realisation of Σ r_k/(s − p_k): 1×1 blocks for real poles, [[σ, ω], [−ω, σ]] for
+    p = σ ± jω with B = [0, 2]ᵀ and C = [−Im r, Re r] (this block's C(sI − A)⁻¹B = r/(s−p) + r̄/(s−p̄))."""
+    n = len(poles)
+    A, B, C = np.zeros((n, n)), np.zeros(n), np.zeros(n)
+    k = 0
+    while k < n:
+        p, r = poles[k], residues[k]
+        if _is_real(p):
+            A[k, k], B[k], C[k] = p.real, 1.0, r.real
+            k += 1
+        else:
+            sg, om = p.real, p.imag
+            A[k:k + 2, k:k + 2] = [[sg, om], [-om, sg]]
+            B[k:k + 2] = [0.0, 2.0]
+            C[k:k + 2] = [-r.imag, r.real]
+            k += 2
+    return A, B, C
+
+
+def ss_response(A, B, C, w) -> np.ndarray:
+    return np.array([C @ np.linalg.solve(1j * x * np.eye(len(B)) - A, B) for x in np.atleast_1d(w)])
+
+
+def band_error(w, target, fit) -> float:
+    """max over BAND of |fit − target| / max over BAND of |target| (0 where the target vanishes)."""
+    m = (w >= BAND[0]) & (w <= BAND[1])
+    scale = np.abs(target[m]).max()
+    return float(np.abs(fit[m] - target[m]).max() / scale) if scale > 0 else 0.0
+
+
+# --- fitting one pair ---------------------------------------------------------------------------------
+
+def _initial_poles(n: int, lo: float, hi: float, zeta: float) -> np.ndarray:
+    """Complex pairs spread log-uniformly over [lo, hi] with damping ratio ~zeta (a real pole at lo if n is odd)."""
+    beta = np.geomspace(lo, hi, max(n // 2, 1))
+    p = []
+    for b in beta[: n // 2]:
+        p += [complex(-zeta * b, b), complex(-zeta * b, -b)]
+    if n % 2:
+        p.append(complex(-lo, 0.0))
+    return np.array(p)
+
+
+STARTS = ((0.1, 3.0, 0.1), (0.03, 2.0, 0.5), (0.3, 1.5, 0.3))   # (lo, hi, ζ) of the initial poles
+
+
+def _sort_pairs(z: np.ndarray) -> np.ndarray:
+    real = sorted([p.real for p in z if abs(p.imag) < 1e-9])
+    cplx = sorted([p for p in z if p.imag >= 1e-9], key=lambda p: abs(p))
+    out = [complex(p, 0.0) for p in real]
+    for p in cplx:
+        out += [p, np.conj(p)]
+    return np.array(out[: len(z)])
+
+
+def vector_fit(w, h, n: int, iters: int = 10, start=STARTS[0]) -> np.ndarray:
+    """Pole relocation of vector fitting for h(jω) ≈ Σ r_k/(s − p_k); unstable poles reflected."""
+    s = 1j * w
+    poles = _initial_poles(n, *start)
+    for _ in range(iters):
+        Phi = _basis(s, poles)
+        M = np.hstack([Phi, -h[:, None] * Phi])
+        x, *_ = np.linalg.lstsq(_stack(M), np.concatenate([h.real, h.imag]), rcond=None)
+        # Zeros of σ(s) = 1 + Σ c̃_k φ_k(s) are the new poles: eig(A − b c̃ᵀ) in the real realisation.
+        Ar, Br, Cr = realise(poles, _residues_from(x[Phi.shape[1]:], poles))
+        z = np.linalg.eigvals(Ar - np.outer(Br, Cr))
+        z = np.where(z.real > 0, -z.real + 1j * z.imag, z)
+        z = np.where(np.abs(z.real) < 1e-4, -1e-4 + 1j * z.imag, z)
+        poles = _sort_pairs(z)
+    return poles
+
+
+def _to_params(poles):
+    """Bounded pole parameters: log|p| for a real pole, (log ω_n, ζ) for a pair."""
+    x, lo, hi, k = [], [], [], 0
+    L0, L1 = np.log(POLE_RANGE[0]), np.log(POLE_RANGE[1])
+    while k < len(poles):
+        p = poles[k]
+        if _is_real(p):
+            x.append(np.log(np.clip(-p.real, *POLE_RANGE)))
+            lo.append(L0)
+            hi.append(L1)
+            k += 1
+        else:
+            x += [np.log(np.clip(abs(p), *POLE_RANGE)), np.clip(-p.real / abs(p), ZETA_MIN, 0.999)]
+            lo += [L0, ZETA_MIN]
+            hi += [L1, 0.999]
+            k += 2
+    lo, hi = np.array(lo), np.array(hi)
+    return np.clip(np.array(x), lo + 1e-9, hi - 1e-9), (lo, hi)
+
+
+def _from_params(x, real):
+    out, k, m = [], 0, 0
+    while k < len(real):
+        if real[k]:
+            out.append(complex(-np.exp(x[m]), 0.0))
+            k, m = k + 1, m + 1
+        else:
+            wn, z = np.exp(x[m]), x[m + 1]
+            p = complex(-z * wn, wn * np.sqrt(1.0 - z * z))
+            out += [p, np.conj(p)]
+            k, m = k + 2, m + 2
+    return np.array(out)
+
+
+def with_tail(w, a, b, n_tail: int = 12, factor: float = 5.0):
+    """The data plus pseudo-data to factor·ω_N: B ~ β/ω³ and A − A(∞) ~ 1/ω² (the tails of the kernels),
+    so the fit does not invent resonances above the last frequency. a is A − A(∞) here."""
+    wt = np.geomspace(w[-1], factor * w[-1], n_tail + 1)[1:]
+    return (np.concatenate([w, wt]), np.concatenate([a, a[-1] * (w[-1] / wt) ** 2]),
+            np.concatenate([b, b[-1] * (w[-1] / wt) ** 3]))
+
+
+def _solve(Phi, h, wt):
+    x, *_ = np.linalg.lstsq(_stack(Phi * wt[:, None]), np.concatenate([(h * wt).real, (h * wt).imag]), rcond=None)
+    return x, Phi @ x - h
+
+
+def _fit_order(we, h, band, base, n, start):
+    """Poles and residue parameters for one order and start: vector fitting, then alternately the poles
+    by bounded least squares with the row weights fixed and Lawson's reweighting of the band rows
+    (weights ∝ |error|, converging to the minimax fit) with the poles fixed."""
+    from scipy.optimize import least_squares
+    poles = vector_fit(we, h, n, start=start)
+    real = [_is_real(p) for p in poles]
+    x0, bounds = _to_params(poles)
+    wt = base.copy()
+    nb = band.sum()
+    for _ in range(3):
+        def resid(x, wt=wt):
+            _, e = _solve(_basis(1j * we, _from_params(x, real)), h, wt)
+            e = e * wt
+            return np.concatenate([e.real, e.imag])
+        x0 = least_squares(resid, x0, bounds=bounds, method="trf", max_nfev=40 * (len(x0) + 1)).x
+        Phi = _basis(1j * we, _from_params(x0, real))
+        v = np.where(band, 1.0 / nb, 0.0)
+        for _ in range(30):
+            wt = np.where(band, np.sqrt(v * nb), base)
+            _, e = _solve(Phi, h, wt)
+            v = np.where(band, v * np.abs(e), 0.0)
+            v = v / v.sum()
+    poles = _from_params(x0, real)
+    x, _ = _solve(_basis(1j * we, poles), h, wt)
+    return poles, x, wt
+
 
 @dataclass
 class PairFit:
@@ -85,260 +323,131 @@ class PairFit:
         return realise(self.poles, self.residues)
 
 
-def _basis(s: np.ndarray, poles: np.ndarray) -> np.ndarray:
-    """Real-parameter partial-fraction basis: one column per real pole, two per conjugate pair."""
-    cols, k = [], 0
-    while k < len(poles):
-        p = poles[k]
-        if abs(p.imag) < 1e-12 * max(1.0, abs(p)):
-            cols.append(1.0 / (s - p.real))
-            k += 1
-        else:
-            cols.append(1.0 / (s - p) + 1.0 / (s - np.conj(p)))
-            cols.append(1j / (s - p) - 1j / (s - np.conj(p)))
-            k += 2
-    return np.array(cols).T
+@dataclass
+class _Rows:
+    """One pair's target rows and their base weights, kept for the passivity correction."""
+    we: np.ndarray
+    h: np.ndarray
+    wt: np.ndarray
 
 
-def _residues_from(x: np.ndarray, poles: np.ndarray) -> np.ndarray:
-    r, k, m = [], 0, 0
-    while k < len(poles):
-        if abs(poles[k].imag) < 1e-12 * max(1.0, abs(poles[k])):
-            r.append(x[m] + 0j)
-            k, m = k + 1, m + 1
-        else:
-            c = x[m] + 1j * x[m + 1]
-            r += [c, np.conj(c)]
-            k, m = k + 2, m + 2
-    return np.array(r)
-
-
-def _stack(M: np.ndarray) -> np.ndarray:
-    return np.vstack([M.real, M.imag])
-
-
-def _initial_poles(n: int, lo: float, hi: float, zeta: float) -> np.ndarray:
-    """Complex pairs spread log-uniformly over [lo, hi] with damping ratio ~zeta (a real pole at lo if n is odd)."""
-    beta = np.geomspace(lo, hi, max(n // 2, 1))
-    p = []
-    for b in beta[: n // 2]:
-        p += [complex(-zeta * b, b), complex(-zeta * b, -b)]
-    if n % 2:
-        p.append(complex(-lo, 0.0))
-    return np.array(p)
-
-
-STARTS = ((0.1, 3.0, 0.1), (0.03, 2.0, 0.5), (0.3, 1.5, 0.3))   # (lo, hi, ζ) of the initial poles
-
-
-def vector_fit(w, h, n: int, with_sA: bool, iters: int = 10, start=STARTS[0]):
-    """Fit h(jω) ≈ [s e] + Σ r_k/(s − p_k) with stable poles. Returns (poles, residues, e)."""
-    s = 1j * w
-    poles = _initial_poles(n, *start)
-    for _ in range(iters):
-        Phi = _basis(s, poles)
-        cols = [Phi] + ([s[:, None]] if with_sA else []) + [-h[:, None] * Phi]
-        Mtx = np.hstack(cols)
-        x, *_ = np.linalg.lstsq(_stack(Mtx), np.concatenate([h.real, h.imag]), rcond=None)
-        ct = x[-Phi.shape[1]:]
-        # Zeros of σ(s) = 1 + Σ c̃_k φ_k(s) are the new poles: eig(A − b c̃ᵀ) in the real realisation.
-        Ar, Br, Cr = realise(poles, _residues_from(ct, poles))
-        z = np.linalg.eigvals(Ar - np.outer(Br, Cr))
-        z = np.where(z.real > 0, -z.real + 1j * z.imag, z)                 # reflect unstable poles
-        z = np.where(np.abs(z.real) < 1e-4, -1e-4 + 1j * z.imag, z)
-        poles = _sort_pairs(z)
-    r, e = fixed_pole_fit(w, h, poles, with_sA)
-    return poles, r, e
-
-
-def _sort_pairs(z: np.ndarray) -> np.ndarray:
-    real = sorted([p.real for p in z if abs(p.imag) < 1e-9])
-    cplx = sorted([p for p in z if p.imag >= 1e-9], key=lambda p: abs(p))
-    out = [complex(p, 0.0) for p in real]
-    for p in cplx:
-        out += [p, np.conj(p)]
-    # An odd count of complex poles cannot happen for a real system; drop strays defensively.
-    return np.array(out[: len(z)])
-
-
-def fixed_pole_fit(w, h, poles, with_sA: bool, constrain: np.ndarray | None = None, weights=None):
-    """Residues (and e) by linear least squares with the poles fixed; if `constrain` holds frequencies,
-    Re K(jω) ≥ 0 is imposed there (passivity of a diagonal pair)."""
-    s = 1j * w
-    Phi = _basis(s, poles)
-    Mtx = np.hstack([Phi] + ([s[:, None]] if with_sA else []))
-    if weights is not None:
-        Mtx, h = Mtx * weights[:, None], h * weights
-    Ms, hs = _stack(Mtx), np.concatenate([h.real, h.imag])
-    x, *_ = np.linalg.lstsq(Ms, hs, rcond=None)
-    if constrain is not None:
-        G = _basis(1j * constrain, poles).real
-        G = np.hstack([G] + ([np.zeros((len(constrain), 1))] if with_sA else []))
-        eps = PASSIVE_MARGIN * (np.abs(h).max() or 1.0)
-        if (G @ x).min() < eps:
-            from scipy.optimize import minimize
-            sc = np.abs(x).max() or 1.0
-            res = minimize(lambda y: float(np.sum((Ms @ (y * sc) - hs) ** 2)), x / sc,
-                           jac=lambda y: 2.0 * sc * Ms.T @ (Ms @ (y * sc) - hs), method="SLSQP",
-                           constraints=[{"type": "ineq", "fun": lambda y: G @ y - eps / sc, "jac": lambda y: G}],
-                           options={"maxiter": 500, "ftol": 1e-14})
-            x = res.x * sc
-    nb = Phi.shape[1]
-    return _residues_from(x[:nb], poles), (float(x[nb]) if with_sA else 0.0)
-
-
-def realise(poles, residues):
-    """Modal real realisation of Σ r_k/(s − p_k): blocks [[σ, ω], [−ω, σ]] for p = σ ± jω."""
-    n = len(poles)
-    A, B, C = np.zeros((n, n)), np.zeros(n), np.zeros(n)
-    k = 0
-    while k < n:
-        p, r = poles[k], residues[k]
-        if abs(p.imag) < 1e-12 * max(1.0, abs(p)):
-            A[k, k], B[k], C[k] = p.real, 1.0, r.real
-            k += 1
-        else:
-            sg, om = p.real, p.imag
-            A[k:k + 2, k:k + 2] = [[sg, om], [-om, sg]]
-            # r/(s−p) + r̄/(s−p̄) = C (sI − A)⁻¹ B with B = [0, 2]ᵀ... derived for this block:
-            B[k:k + 2] = [0.0, 2.0]
-            C[k:k + 2] = [-r.imag, r.real]
-            k += 2
-    return A, B, C
-
-
-def ss_response(A, B, C, w) -> np.ndarray:
-    return np.array([C @ np.linalg.solve(1j * x * np.eye(len(B)) - A, B) for x in np.atleast_1d(w)])
-
-
-def band_error(w, target, fit) -> float:
-    """max over BAND of |fit − target| / max over BAND of |target| (0 where the target vanishes)."""
-    m = (w >= BAND[0]) & (w <= BAND[1])
-    scale = np.abs(target[m]).max()
-    return float(np.abs(fit[m] - target[m]).max() / scale) if scale > 0 else 0.0
-
-
-PASSIVITY_GRID = np.concatenate([np.linspace(0.0, 5.0, 501), np.geomspace(5.0, 500.0, 200)])
-
-
-def with_tail(w, a, b, a_inf, n_tail: int = 12, factor: float = 5.0):
-    """The data plus pseudo-data to factor·ω_N: B ~ β/ω³ and A − A(∞) ~ 1/ω² (the same tails as the
-    kernels), so the fit does not invent resonances above the last frequency."""
-    wt = np.geomspace(w[-1], factor * w[-1], n_tail + 1)[1:]
-    bt = b[-1] * (w[-1] / wt) ** 3
-    at = a_inf + (a[-1] - a_inf) * (w[-1] / wt) ** 2
-    return np.concatenate([w, wt]), np.concatenate([a, at]), np.concatenate([b, bt])
-
-
-def _weights(we):
-    """Least-squares row weights: the judged band counts 3×, the rest of the data and the tail 1×."""
-    return np.where((we >= BAND[0]) & (we <= BAND[1]), 3.0, 1.0)
-
-
-def refine(we, h, poles, wt):
-    """Variable projection: stable poles p = −e^a (± j e^b) moved by nonlinear least squares, the
-    residues solved linearly inside; keeps the pole structure of the vector fit."""
-    from scipy.optimize import least_squares
-    real = [abs(p.imag) < 1e-12 * max(1.0, abs(p)) for p in poles[::1]]
-    x0, k = [], 0
-    while k < len(poles):
-        if real[k]:
-            x0.append(np.log(max(-poles[k].real, 1e-4)))
-            k += 1
-        else:
-            x0 += [np.log(max(-poles[k].real, 1e-4)), np.log(abs(poles[k].imag))]
-            k += 2
-
-    def unpack(x):
-        x = np.clip(x, -9.0, 4.0)
-        out, k, m = [], 0, 0
-        while k < len(poles):
-            if real[k]:
-                out.append(complex(-np.exp(x[m]), 0.0))
-                k, m = k + 1, m + 1
-            else:
-                p = complex(-np.exp(x[m]), np.exp(x[m + 1]))
-                out += [p, np.conj(p)]
-                k, m = k + 2, m + 2
-        return np.array(out)
-
-    def resid(x):
-        Phi = _basis(1j * we, unpack(x)) * wt[:, None]
-        M, y = _stack(Phi), np.concatenate([(h * wt).real, (h * wt).imag])
-        c, *_ = np.linalg.lstsq(M, y, rcond=None)
-        return M @ c - y
-
-    sol = least_squares(resid, np.array(x0), method="lm", max_nfev=200 * (len(x0) + 1))
-    return unpack(sol.x)
-
-
-def _fit_fixed_ainf(w, a, b, i, j, n, a_inf, polish: bool = False):
-    we, ae, be = with_tail(w, a, b, a_inf)
-    h = be + 1j * we * (ae - a_inf)
-    scale = np.abs(h).max() or 1.0
-    wt = _weights(we)
-    target = b + 1j * w * (a - a_inf)
-    best = None
-    for start in STARTS:
-        poles, r, _ = vector_fit(we, h / scale, n, with_sA=False, start=start)
-        if polish:
-            poles = refine(we, h / scale, poles, wt)
-        r, _ = fixed_pole_fit(we, h / scale, poles, False, constrain=PASSIVITY_GRID if i == j else None, weights=wt)
-        r = r * scale
-        fit = np.sum(r[None, :] / (1j * w[:, None] - poles[None, :]), axis=1)
-        cand = PairFit(i, j, poles, r, float(a_inf), band_error(w, target, fit))
-        if best is None or cand.err < best.err:
-            best = cand
-    return best
-
-
-def _ainf_bounds(a, span):
-    """A(∞) near the last data point, on the side the curve is heading (within one data span)."""
-    slope = a[-1] - a[-2]
-    lo, hi = a[-1] - 0.25 * span, a[-1] + 0.25 * span
-    return (lo, a[-1] + span) if slope > 0 else (a[-1] - span, hi)
-
-
-def fit_pair(w, a, b, i, j, a_inf=None):
-    """Best fit of order 2..5 for one pair: the lowest reaching TOL, else the smallest error.
-    With a_inf None, A(∞) is the value that minimises the band error (bounded scalar search
-    around the high-frequency data: A(ω) has not converged at the last frequency)."""
-    from scipy.optimize import minimize_scalar
-    span = float(np.ptp(a)) or abs(float(a[-1])) or 1.0
+def fit_target(w, re, im_a, i: int, j: int, a_inf: float):
+    """Fit K(jω) = re + jω·im_a (im_a = A − A(∞) or its causal counterpart) for one pair, order 2..7.
+    Returns (PairFit, rows)."""
+    we, ae, be = with_tail(w, im_a, re)
+    h_full = be + 1j * we * ae
+    scale = np.abs(h_full).max() or 1.0
+    h = h_full / scale
+    band = (we >= BAND[0]) & (we <= BAND[1])
+    band[len(w):] = False
+    base = np.where(band, 1.0, W_OUT)
+    base[len(w):] = W_TAIL
+    target = re + 1j * w * im_a
     best = None
     for n in range(2, ORDER_MAX + 1):
-        if a_inf is None:
-            res = minimize_scalar(lambda x: _fit_fixed_ainf(w, a, b, i, j, n, x).err,
-                                  bounds=_ainf_bounds(a, span), method="bounded",
-                                  options={"xatol": 1e-4 * span, "maxiter": 40})
-            cand = _fit_fixed_ainf(w, a, b, i, j, n, res.x)
-        else:
-            cand = _fit_fixed_ainf(w, a, b, i, j, n, a_inf)
-        if cand.err >= TOL and a_inf is None:
-            cand2 = _fit_fixed_ainf(w, a, b, i, j, n, cand.a_inf, polish=True)
-            cand = cand2 if cand2.err < cand.err else cand
-        if cand.err >= 4 * TOL and a_inf is None and n == ORDER_MAX:
-            # Last resort: search A(∞) again with the polished fit inside (slow, rarely needed).
-            res = minimize_scalar(lambda x: _fit_fixed_ainf(w, a, b, i, j, n, x, polish=True).err,
-                                  bounds=_ainf_bounds(a, span), method="bounded",
-                                  options={"xatol": 1e-3 * span, "maxiter": 15})
-            cand2 = _fit_fixed_ainf(w, a, b, i, j, n, res.x, polish=True)
-            cand = cand2 if cand2.err < cand.err else cand
-        if best is None or cand.err < best.err - 1e-4:
-            best = cand
-        if cand.err < TOL:
+        for start in STARTS:
+            poles, x, _ = _fit_order(we, h, band, base, n, start)
+            r = _residues_from(x, poles) * scale
+            f = PairFit(i, j, poles, r, float(a_inf), 0.0)
+            f.err = band_error(w, target, f.response(w))
+            if best is None or f.err < best[0].err - 1e-4:
+                best = (f, _Rows(we, h_full, base))
+        if best[0].err < TOL:
             break
     return best
 
+
+# --- passivity ----------------------------------------------------------------------------------------
+
+def _ldp(E: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """Least-distance programming: min ‖y‖ subject to E y ≥ f, by NNLS (Lawson & Hanson 1974, ch. 23)."""
+    from scipy.optimize import nnls
+    n = E.shape[1]
+    G = np.vstack([E.T, f[None, :]])
+    u, _ = nnls(G, np.concatenate([np.zeros(n), [1.0]]), maxiter=50 * G.shape[1])
+    r = G @ u - np.concatenate([np.zeros(n), [1.0]])
+    if abs(r[-1]) < 1e-14:
+        raise RuntimeError("passivity constraints infeasible")
+    return -r[:n] / r[-1]
+
+
+def enforce_passivity(fits: dict, rows: dict, dofs: list[int], grid=PASSIVITY_GRID, iters: int = 30) -> int:
+    """Make Re D_mem(jω) of the block `dofs` positive semidefinite on `grid` by perturbing the residues
+    (poles kept): each pass linearises the smallest eigenvalue at the violating frequencies,
+    λ + vᵀ ΔRe D v ≥ ε(ω), and takes the change of the residues that least alters the weighted fit
+    rows. fits/rows: {(i, j): ...} for i ≤ j, modified in place. Returns the number of passes used."""
+    pairs = [(i, j) for (i, j) in fits if i in dofs and j in dofs]
+    idx = {d: k for k, d in enumerate(dofs)}
+    diag = np.array([np.abs(rows[(d, d)].h.real).max() for d in dofs])
+    s = 1.0 / np.sqrt(diag)                      # congruence scaling: PSD is unchanged, units balanced
+    eps = PASSIVE_EPS / (1.0 + (grid / 3.0) ** 2)
+    basis = {p: _basis(1j * grid, fits[p].poles).real for p in pairs}
+    # The objective: ‖W Φ Δx‖ summed over the pairs, each relative to its own target scale.
+    blocks, offs, k = [], {}, 0
+    for p in pairs:
+        R = rows[p]
+        M = _stack(_basis(1j * R.we, fits[p].poles) * R.wt[:, None]) / np.abs(R.h).max()
+        blocks.append(M)
+        offs[p] = (k, k + M.shape[1])
+        k += M.shape[1]
+    from scipy.linalg import block_diag
+    W = block_diag(*blocks)
+    Rm = np.linalg.qr(W, mode="r")
+    active = np.zeros(len(grid), dtype=bool)   # frequencies ever violated stay constrained (no ping-pong)
+    for it in range(iters):
+        ReD = np.zeros((len(grid), len(dofs), len(dofs)))
+        for p in pairs:
+            a, b = idx[p[0]], idx[p[1]]
+            val = basis[p] @ _params_from(fits[p].residues, fits[p].poles) * s[a] * s[b]
+            ReD[:, a, b] = val
+            ReD[:, b, a] = val
+        lam, vec = np.linalg.eigh(ReD)
+        if (lam[:, 0] >= eps).all():
+            return it
+        active |= lam[:, 0] < eps
+        bad = np.flatnonzero(active)
+        G = np.zeros((len(bad), k))
+        for p in pairs:
+            a, b = idx[p[0]], idx[p[1]]
+            c = (1.0 if a == b else 2.0) * vec[bad, a, 0] * vec[bad, b, 0] * s[a] * s[b]
+            G[:, offs[p][0]:offs[p][1]] = c[:, None] * basis[p][bad]
+        # Aim a little above the margin so the linearisation does not stall just below it.
+        y = _ldp(np.linalg.solve(Rm.T, G.T).T, 2.0 * eps[bad] - lam[bad, 0])
+        dx = np.linalg.solve(Rm, y)
+        for p in pairs:
+            x = _params_from(fits[p].residues, fits[p].poles) + dx[offs[p][0]:offs[p][1]]
+            fits[p].residues = _residues_from(x, fits[p].poles)
+    raise RuntimeError(f"passivity not reached in {iters} passes for DOFs {[d + 1 for d in dofs]}")
+
+
+# --- all pairs, all speeds ----------------------------------------------------------------------------
 
 def pair_mask(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     """Pairs with data: nonzero somewhere in frequency."""
     return (np.abs(A).max(axis=0) > 0) | (np.abs(B).max(axis=0) > 0)
 
 
+def coupled_blocks(mask: np.ndarray) -> list[list[int]]:
+    """DOF groups connected by nonzero pairs (for the ShipX data: {1}, {2, 4, 6}, {3, 5})."""
+    seen, out = set(), []
+    for d in range(6):
+        if d in seen or not mask[d, d]:
+            continue
+        grp, stack = [], [d]
+        while stack:
+            e = stack.pop()
+            if e in seen:
+                continue
+            seen.add(e)
+            grp.append(e)
+            stack += [f for f in range(6) if mask[e, f] and f not in seen]
+        out.append(sorted(grp))
+    return out
+
+
 def n_tilde(A, B, U: float):
-    """Ñ = B + U A L* and the matching added mass, with J* = I (Fossen (2005) eqs. (87), (108))."""
-    N = B.copy()
+    """Ñ = B + U A L*, J* = I (Fossen (2005) eqs. (87), (108)): column 6 gains U A_·2, column 5 −U A_·3."""
+    N = np.array(B, dtype=float)
     N[..., :, 5] += U * A[..., :, 1]
     N[..., :, 4] -= U * A[..., :, 2]
     return N
@@ -370,38 +479,52 @@ class MemoryModel:
         return out
 
 
-def identify_speed(w, A, B, U: float = 0.0, a_inf0: np.ndarray | None = None) -> MemoryModel:
-    """Fit every pair with data at one speed. At U > 0, A(∞) of the zero-speed pass (a_inf0) is
-    reused: the infinite-frequency added mass does not depend on speed in strip theory."""
+def identify_zero_speed(w, A, B, log=print) -> MemoryModel:
+    """U = 0: A(∞) by Ogilvie, fit of each pair i ≤ j (mirrored to (j, i)), passivity per block."""
     mask = pair_mask(A, B)
-    a_inf = np.zeros((6, 6)) if a_inf0 is None else np.array(a_inf0)
-    fits = []
-    done = {}
+    a_inf = np.zeros((6, 6))
+    fits, rows = {}, {}
     for i in range(6):
-        if U > 0.0:
-            break
+        for j in range(i, 6):
+            if mask[i, j]:
+                a_inf[i, j] = a_inf[j, i] = ogilvie_a_inf(w, A[:, i, j], B[:, i, j])[0]
+                fits[(i, j)], rows[(i, j)] = fit_target(w, B[:, i, j], A[:, i, j] - a_inf[i, j], i, j, a_inf[i, j])
+    for dofs in coupled_blocks(mask):
+        passes = enforce_passivity(fits, rows, dofs)
+        log(f"  passivity of DOFs {[d + 1 for d in dofs]}: {passes} correction passes")
+    out = []
+    for (i, j), f in fits.items():
+        f.err = band_error(w, B[:, i, j] + 1j * w * (A[:, i, j] - a_inf[i, j]), f.response(w))
+        out.append(f)
+        if i != j:
+            out.append(PairFit(j, i, f.poles, f.residues, f.a_inf, f.err))
+    return MemoryModel(a_inf, sorted(out, key=lambda f: (f.i, f.j)))
+
+
+def forward_speed_target(w, A, B, U: float, a_inf: np.ndarray):
+    """R = Ñ(ω) − Ñ(∞) and its causal counterpart KK[R] (the A − A(∞) of the kernel (110)), (nf, 6, 6).
+    The tails: B-part ~ω⁻³, U(A − A(∞))-part ~ω⁻²."""
+    Rb = n_tilde(np.zeros_like(A), B, U)                        # B
+    Ra = n_tilde(A - a_inf[None], np.zeros_like(B), U)          # U (A − A(∞)) L*
+    kk = np.zeros_like(Rb)
+    for i in range(6):
         for j in range(6):
-            if not mask[i, j]:
-                continue
-            if U == 0.0 and (j, i) in done:          # A, B symmetric: mirror the fit of (j, i)
-                f = done[(j, i)]
-                fits.append(PairFit(i, j, f.poles, f.residues, f.a_inf, f.err))
-                a_inf[i, j] = f.a_inf
-                continue
-            f = fit_pair(w, A[:, i, j], B[:, i, j], i, j)
-            done[(i, j)] = f
-            fits.append(f)
-            a_inf[i, j] = f.a_inf
-    if U > 0.0:
-        # Ñ(ω) − Ñ(∞) per pair (Fossen (2005) eqs. (108), (110)); Ñ(∞) = U A(∞) L* sits in D.
-        N, Ninf = n_tilde(A, B, U), n_tilde(a_inf[None], np.zeros((1, 6, 6)), U)[0]
-        fits = []
-        for i in range(6):
-            for j in range(6):
-                nij = N[:, i, j] - Ninf[i, j]
-                if np.abs(A[:, i, j]).max() > 0 or np.abs(nij).max() > 0:
-                    fits.append(fit_pair(w, A[:, i, j], nij, i, j, a_inf=a_inf[i, j]))
-    return MemoryModel(a_inf, fits)
+            if np.abs(Rb[:, i, j]).max() > 0:
+                kk[:, i, j] += kramers_kronig(w, Rb[:, i, j], w, 3.0)
+            if np.abs(Ra[:, i, j]).max() > 0:
+                kk[:, i, j] += kramers_kronig(w, Ra[:, i, j], w, 2.0)
+    return Rb + Ra, kk
+
+
+def identify_forward_speed(w, A, B, U: float, a_inf: np.ndarray) -> MemoryModel:
+    """U > 0: every pair fitted to the causal completion of Ñ − Ñ(∞); A(∞) from the zero-speed pass."""
+    R, kk = forward_speed_target(w, A, B, U, a_inf)
+    fits = []
+    for i in range(6):
+        for j in range(6):
+            if np.abs(R[:, i, j]).max() > 0:
+                fits.append(fit_target(w, R[:, i, j], kk[:, i, j], i, j, a_inf[i, j])[0])
+    return MemoryModel(np.array(a_inf), fits)
 
 
 def to_arrays(models: list[MemoryModel]) -> dict:
@@ -422,14 +545,15 @@ def from_arrays(extra: dict, speed: int) -> MemoryModel:
     for v, i, j, n, err in rows:
         n = int(n)
         if int(v) == speed:
-            fits.append(PairFit(int(i), int(j), p[k:k + n], r[k:k + n], float(extra["a_inf"][speed][int(i), int(j)]), float(err)))
+            a_inf = float(extra["a_inf"][speed][int(i), int(j)])
+            fits.append(PairFit(int(i), int(j), p[k:k + n], r[k:k + n], a_inf, float(err)))
         k += n
     return MemoryModel(np.asarray(extra["a_inf"][speed]), fits)
 
 
-def mss_errors(path, w, A, B, a_inf) -> np.ndarray:
-    """Band error of the MSS fits (…ABC.mat) against the same target, with MSS's own A(∞); (6, 6), NaN
-    where MSS has no model."""
+def mss_errors(path, w, A, B):
+    """Band error of the MSS fits (…ABC.mat) against the same target with MSS's own A(∞), (6, 6), NaN
+    where MSS has no model; and MSS's A(∞)."""
     from scipy.io import loadmat
     v = loadmat(str(path), squeeze_me=True, struct_as_record=False)["vesselABC"]
     out = np.full((6, 6), np.nan)
@@ -454,21 +578,27 @@ def main(argv=None) -> None:
     ap.add_argument("--mss", help="the MSS …ABC.mat fit to compare with (default: beside the input)")
     args = ap.parse_args(argv)
     d = read_mat(args.mat)
+    if d.velocities[0] != 0.0:
+        raise SystemExit("velocities: the first speed must be 0 (A(∞) comes from the zero-speed data)")
     models = []
     for v, U in enumerate(d.velocities):
-        m = identify_speed(d.freqs, d.A[v], d.B[v], float(U), models[0].a_inf if v else None)
+        if v == 0:
+            m = identify_zero_speed(d.freqs, d.A[0], d.B[0])
+        else:
+            m = identify_forward_speed(d.freqs, d.A[v], d.B[v], float(U), models[0].a_inf)
         models.append(m)
-        worst = max(f.err for f in m.fits)
         print(f"U = {U:6.3f} m/s: {len(m.fits)} pairs, {sum(len(f.poles) for f in m.fits)} states, "
-              f"worst band error {100 * worst:.2f} %")
+              f"worst band error {100 * max(f.err for f in m.fits):.2f} %", flush=True)
     d.extra.update(to_arrays(models))
     mss = Path(args.mss) if args.mss else Path(args.mat).with_name(Path(args.mat).stem + "ABC.mat")
     if mss.exists():
-        err, ma = mss_errors(mss, d.freqs, d.A[0], d.B[0], models[0].a_inf)
+        err, ma = mss_errors(mss, d.freqs, d.A[0], d.B[0])
         d.extra["mss_err"], d.extra["mss_a_inf"] = err, ma
-        print("pair  ours%   MSS%")
+        print("pair  ours%   MSS%   A(∞) ours / MSS")
         for f in models[0].fits:
-            print(f"{f.i + 1}{f.j + 1}   {100 * f.err:6.2f} {100 * err[f.i, f.j]:6.2f}  (n={len(f.poles)})")
+            if f.i <= f.j:
+                print(f"{f.i + 1}{f.j + 1}   {100 * f.err:6.2f} {100 * err[f.i, f.j]:6.2f}   "
+                      f"{f.a_inf / ma[f.i, f.j]:6.3f}  (n={len(f.poles)})")
     d.save(args.out)
     print(f"wrote {args.out} ({Path(args.out).stat().st_size / 1024:.0f} KiB)")
 
