@@ -7,8 +7,18 @@ import pytest
 from scipy.linalg import expm
 
 from sim.hydro.data import HydroData
-from sim.hydro.identify import (BAND, ZETA_MIN, band_error, forward_speed_target, from_arrays, kernel_cos,
-                                kernel_sin, kramers_kronig, ogilvie_a_inf, ss_response)
+from sim.hydro.identify import (
+    BAND,
+    ZETA_MIN,
+    band_error,
+    forward_speed_target,
+    from_arrays,
+    kernel_cos,
+    kernel_sin,
+    kramers_kronig,
+    ogilvie_a_inf,
+    ss_response,
+)
 from sim.plant.unified import UnifiedPlant, zero_speed_model
 
 NPZ = Path(__file__).resolve().parents[1] / "config" / "vessels"

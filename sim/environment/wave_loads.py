@@ -83,7 +83,7 @@ class WaveLoads:
     @classmethod
     def jonswap_sea(cls, data: HydroData, hs: float, wp: float, chi0: float, rng: np.random.Generator,
                     n_freq: int = 60, n_dir: int = 1, s: int = 4, gamma: float = 3.3, U: float = 0.0,
-                    drift: bool = True) -> "WaveLoads":
+                    drift: bool = True) -> WaveLoads:
         """Components on data's frequency range (jittered within equal bins, so the record does not
         repeat), n_dir directions over χ₀ ± 90° (long-crested for n_dir = 1), random phases; amplitudes
         a = √(2 S(ω) D(θ) Δω Δθ)."""
@@ -105,7 +105,7 @@ class WaveLoads:
 
     @classmethod
     def regular(cls, data: HydroData, omega: float, amplitude: float, chi: float, U: float = 0.0,
-                phase: float = 0.0) -> "WaveLoads":
+                phase: float = 0.0) -> WaveLoads:
         return cls(data, [omega], [amplitude], [chi], [phase], U=U, drift=False)
 
     HEADING_TOL = math.radians(0.25)   # re-interpolate the 10°-grid RAOs only past this change of ψ

@@ -132,7 +132,7 @@ class UnifiedPlant:
         self.t = 0.0
 
     @classmethod
-    def from_hydro(cls, src, U: float = 0.0, viscous: bool = True, **kw) -> "UnifiedPlant":
+    def from_hydro(cls, src, U: float = 0.0, viscous: bool = True, **kw) -> UnifiedPlant:
         d = src if isinstance(src, HydroData) else HydroData.load(Path(src))
         pm = zero_speed_model(d, viscous) if U == 0.0 else forward_speed_model(d, U, viscous)
         return cls(pm, **kw)
