@@ -32,10 +32,13 @@ import numpy as np
 
 BAND = (0.2, 2.0)          # rad/s, where the fit error is judged
 ORDER_MAX = 7
-TOL = 0.005                # stop raising the order once the band error is below this
-ZETA_MIN = 0.05            # least damping ratio of a fitted pole pair
-POLE_RANGE = (0.01, 30.0)  # rad/s, bounds of the fitted pole magnitudes
-W_OUT, W_TAIL = 0.3, 0.1   # least-squares weights of the data outside the band and of the tail pseudo-data
+TOL = 0.002                # stop raising the order once the band error is below this
+GAIN = 1e-3                # a higher order (or another start) must lower the band error by this much
+RETRY = 0.02               # band error after the passivity correction above which a block is refitted
+ZETA_MIN = 0.2             # least damping ratio of a fitted pole pair
+POLE_RANGE = (0.01, 15.0)  # rad/s, bounds of the pole magnitudes (15 = the tail's end; RK4 stable to dt 0.18 s)
+W_OUT, W_TAIL = 0.1, 0.1   # least-squares weights of the data outside the band and of the tail pseudo-data
+W_KEEP_OUT = 0.1           # weight of the rows outside the band in the passivity correction's objective
 PASSIVE_EPS = 1e-6         # margin of the passivity constraint (scaled units, decaying as 1/ω² above ω_N)
 PASSIVITY_GRID = np.concatenate([np.linspace(0.0, 6.0, 1201), np.geomspace(6.0, 1e4, 400)[1:]])
 
@@ -87,8 +90,9 @@ def kramers_kronig(w, re, w_eval, tail_power: float = 3.0, dx: float = 5e-4) -> 
     x = np.concatenate([x_in, xo])
     dxs = np.concatenate([np.full(len(x_in), dx), np.diff(x_out)])
     dxs[len(x_in) - 1] = w[-1] - (x_in[-1] - dx / 2)            # the last partial cell
-    r = np.where(x <= w[-1], np.interp(x, w, re), re[-1] * (w[-1] / x) ** tail_power)
-    r_w = np.interp(w_eval, w, re)
+    def ext(y):
+        return np.where(y <= w[-1], np.interp(y, w, re), re[-1] * (w[-1] / y) ** tail_power)
+    r, r_w = ext(x), ext(w_eval)
     out = np.empty(len(w_eval))
     for k, om in enumerate(w_eval):
         den = x * x - om * om
@@ -264,11 +268,14 @@ def _from_params(x, real):
 
 
 def with_tail(w, a, b, n_tail: int = 12, factor: float = 5.0):
-    """The data plus pseudo-data to factor·ω_N: B ~ β/ω³ and A − A(∞) ~ 1/ω² (the tails of the kernels),
-    so the fit does not invent resonances above the last frequency. a is A − A(∞) here."""
-    wt = np.geomspace(w[-1], factor * w[-1], n_tail + 1)[1:]
-    return (np.concatenate([w, wt]), np.concatenate([a, a[-1] * (w[-1] / wt) ** 2]),
-            np.concatenate([b, b[-1] * (w[-1] / wt) ** 3]))
+    """The data plus pseudo-data: below ω_1 the values at ω_1 held (as the kernels assume), so the fit
+    has no free low-frequency excursion; above ω_N to factor·ω_N, B ~ β/ω³ and for A − A(∞) the causal
+    continuation KK[B] (for heave and pitch the data's own A rises above A(∞) near ω_N, which no passive
+    model follows), so the fit does not invent resonances above the last frequency. a is A − A(∞)."""
+    lo = w[0] * np.array([0.0, 0.25, 0.5, 0.75])
+    hi = np.geomspace(w[-1], factor * w[-1], n_tail + 1)[1:]
+    return (np.concatenate([lo, w, hi]), np.concatenate([np.full(4, a[0]), a, kramers_kronig(w, b, hi)]),
+            np.concatenate([np.full(4, b[0]), b, b[-1] * (w[-1] / hi) ** 3]))
 
 
 def _solve(Phi, h, wt):
@@ -331,17 +338,18 @@ class _Rows:
     wt: np.ndarray
 
 
-def fit_target(w, re, im_a, i: int, j: int, a_inf: float):
-    """Fit K(jω) = re + jω·im_a (im_a = A − A(∞) or its causal counterpart) for one pair, order 2..7.
+def fit_target(w, re, im_a, i: int, j: int, a_inf: float, tol: float = TOL, gain: float = GAIN):
+    """Fit K(jω) = re + jω·im_a (im_a = A − A(∞) or its causal counterpart) for one pair, order 2..7,
+    stopping at the first order below tol; a candidate replaces the best one if it is `gain` better.
     Returns (PairFit, rows)."""
     we, ae, be = with_tail(w, im_a, re)
     h_full = be + 1j * we * ae
     scale = np.abs(h_full).max() or 1.0
     h = h_full / scale
-    band = (we >= BAND[0]) & (we <= BAND[1])
-    band[len(w):] = False
-    base = np.where(band, 1.0, W_OUT)
-    base[len(w):] = W_TAIL
+    data = np.zeros(len(we), dtype=bool)
+    data[4:4 + len(w)] = True                     # the rows of the data (the rest is pseudo-data)
+    band = data & (we >= BAND[0]) & (we <= BAND[1])
+    base = np.where(band, 1.0, np.where(data, W_OUT, W_TAIL))
     target = re + 1j * w * im_a
     best = None
     for n in range(2, ORDER_MAX + 1):
@@ -350,9 +358,9 @@ def fit_target(w, re, im_a, i: int, j: int, a_inf: float):
             r = _residues_from(x, poles) * scale
             f = PairFit(i, j, poles, r, float(a_inf), 0.0)
             f.err = band_error(w, target, f.response(w))
-            if best is None or f.err < best[0].err - 1e-4:
-                best = (f, _Rows(we, h_full, base))
-        if best[0].err < TOL:
+            if best is None or f.err < best[0].err - gain:
+                best = (f, _Rows(we, h_full, np.where(band, 1.0, W_KEEP_OUT)))
+        if best[0].err < tol:
             break
     return best
 
@@ -480,24 +488,44 @@ class MemoryModel:
 
 
 def identify_zero_speed(w, A, B, log=print) -> MemoryModel:
-    """U = 0: A(∞) by Ogilvie, fit of each pair i ≤ j (mirrored to (j, i)), passivity per block."""
+    """U = 0: A(∞) by Ogilvie, fit of each pair i ≤ j (mirrored to (j, i)), passivity per block. If the
+    passivity correction costs a block more than RETRY of band error, the block is refitted with the best
+    of every order and start (more poles leave the correction more room) and the better result kept."""
     mask = pair_mask(A, B)
     a_inf = np.zeros((6, 6))
-    fits, rows = {}, {}
-    for i in range(6):
-        for j in range(i, 6):
-            if mask[i, j]:
-                a_inf[i, j] = a_inf[j, i] = ogilvie_a_inf(w, A[:, i, j], B[:, i, j])[0]
-                fits[(i, j)], rows[(i, j)] = fit_target(w, B[:, i, j], A[:, i, j] - a_inf[i, j], i, j, a_inf[i, j])
-    for dofs in coupled_blocks(mask):
+    for i, j in zip(*np.nonzero(mask)):
+        a_inf[i, j] = ogilvie_a_inf(w, A[:, i, j], B[:, i, j])[0] if i <= j else 0.0
+    a_inf = np.triu(a_inf) + np.triu(a_inf, 1).T
+
+    def target(i, j):
+        return B[:, i, j] + 1j * w * (A[:, i, j] - a_inf[i, j])
+
+    def fit_block(dofs, tol, gain):
+        fits, rows = {}, {}
+        for i in dofs:
+            for j in dofs:
+                if i <= j and mask[i, j]:
+                    fits[(i, j)], rows[(i, j)] = fit_target(w, B[:, i, j], A[:, i, j] - a_inf[i, j], i, j,
+                                                            a_inf[i, j], tol, gain)
         passes = enforce_passivity(fits, rows, dofs)
-        log(f"  passivity of DOFs {[d + 1 for d in dofs]}: {passes} correction passes")
+        for (i, j), f in fits.items():
+            f.err = band_error(w, target(i, j), f.response(w))
+        return fits, passes
+
     out = []
-    for (i, j), f in fits.items():
-        f.err = band_error(w, B[:, i, j] + 1j * w * (A[:, i, j] - a_inf[i, j]), f.response(w))
-        out.append(f)
-        if i != j:
-            out.append(PairFit(j, i, f.poles, f.residues, f.a_inf, f.err))
+    for dofs in coupled_blocks(mask):
+        fits, passes = fit_block(dofs, TOL, GAIN)
+        worst = max(f.err for f in fits.values())
+        log(f"  DOFs {[d + 1 for d in dofs]}: {passes} passivity passes, worst band error {100 * worst:.2f} %")
+        if worst > RETRY:
+            fits2, passes = fit_block(dofs, 0.0, 0.0)
+            worst2 = max(f.err for f in fits2.values())
+            log(f"  DOFs {[d + 1 for d in dofs]} refitted at every order: {passes} passes, {100 * worst2:.2f} %")
+            fits = fits2 if worst2 < worst else fits
+        for (i, j), f in fits.items():
+            out.append(f)
+            if i != j:
+                out.append(PairFit(j, i, f.poles, f.residues, f.a_inf, f.err))
     return MemoryModel(a_inf, sorted(out, key=lambda f: (f.i, f.j)))
 
 
