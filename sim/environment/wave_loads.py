@@ -84,13 +84,15 @@ class WaveLoads:
     def jonswap_sea(cls, data: HydroData, hs: float, wp: float, chi0: float, rng: np.random.Generator,
                     n_freq: int = 60, n_dir: int = 1, s: int = 4, gamma: float = 3.3, U: float = 0.0,
                     drift: bool = True) -> WaveLoads:
-        """Components on data's frequency range (jittered within equal bins, so the record does not
-        repeat), n_dir directions over χ₀ ± 90° (long-crested for n_dir = 1), random phases; amplitudes
-        a = √(2 S(ω) D(θ) Δω Δθ)."""
+        """Components on data's frequency range, n_dir directions over χ₀ ± 90° (long-crested for
+        n_dir = 1), random phases; amplitudes a = √(2 S(ω) D(θ) Δω Δθ). Every component has its own
+        frequency, jittered within its bin: the record does not repeat, and components of different
+        directions never share a frequency (if they did, the sea would not be ergodic: the variance of
+        one realisation would depend on how their phases happen to add)."""
         lo, hi = max(data.freqs[0], 0.4 * wp), min(data.freqs[-1], 4.0 * wp)
         dw = (hi - lo) / n_freq
-        w = lo + dw * (np.arange(n_freq) + rng.uniform(0.0, 1.0, n_freq))
-        S = jonswap(w, hs, 2 * math.pi / wp, gamma)
+        W = lo + dw * (np.arange(n_freq)[:, None] + rng.uniform(0.0, 1.0, (n_freq, n_dir)))
+        S = jonswap(W, hs, 2 * math.pi / wp, gamma)
         if n_dir == 1:
             th, wd = np.zeros(1), np.ones(1)
         else:
@@ -98,8 +100,8 @@ class WaveLoads:
             th = -math.pi / 2 + dth * (np.arange(n_dir) + 0.5)
             wd = spreading(th, s) * dth
             wd = wd / wd.sum()      # the discrete weights sum to 1: the variance stays Hs²/16
-        W, TH = np.meshgrid(w, th, indexing="ij")
-        A = np.sqrt(2.0 * S[:, None] * dw * wd[None, :])
+        TH = np.broadcast_to(th[None, :], W.shape)
+        A = np.sqrt(2.0 * S * dw * wd[None, :])
         phase = rng.uniform(0.0, 2 * math.pi, W.size)
         return cls(data, W.ravel(), A.ravel(), chi0 + TH.ravel(), phase, U=U, drift=drift)
 

@@ -17,7 +17,7 @@ import numpy as np
 
 from sim.environment.wave_loads import WaveLoads, _interp_freq, _interp_heading
 from sim.hydro.data import HydroData
-from sim.hydro.identify import extended_grid, from_arrays, kernel_cos, kernel_sin
+from sim.hydro.identify import extended_grid, from_arrays, kernel_cos, kernel_sin, kramers_kronig
 from sim.plant.unified import UnifiedPlant
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -72,7 +72,9 @@ def plot_ab(d, mem, path):
         a1, a2 = axs[i]
         a1.plot(d.freqs, d.A[0, :, i, i], "ko", ms=3, label="data A(ω)")
         a1.plot(w, mem.a_inf[i, i] + H.imag / w, "r", label="fit A(∞) + Im K/ω")
-        a1.axhline(mem.a_inf[i, i], color="b", ls=":", label="A(∞) identified")
+        a1.plot(w, mem.a_inf[i, i] + kramers_kronig(d.freqs, d.B[0, :, i, i], w), "g--", lw=1,
+                label="A(∞) + KK[B]: causal partner of the data's B")
+        a1.axhline(mem.a_inf[i, i], color="b", ls=":", label="A(∞), Ogilvie (220)")
         a2.plot(d.freqs, d.B[0, :, i, i], "ko", ms=3, label="data B(ω)")
         a2.plot(g[g > d.freqs[-1]], bt[g > d.freqs[-1]], "b:", label="β/ω³ tail")
         a2.plot(w, H.real, "r", label="fit Re K")
@@ -91,32 +93,39 @@ def plot_ab(d, mem, path):
     plt.close(fig)
 
 
-def rao_std(plant, d, sea):
-    """Expected std of each DOF from the same components: the model's own RAO H(jω)F and the data's
-    motion RAO. Model: (−ω²M + jω[D + D_mem(jω)] + G) η = F."""
+def frequency_response(plant, d, sea, k_pos, c_pos):
+    """The linear frequency-domain model of the simulated system at each component: X_k = Z⁻¹F_k with
+    Z = −ω²M + jω[D + C_pos + D_mem(jω)] + G + K_pos (the DP stand-in included), (6, N) complex."""
     pm, mem = plant.pm, from_arrays(d.extra, 0)
     Dm = mem.response(sea.omega)
     F = sea._Fa / sea.amp                                     # (6, N) complex at each β_k
-    var_model = np.zeros(6)
+    X = np.empty_like(F)
     for k, w in enumerate(sea.omega):
-        Z = -w ** 2 * pm.M + 1j * w * (pm.D + Dm[k]) + pm.G
-        x = np.linalg.solve(Z, F[:, k])
-        var_model += 0.5 * sea.amp[k] ** 2 * np.abs(x) ** 2
-    X = _interp_heading(_interp_freq(d.motion_rao, d.freqs, sea.omega, True), d.headings, sea.beta, True)
-    var_data = (0.5 * sea.amp ** 2 * np.abs(X) ** 2).sum(axis=1)
-    return np.sqrt(var_model), np.sqrt(var_data)
+        Z = -w ** 2 * pm.M + 1j * w * (pm.D + c_pos + Dm[k]) + pm.G + k_pos
+        X[:, k] = np.linalg.solve(Z, F[:, k])
+    return X
 
 
-def seaway(d, duration, seed, dt=0.05, n_dir=9):
+def synthesise(X, sea, t) -> np.ndarray:
+    """Σ_k a_k |X_k| cos(ω_k t + ∠X_k + ε_k) on the time grid t: the linear prediction of this record."""
+    out = np.zeros((len(t), X.shape[0]))
+    c = X * sea.amp
+    for k0 in range(0, len(t), 2000):
+        z = np.exp(1j * (np.outer(t[k0:k0 + 2000], sea.omega_e) + sea.phase))
+        out[k0:k0 + 2000] = (z @ c.T).real
+    return out
+
+
+def seaway(d, duration, seed, dt=0.05, n_dir=9, drift=True):
     plant = UnifiedPlant.from_hydro(d)
     sea = WaveLoads.jonswap_sea(d, 5.0, 0.56, math.pi / 2, np.random.default_rng(seed), n_freq=60,
-                                n_dir=n_dir, s=4, drift=True)
+                                n_dir=n_dir, s=4, drift=drift)
     n = int(round(duration / dt))
     eta, taus = np.empty((n, 6)), np.empty((n, 6))
     zeta = np.empty(n)
-    # Keep the mean position with a soft spring in surge/sway/yaw (a stand-in for DP), so drift does not
-    # carry the vessel away; it does not act on heave, roll or pitch.
-    k_pos = np.diag([1, 1, 0, 0, 0, 1]) * np.array([d.mass * 0.01, d.mass * 0.01, 0, 0, 0, d.MRB[5, 5] * 0.01])
+    # Keep the mean position with a soft spring-damper in surge/sway/yaw (natural period 63 s, critical
+    # damping; a stand-in for DP), so drift does not carry the vessel away. It acts on no other DOF.
+    k_pos = np.diag([d.mass * 0.01, d.mass * 0.01, 0, 0, 0, d.MRB[5, 5] * 0.01])
     c_pos = 2 * np.sqrt(k_pos * np.diag(plant.pm.M))
     for k in range(n):
         tau_env = sea.tau(plant.t, plant.eta[5])
@@ -124,26 +133,37 @@ def seaway(d, duration, seed, dt=0.05, n_dir=9):
         plant.step(tau, tau_env, dt)
         eta[k], taus[k], zeta[k] = plant.eta, tau_env, sea.elevation(plant.t)
     t = dt * np.arange(1, n + 1)
-    sm, sd = rao_std(plant, d, sea)
-    return t, eta, taus, zeta, sm, sd, sea
+    X = frequency_response(plant, d, sea, k_pos, c_pos)
+    lin = synthesise(X, sea, t)
+    std_model = np.sqrt(0.5 * (sea.amp ** 2 * np.abs(X) ** 2).sum(axis=1))
+    Xd = _interp_heading(_interp_freq(d.motion_rao, d.freqs, sea.omega, True), d.headings, sea.beta, True)
+    std_data = np.sqrt(0.5 * (sea.amp ** 2 * np.abs(Xd) ** 2).sum(axis=1))
+    return t, eta, taus, zeta, lin, std_model, std_data, sea
 
 
-def plot_seaway(t, eta, taus, zeta, path):
+def kernel_nrms(d, f, t) -> float:
+    """rms(K_fit(t) − K(t) of (110)) / rms(K(t) of (110)) over t (the impulse-response check)."""
+    kc = kernel_cos(d.freqs, d.B[0, :, f.i, f.j], t)
+    return float(np.sqrt(np.mean((impulse(f, t) - kc) ** 2) / np.mean(kc ** 2)))
+
+
+def plot_seaway(t, eta, lin, taus, zeta, path):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, axs = plt.subplots(5, 1, figsize=(10, 10), sharex=True)
-    m = t <= 300
+    m = (t >= 200) & (t <= 500)
     axs[0].plot(t[m], zeta[m], "k", lw=0.8)
     axs[0].set_ylabel("ζ at O [m]")
-    axs[1].plot(t[m], eta[m, 2], lw=0.8)
-    axs[1].set_ylabel("heave [m]")
-    axs[2].plot(t[m], np.degrees(eta[m, 3]), lw=0.8)
-    axs[2].set_ylabel("roll [deg]")
-    axs[3].plot(t[m], np.degrees(eta[m, 4]), lw=0.8)
-    axs[3].set_ylabel("pitch [deg]")
-    for i, c in zip((1, 2, 5), ("C0", "C1", "C2")):
-        axs[4].plot(t[m], taus[m, i] / np.abs(taus[:, i]).max(), c, lw=0.6, label=f"τ{i + 1} / {np.abs(taus[:, i]).max():.2g}")
+    for ax, i, u in ((axs[1], 2, "heave [m]"), (axs[2], 3, "roll [deg]"), (axs[3], 4, "pitch [deg]")):
+        f = 1.0 if i == 2 else 180 / math.pi
+        ax.plot(t[m], f * eta[m, i], lw=0.9, label="6-DOF plant (time domain)")
+        ax.plot(t[m], f * lin[m, i], "k--", lw=0.7, label="linear frequency-domain prediction")
+        ax.set_ylabel(u)
+    axs[1].legend(fontsize=7, loc="upper right")
+    for i, c in zip((1, 2, 5), ("C0", "C1", "C2"), strict=True):
+        peak = np.abs(taus[:, i]).max()
+        axs[4].plot(t[m], taus[m, i] / peak, c, lw=0.6, label=f"τ{i + 1} / {peak:.2g}")
     axs[4].set_ylabel("wave force (norm.)")
     axs[4].legend(fontsize=7, loc="upper right")
     axs[-1].set_xlabel("t [s]")
@@ -177,35 +197,58 @@ def main(argv=None) -> None:
     img.mkdir(parents=True, exist_ok=True)
     plot_kernels(d, mem, img / "unified_kernels.png")
     plot_ab(d, mem, img / "unified_ab.png")
-    t, eta, taus, zeta, sm, sd, sea = seaway(d, args.duration, args.seed)
-    plot_seaway(t, eta, taus, zeta, img / "unified_seaway.png")
+    t, eta, taus, zeta, lin, sm, sd, sea = seaway(d, args.duration, args.seed)
+    plot_seaway(t, eta, lin, taus, zeta, img / "unified_seaway.png")
     keep = t > 200.0
-    ss = eta[keep].std(axis=0)
+    ss, sl = eta[keep].std(axis=0), lin[keep].std(axis=0)
+    s0 = seaway(d, args.duration, args.seed, drift=False)[1][keep].std(axis=0)   # same record, no drift
+    tk = np.linspace(0.0, 40.0, 801)
+    run = (f"python -m sim.experiments.unified_model --vessel {args.vessel} --duration {args.duration:g}"
+           f" --seed {args.seed}")
     lines = [
         "## Unified seaway model on the S-175 (Fossen 2005, Sec. 12)", "",
-        f"`python -m sim.experiments.unified_model --vessel {args.vessel} --duration {args.duration:g} --seed {args.seed}`"
-        " (also in `make experiments`). Data: MSS ShipX files, zero speed; model and conventions in docs/unified-model.md.", "",
-        "Fluid-memory fits (ours: vector fitting with A(∞) identified; MSS: the shipped `…ABC.mat`, each against"
-        " the target K(jω) = B(ω) + jω[A(ω) − A(∞)] with its own A(∞)). Error = max over 0.2–2 rad/s of"
-        " |fit − target| / max over 0.2–2 rad/s of |target|:", "",
-        "| pair | order | ours | MSS |", "|---|---|---|---|"]
-    mss = d.extra.get("mss_err")
+        f"`{run}` (also in `make experiments`). Data: MSS ShipX files, zero speed; model, identification and"
+        " conventions in docs/unified-model.md.", "",
+        "Fluid-memory fits against the target K(jω) = B(ω) + jω[A(ω) − A(∞)], each with its own A(∞) (ours:"
+        " Ogilvie's relation (220); MSS: the `MA` of the shipped `…ABC.mat`). Band error = max over 0.2–2 rad/s"
+        " of |fit − target| / max over 0.2–2 rad/s of |target|. K(t) NRMS = rms(K_fit − K) / rms(K) over"
+        " 0–40 s, K from B(ω) by (110):", "",
+        "| pair | order | band error, ours | band error, MSS | A(∞) ours / MSS | K(t) NRMS |",
+        "|---|---|---|---|---|---|"]
+    mss, ma = d.extra.get("mss_err"), d.extra.get("mss_a_inf")
     for f in mem.fits:
         if f.i <= f.j:
             m = "–" if mss is None or np.isnan(mss[f.i, f.j]) else f"{100 * mss[f.i, f.j]:.1f} %"
-            lines.append(f"| {f.i + 1}{f.j + 1} | {len(f.poles)} | {100 * f.err:.1f} % | {m} |")
-    lines += ["", "![K(t)](img/unified_kernels.png)", "", "![A, B](img/unified_ab.png)", "",
-              f"Sea state: {sea.omega.size} components ({sea.omega.size // 9} frequencies × 9 directions, cos^8 spreading"
-              f" about beam seas from port), {args.duration:g} s at dt = 0.05 s (RK4), statistics after 200 s."
-              " Surge, sway and yaw are held by a soft spring-damper (natural period 63 s) standing in for DP.", "",
-              "| DOF | std, simulation | std, model RAO Σ a²/2 |H F|² | std, data motion RAO |", "|---|---|---|---|"]
+            r = "–" if ma is None else f"{f.a_inf / ma[f.i, f.j]:.3f}"
+            k = f"{kernel_nrms(d, f, tk):.2f}" if f.i == f.j else ""
+            lines.append(f"| {f.i + 1}{f.j + 1} | {len(f.poles)} | {100 * f.err:.1f} % | {m} | {r} | {k} |")
+    lines += [
+        "", "Heave (33) and pitch (55) are the pairs whose data are not a causal pair (docs/unified-model.md §4):"
+        " the fit is a compromise between A(ω) and B(ω), so its K(t) differs from the one computed from B(ω) alone.",
+        "", "![K(t)](img/unified_kernels.png)", "", "![A, B](img/unified_ab.png)", "",
+        f"Sea state: {sea.omega.size} components (60 frequency bins × 9 directions, each with its own frequency,"
+        f" cos^8 spreading about beam seas from port), {args.duration:g} s at dt = 0.05 s (RK4), statistics after"
+        " 200 s. Surge, sway and yaw are held by a soft spring-damper (natural period 63 s, critical damping)"
+        " standing in for DP. Linear prediction: the same components through the frequency-domain model of the"
+        " simulated system, −ω²M + jω[D + D_mem(jω)] + G plus the spring-damper, as a time series over the same"
+        " window (same record) and as the ensemble value Σ a²|X|²/2. Data motion RAO: ShipX's RAOs of the free"
+        " vessel, ensemble value.", "",
+        "| DOF | std, 6-DOF simulation | same, drift off | std, linear prediction of the same record |"
+        " std, ensemble | std, data motion RAO (free vessel) |", "|---|---|---|---|---|---|"]
     for i, u in ((2, "m"), (3, "deg"), (4, "deg")):
         f = 1.0 if i == 2 else 180 / math.pi
-        lines.append(f"| {DOF[i]} [{u}] | {f * ss[i]:.3f} | {f * sm[i]:.3f} | {f * sd[i]:.3f} |")
-    lines += ["", "The simulation and the model's own RAO agree (the plant integrates what the frequency-domain"
-              " model predicts). The data's motion RAO differs in roll: ShipX computed it with its own"
-              " amplitude-dependent viscous roll damping and its roll equation does not close with the"
-              " shipped A, B, C (docs/unified-model.md §4).", "", "![seaway](img/unified_seaway.png)"]
+        lines.append(f"| {DOF[i]} [{u}] | {f * ss[i]:.3f} | {f * s0[i]:.3f} | {f * sl[i]:.3f} | {f * sm[i]:.3f} |"
+                     f" {f * sd[i]:.3f} |")
+    diff = max(abs(ss[i] / sl[i] - 1.0) for i in (2, 3, 4))
+    diff0 = max(abs(s0[i] / sl[i] - 1.0) for i in (2, 3, 4))
+    lines += ["", f"Simulation and linear prediction of the same record differ by at most {100 * diff:.1f} % in std"
+              f" (heave, roll, pitch), {100 * diff0:.1f} % with the second-order drift off: the plant integrates"
+              " what the frequency-domain model predicts, and the rest is the slow drift motion (coupled into"
+              " roll through sway), which the linear prediction leaves out. The ensemble column differs from"
+              " the record by the sampling variability of one 1600 s record. The data's motion RAO gives a"
+              " different roll: ShipX computed it with its own"
+              " amplitude-dependent viscous roll damping, and its roll equation does not close with the shipped"
+              " A, B, C (docs/unified-model.md §4).", "", "![seaway](img/unified_seaway.png)"]
     write_section("\n".join(lines), ROOT / "docs" / "experiments.md")
     print("\n".join(lines))
 

@@ -35,9 +35,10 @@ ORDER_MAX = 7
 TOL = 0.002                # stop raising the order once the band error is below this
 GAIN = 1e-3                # a higher order (or another start) must lower the band error by this much
 RETRY = 0.02               # band error after the passivity correction above which a block is refitted
+C_MIN = 0.04               # least high-frequency asymptote of a diagonal Re K, in units of B(ω_N) ω_N²
 ZETA_MIN = 0.2             # least damping ratio of a fitted pole pair
 POLE_RANGE = (0.01, 15.0)  # rad/s, bounds of the pole magnitudes (15 = the tail's end; RK4 stable to dt 0.18 s)
-W_OUT, W_TAIL = 0.1, 0.1   # least-squares weights of the data outside the band and of the tail pseudo-data
+W_OUT, W_TAIL = 0.1, 1.0   # least-squares weights of the data outside the band and of the pseudo-data
 W_KEEP_OUT = 0.1           # weight of the rows outside the band in the passivity correction's objective
 PASSIVE_EPS = 1e-6         # margin of the passivity constraint (scaled units, decaying as 1/ω² above ω_N)
 PASSIVITY_GRID = np.concatenate([np.linspace(0.0, 6.0, 1201), np.geomspace(6.0, 1e4, 400)[1:]])
@@ -268,46 +269,80 @@ def _from_params(x, real):
 
 
 def with_tail(w, a, b, n_tail: int = 12, factor: float = 5.0):
-    """The data plus pseudo-data: below ω_1 the values at ω_1 held (as the kernels assume), so the fit
-    has no free low-frequency excursion; above ω_N to factor·ω_N, B ~ β/ω³ and for A − A(∞) the causal
-    continuation KK[B] (for heave and pitch the data's own A rises above A(∞) near ω_N, which no passive
-    model follows), so the fit does not invent resonances above the last frequency. a is A − A(∞)."""
-    lo = w[0] * np.array([0.0, 0.25, 0.5, 0.75])
+    """The data plus pseudo-data where the data cannot be trusted, a being A − A(∞):
+    - below ω_1: B held at B(ω_1) (as the kernels assume) and A − A(∞) = KK[B], the causal value;
+    - at ω_1 itself A is replaced by KK[B]: the ShipX added mass at the lowest frequency is about half its
+      causal value in every DOF (docs/unified-model.md §4), and fitting it puts a slow pole near ω_1;
+    - above ω_N to factor·ω_N: B ~ β/ω³ and A − A(∞) = KK[B] (in heave and pitch the data's own A rises
+      above A(∞) near ω_N, which no passive model follows), so the fit invents no resonance there."""
+    lo = w[0] * np.array([0.25, 0.5, 0.75])
     hi = np.geomspace(w[-1], factor * w[-1], n_tail + 1)[1:]
-    return (np.concatenate([lo, w, hi]), np.concatenate([np.full(4, a[0]), a, kramers_kronig(w, b, hi)]),
-            np.concatenate([np.full(4, b[0]), b, b[-1] * (w[-1] / hi) ** 3]))
+    kk = kramers_kronig(w, b, np.concatenate([lo, w[:1], hi]))
+    a = np.concatenate([[kk[0]], kk[:3], kk[3:4], a[1:], kk[4:]])
+    return (np.concatenate([[0.0], lo, w, hi]), a, np.concatenate([np.full(4, b[0]), b, b[-1] * (w[-1] / hi) ** 3]))
 
 
-def _solve(Phi, h, wt):
-    x, *_ = np.linalg.lstsq(_stack(Phi * wt[:, None]), np.concatenate([(h * wt).real, (h * wt).imag]), rcond=None)
+def _asymptote_row(poles) -> np.ndarray:
+    """g with g·x = Σ r_k p_k: Re K(jω) → −(Σ r_k p_k)/ω² as ω → ∞ (x the real residue parameters)."""
+    g, k = [], 0
+    while k < len(poles):
+        p = poles[k]
+        if _is_real(p):
+            g.append(p.real)
+            k += 1
+        else:
+            g += [2.0 * p.real, -2.0 * p.imag]
+            k += 2
+    return np.array(g)
+
+
+def _solve(Phi, h, wt, g=None, bound=None):
+    """Weighted linear least squares for the residue parameters x. With the asymptote row g
+    (g·x = Σ r_k p_k): bound None gives g·x = 0 (Re K decays as 1/ω⁴); a number b gives g·x ≤ b, i.e.
+    Re K ≥ −b/ω² at high frequency (one inequality: either inactive, or solved as an equality)."""
+    M, y = _stack(Phi * wt[:, None]), np.concatenate([(h * wt).real, (h * wt).imag])
+    x, *_ = np.linalg.lstsq(M, y, rcond=None)
+    if g is not None and (bound is None or g @ x > bound):
+        b = 0.0 if bound is None else bound
+        x0 = g * b / (g @ g)
+        N = np.linalg.svd(g[None, :])[2][1:].T            # orthonormal basis of {x: g·x = 0}
+        z, *_ = np.linalg.lstsq(M @ N, y - M @ x0, rcond=None)
+        x = x0 + N @ z
     return x, Phi @ x - h
 
 
-def _fit_order(we, h, band, base, n, start):
+def _fit_order(we, h, band, base, n, start, c_min=None):
     """Poles and residue parameters for one order and start: vector fitting, then alternately the poles
     by bounded least squares with the row weights fixed and Lawson's reweighting of the band rows
-    (weights ∝ |error|, converging to the minimax fit) with the poles fixed."""
+    (weights ∝ |error|, converging to the minimax fit) with the poles fixed. c_min: the high-frequency
+    asymptote c = −Σ r_k p_k of Re K ≈ c/ω² held ≥ c_min (a number) or at 0 (None)."""
     from scipy.optimize import least_squares
     poles = vector_fit(we, h, n, start=start)
     real = [_is_real(p) for p in poles]
     x0, bounds = _to_params(poles)
     wt = base.copy()
     nb = band.sum()
+    b = None if c_min is None else -c_min
+
+    def solve(Phi, p, wt):
+        return _solve(Phi, h, wt, _asymptote_row(p), b)
+
     for _ in range(3):
         def resid(x, wt=wt):
-            _, e = _solve(_basis(1j * we, _from_params(x, real)), h, wt)
+            p = _from_params(x, real)
+            _, e = solve(_basis(1j * we, p), p, wt)
             e = e * wt
             return np.concatenate([e.real, e.imag])
         x0 = least_squares(resid, x0, bounds=bounds, method="trf", max_nfev=40 * (len(x0) + 1)).x
-        Phi = _basis(1j * we, _from_params(x0, real))
+        poles = _from_params(x0, real)
+        Phi = _basis(1j * we, poles)
         v = np.where(band, 1.0 / nb, 0.0)
         for _ in range(30):
             wt = np.where(band, np.sqrt(v * nb), base)
-            _, e = _solve(Phi, h, wt)
+            _, e = solve(Phi, poles, wt)
             v = np.where(band, v * np.abs(e), 0.0)
             v = v / v.sum()
-    poles = _from_params(x0, real)
-    x, _ = _solve(_basis(1j * we, poles), h, wt)
+    x, _ = solve(_basis(1j * we, poles), poles, wt)
     return poles, x, wt
 
 
@@ -338,10 +373,13 @@ class _Rows:
     wt: np.ndarray
 
 
-def fit_target(w, re, im_a, i: int, j: int, a_inf: float, tol: float = TOL, gain: float = GAIN):
+def fit_target(w, re, im_a, i: int, j: int, a_inf: float, tol: float = TOL, gain: float = GAIN,
+               fast_decay: bool = False):
     """Fit K(jω) = re + jω·im_a (im_a = A − A(∞) or its causal counterpart) for one pair, order 2..7,
     stopping at the first order below tol; a candidate replaces the best one if it is `gain` better.
-    Returns (PairFit, rows)."""
+    The high-frequency asymptote Re K ≈ c/ω², c = −Σ r_k p_k: for a diagonal pair c ≥ C_MIN·B_N ω_N²
+    (positive, as the β/ω³ tail it stands for); for a coupling pair with fast_decay c = 0 (Re K ~ 1/ω⁴),
+    so above the data the diagonal dominates and Re D_mem stays definite. Returns (PairFit, rows)."""
     we, ae, be = with_tail(w, im_a, re)
     h_full = be + 1j * we * ae
     scale = np.abs(h_full).max() or 1.0
@@ -351,10 +389,11 @@ def fit_target(w, re, im_a, i: int, j: int, a_inf: float, tol: float = TOL, gain
     band = data & (we >= BAND[0]) & (we <= BAND[1])
     base = np.where(band, 1.0, np.where(data, W_OUT, W_TAIL))
     target = re + 1j * w * im_a
+    c_min = None if fast_decay else C_MIN * re[-1] / scale * w[-1] ** 2
     best = None
     for n in range(2, ORDER_MAX + 1):
         for start in STARTS:
-            poles, x, _ = _fit_order(we, h, band, base, n, start)
+            poles, x, _ = _fit_order(we, h, band, base, n, start, c_min)
             r = _residues_from(x, poles) * scale
             f = PairFit(i, j, poles, r, float(a_inf), 0.0)
             f.err = band_error(w, target, f.response(w))
@@ -506,7 +545,7 @@ def identify_zero_speed(w, A, B, log=print) -> MemoryModel:
             for j in dofs:
                 if i <= j and mask[i, j]:
                     fits[(i, j)], rows[(i, j)] = fit_target(w, B[:, i, j], A[:, i, j] - a_inf[i, j], i, j,
-                                                            a_inf[i, j], tol, gain)
+                                                            a_inf[i, j], tol, gain, fast_decay=i != j)
         passes = enforce_passivity(fits, rows, dofs)
         for (i, j), f in fits.items():
             f.err = band_error(w, target(i, j), f.response(w))
