@@ -224,7 +224,8 @@ def main(argv=None) -> None:
             lines.append(f"| {f.i + 1}{f.j + 1} | {len(f.poles)} | {100 * f.err:.1f} % | {m} | {r} | {k} |")
     lines += [
         "", "Heave (33) and pitch (55) are the pairs whose data are not a causal pair (docs/unified-model.md §4):"
-        " the fit is a compromise between A(ω) and B(ω), so its K(t) differs from the one computed from B(ω) alone.",
+        " the fit is a compromise between A(ω) and B(ω). Its K(t) stays close to the one from B(ω) by (110)"
+        " (NRMS above), while the sine form from the data's A(ω) (dotted) departs near t = 0.",
         "", "![K(t)](img/unified_kernels.png)", "", "![A, B](img/unified_ab.png)", "",
         f"Sea state: {sea.omega.size} components (60 frequency bins × 9 directions, each with its own frequency,"
         f" cos^8 spreading about beam seas from port), {args.duration:g} s at dt = 0.05 s (RK4), statistics after"
