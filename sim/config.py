@@ -73,7 +73,7 @@ class Damping(Strict):
 
 
 class Hydrostatics(Strict):
-    """Decoupled heave/roll/pitch for the 3D view only (vessel-environment.md §4) [A]."""
+    """Decoupled heave/roll/pitch for the 3D view only (docs/theory/vessel-and-environment.md §4) [A]."""
     awp: float = F(0.29, 1e-4, 1e5, "m^2", "waterplane area A_wp ≈ 0.8 L B")
     gm_t: float = F(0.03, 1e-4, 100, "m", "transverse metacentric height GM_T")
     gm_l: float = F(1.4, 1e-3, 1e4, "m", "longitudinal metacentric height GM_L")
@@ -102,7 +102,7 @@ class Rudder(Strict):
     k_dw: float = F(9.64e-3, 0, 10, "s", "k_Dω (Table E.3)")
     k_dd1: float = F(0.079, 0, 10, "1/rad", "k_Dδ1 (Table E.3)")
     k_dd2: float = F(0.615, 0, 10, "1/rad^2", "k_Dδ2 (Table E.3)")
-    delta_max_deg: float = F(45.0, 0.0, 60.0, "deg", "rudder-angle limit δ_max [A] (allocation.md §1.5)")
+    delta_max_deg: float = F(45.0, 0.0, 60.0, "deg", "rudder-angle limit δ_max [A]")
     rate_max_deg: float = F(0.0, 0.0, 1000.0, "deg/s", "rudder rate limit [A]; 0 = none")
 
 
@@ -227,10 +227,19 @@ class ImuSensor(Strict):
     fault: FaultSettings = FaultSettings()
 
 
+class WindSensor(Strict):
+    """Anemometer: true wind speed and direction (the ship's motion already taken out) [A]."""
+    rate: float = F(2.0, 0.1, 50.0, "Hz", "update rate")
+    noise: float = F(0.1, 0.0, 5.0, "m/s", "speed noise std")
+    noise_deg: float = F(2.0, 0.0, 45.0, "deg", "direction noise std")
+    fault: FaultSettings = FaultSettings()
+
+
 class SensorSettings(Strict):
     position: PositionSensor = PositionSensor()
     heading: HeadingSensor = HeadingSensor()
     imu: ImuSensor = ImuSensor()
+    wind: WindSensor = WindSensor()
 
 
 class InitialState(Strict):
@@ -239,7 +248,7 @@ class InitialState(Strict):
 
 
 class ControlSettings(Strict):
-    """What the DP system starts with (issues 3/4 read these)."""
+    """What the DP system starts with (sim/modes.py and sim/allocation read these)."""
     mode: Mode = "standby"
     setpoint: Vec3 = (0.0, 0.0, 0.0)          # η_sp: N [m], E [m], ψ [rad]
     controller_preset: str = "default"
@@ -247,6 +256,7 @@ class ControlSettings(Strict):
     reference_model: bool = True
     allocation: AllocationMethod = "rudder"
     alpha_max_deg: float = F(32.0, 0.0, 45.0, "deg", "rudder force-direction sector α_max (7.55)")
+    wind_feedforward: bool = True             # the thesis' experiments run without it
 
 
 class TimedEvent(Strict):

@@ -1,4 +1,4 @@
-"""Wave-filtering DP observers (Lindegaard 2003, Ch. 4; spec: shared/spec/observer.md).
+"""Wave-filtering DP observers (Lindegaard 2003, Ch. 4; docs/theory/observer.md).
 
 `Observer` is the simplified passive observer "Observer B" (§4.4, (4.61)-(4.80)) with
     y1 = [N, E, ψ] (camera), y2 = r (gyro yaw rate), y3 = [u̇, v̇] (g-compensated IMU),
@@ -62,7 +62,7 @@ def wave_block(omega: float, zeta: float) -> np.ndarray:
 
 
 def notch_gain(omega: float, zeta: float, delta: float, omega_c: float) -> np.ndarray:
-    """k11 = L⁻¹c of (4.105)-(4.108), corrected (observer.md §4): with k21 = ω_c the map
+    """k11 = L⁻¹c of (4.105)-(4.108), corrected (docs/theory/errata.md): with k21 = ω_c the map
     y → η̂ is h_d(s) = ω_c (s²+βs+α)² / ((s²+δβs+α)² (s+ω_c)) (4.101), p = 2.
     With ω_c = 0 the same formula gives the pure notch used for acceleration (K53)."""
     a, b, d, wc = omega * omega, 2.0 * zeta * omega, delta, omega_c
@@ -181,7 +181,7 @@ def build_observer(M: np.ndarray, D: np.ndarray, g: ObserverGains,
     """Continuous ψ = 0 observer ẋ = A x + B_u u' (closed loop, innovations injected), (4.77)-(4.80).
 
     Returns (A, Bu) with u' = [y1 (3), y2, y3 (2), τ (3)]. Invalid sensors get zero gain columns
-    (dead reckoning, observer.md §6.9); the bias is then held (T_b⁻¹ → 0)."""
+    (dead reckoning, docs/theory/observer.md §7); the bias is then held (T_b⁻¹ → 0)."""
     Minv = np.linalg.inv(M)
     wg = tune(g.wave_period, g.delta, g.zeta, g.omega_c)
     wc = g.omega_c
@@ -210,7 +210,7 @@ def build_observer(M: np.ndarray, D: np.ndarray, g: ObserverGains,
     A[NU, out] = ka * np.eye(3)[:, :2]                          # K_f = [0; K_a] (4.80)
     Bt[NU] = Minv
 
-    # outputs ŷ = C x + D_y τ (corrected C_y, observer.md §4)
+    # outputs ŷ = C x + D_y τ (corrected C_y, docs/theory/errata.md)
     C = np.zeros((6, NX))
     Dy = np.zeros((6, 3))
     for i in range(3):
@@ -349,6 +349,7 @@ class Observer:
         self.gate_pos = ChannelGate(self.gains.gate_position, self.gains.reset_time)
         self.gate_head = ChannelGate(math.radians(self.gains.gate_heading_deg), self.gains.reset_time)
         self.resets = {"position": 0, "heading": 0}
+        self.imu_rejected = False
         self.last_reset: tuple[str, float] | None = None    # (channel, t)
 
     # -------------------------------------------------------------- gains
@@ -384,7 +385,7 @@ class Observer:
                                  "lower lf_bandwidth or raise cutoff_ratio")
 
     def stability(self, r_max: float = 1.0) -> dict:
-        """Frozen-r eigenvalues of A_z + r S_z at ±r_max (observer.md §6.5); cached per gain set."""
+        """Frozen-r eigenvalues of A_z + r S_z at ±r_max (docs/theory/observer.md §6); cached per gain set."""
         key = r_max
         if self._stab is None or self._stab[0] != key:
             self._stab = (key, self._stability(r_max))
@@ -419,7 +420,8 @@ class Observer:
         g = self.gains
         pos_ok = bool(meas.position_valid)
         head_ok = bool(meas.heading_valid)
-        imu_ok = bool(meas.imu_valid) and all(map(math.isfinite, (*meas.accel_comp, *meas.gyro)))
+        imu_ok = bool(meas.imu_valid) and _imu_plausible(meas)
+        self.imu_rejected = bool(meas.imu_valid) and not imu_ok
         if not self.initialised:
             if pos_ok and head_ok:
                 self.reset(meas)
@@ -480,7 +482,7 @@ class Observer:
         z = Phi @ np.array(_rotate(xl, c, s, pairs)) + Gam @ u
         zl = z.tolist()
         self.x = np.array(_rotate(zl, c, -s, pairs))
-        # LF acceleration estimate: model + K_a a_f (observer.md §7 suggestion), body frame
+        # LF acceleration estimate: model + K_a a_f (docs/theory/observer.md §3.1), body frame
         ka = g.accel_weight if (g.use_accel and imu_ok) else 0.0
         nu = zl[30:33]
         D, Mi = self._D, self._Minv
@@ -491,6 +493,9 @@ class Observer:
         nd[0] += ka * af[0]
         nd[1] += ka * af[1]
         self._nu_dot = np.array(nd)
+        if not (all(map(math.isfinite, zl)) and math.hypot(zl[30], zl[31]) < NU_MAX):
+            # last line of defence: never hand on an estimate that is not a number
+            self._restart(meas)
         return self.estimate()
 
     def _supervise(self, meas: Measurements, xl: list, pos_ok: bool, head_ok: bool, h: float) -> tuple[bool, bool]:
@@ -498,6 +503,10 @@ class Observer:
         wf = self.gains.wave_filter
         c, s = math.cos(xl[14]), math.sin(xl[14])
         u, v, r = xl[30], xl[31], xl[32]
+        gyro = float(meas.gyro[2]) if meas.imu_valid and math.isfinite(float(meas.gyro[2])) else r
+        # increments predicted between samples, from rates that do not share the estimate's error
+        self.gate_pos.advance((c * u - s * v, s * u + c * v), h)
+        self.gate_head.advance((gyro,), h)
         if pos_ok:
             # prediction for the time the sample was taken: ŷ − age·η̇̂
             a = meas.position_age
@@ -511,7 +520,7 @@ class Observer:
         else:
             self.gate_pos.clear()
         if head_ok:
-            ph = xl[14] + (xl[8] if wf else 0.0) - meas.heading_age * r
+            ph = xl[14] + (xl[8] if wf else 0.0) - meas.heading_age * gyro
             mh = float(meas.heading)
             verdict = self.gate_head.check(abs(wrap(mh - ph)), (mh,), meas.heading_new, h, angle=True)
             if verdict == RESET:
@@ -520,6 +529,17 @@ class Observer:
         else:
             self.gate_head.clear()
         return pos_ok, head_ok
+
+    def _restart(self, meas: Measurements) -> None:
+        """Start over from the measurements (or hold the last finite estimate without them)."""
+        if meas.position_valid and meas.heading_valid:
+            self.reset(meas)
+        else:
+            self.x[:] = 0.0
+            self.initialised = False
+        self._nu_dot = np.zeros(3)
+        self.resets["position"] += 1
+        self.last_reset = ("position", meas.t)
 
     def _reinit(self, meas: Measurements, channel: str) -> None:
         """Re-initialise one channel from its measurement. The wave and accelerometer states restart
@@ -565,6 +585,18 @@ def _rotate(xl: list, c: float, s: float, pairs) -> list:
         out[a] = c * xa + s * xb
         out[b] = -s * xa + c * xb
     return out
+
+
+ACC_MAX = 20.0    # [m/s²] 2 g: a ship's accelerometer reading beyond this is a sensor fault
+GYRO_MAX = 10.0   # [rad/s]
+NU_MAX = 50.0     # [m/s] an estimated speed beyond this means the estimate has failed
+
+
+def _imu_plausible(meas: Measurements) -> bool:
+    """Range check on the IMU (a jump fault of 955 m/s² once overflowed the observer to NaN)."""
+    a, w = meas.accel_comp, meas.gyro
+    return (all(math.isfinite(v) and abs(v) < ACC_MAX for v in a[:2])
+            and all(math.isfinite(v) and abs(v) < GYRO_MAX for v in w))
 
 
 class PassThrough:
