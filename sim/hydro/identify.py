@@ -7,11 +7,14 @@ the transfer function of μ = ∫K(t−τ)ν(τ)dτ, with B(∞) = 0 (potential 
 Fig. 15), so D_r = 0 and the DC gain is B(0).
 - A(∞) by Ogilvie's relation (220) with K from (226): A(∞) = A(ω) + (1/ω)∫K(t) sin ωt dt, which is
   A(ω) − (2/π) PV∫ B(x)/(x² − ω²) dx (Kramers–Kronig); the median over the judged band of the
-  per-frequency values (they are flat to 1 % where the data are causal, docs/unified-model.md §4).
+  per-frequency values (flat to 0.4–2.3 % where the data are causal, docs/unified-model.md §4).
+- Pseudo-data where the data are not trusted (`with_tail`): the causal A − A(∞) = KK[B] below and at
+  ω_1 and above ω_N, B held below ω_1 and ~β/ω³ above ω_N.
 - K(s) = Σ r_k/(s − p_k), order 2..7 per pair: vector fitting (Gustavsen–Semlyen 1999, own code)
   for starting poles, then the poles by bounded nonlinear least squares (damping ratio ≥ ZETA_MIN,
   so no near-undamped artefacts ring in K(t)) with the residues solved linearly inside, the band rows
-  reweighted toward the minimax error (Lawson). The lowest order within TOL, else the best.
+  reweighted toward the minimax error (Lawson), the high-frequency asymptote of Re K constrained
+  (positive on the diagonal, 1/ω⁴ for couplings). The lowest order within TOL, else the best.
 - Passivity: Re D_mem(jω) positive semidefinite on a dense grid for every coupled block ({1},
   {2, 4, 6}, {3, 5}), enforced by the smallest weighted change of the residues (eigenvalue
   linearisation, least-distance programming by NNLS), iterated until the grid is clean.
@@ -40,7 +43,7 @@ ZETA_MIN = 0.2             # least damping ratio of a fitted pole pair
 POLE_RANGE = (0.01, 15.0)  # rad/s, bounds of the pole magnitudes (15 = the tail's end; RK4 stable to dt 0.18 s)
 W_OUT, W_TAIL = 0.1, 1.0   # least-squares weights of the data outside the band and of the pseudo-data
 W_KEEP_OUT = 0.1           # weight of the rows outside the band in the passivity correction's objective
-PASSIVE_EPS = 1e-6         # margin of the passivity constraint (scaled units, decaying as 1/ω² above ω_N)
+PASSIVE_EPS = 1e-6         # margin of the passivity constraint (scaled units, decaying as 1/ω² above 3 rad/s)
 PASSIVITY_GRID = np.concatenate([np.linspace(0.0, 6.0, 1201), np.geomspace(6.0, 1e4, 400)[1:]])
 
 
