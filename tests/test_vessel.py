@@ -118,3 +118,16 @@ def test_thesis_current_form_without_quadratic_damping_does_not_drift():
     sim = Simulation.from_scenario("current", seed=1, environment={"current": {"model": "thesis"}})
     sim.run(30.0)
     assert np.abs(sim.eta).max() == 0.0
+
+
+def test_identified_quadratic_surge_damping_gives_the_hand_steady_speed():
+    """With D_N on, a constant surge force T settles at d u + d_uu u² = T: u = (−d + √(d² + 4 d_uu T)) / 2 d_uu
+    (X_u = −2 kg/s from Table E.1, X_|u|u = −1.32742 kg/m from Skjetne et al. 2004)."""
+    model = VesselModel(V, coriolis=True, nonlinear_damping=True)
+    d, duu, T = 2.0, 1.32742, 1.0
+    u_hand = (-d + math.sqrt(d * d + 4 * duu * T)) / (2 * duu)
+    x = (0.0,) * 6
+    for _ in range(int(200 / 0.02)):
+        x, _ = model.step(x, (T, 0.0, 0.0), NO_CURRENT, 0.02)
+    assert x[3] == pytest.approx(u_hand, rel=1e-6)
+    assert u_hand == pytest.approx(0.3959, abs=1e-4)
