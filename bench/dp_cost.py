@@ -21,7 +21,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 SCRIPT = """
-import sys
+import gc, sys
 from sim.simulation import Simulation
 sim = Simulation.from_scenario("training", seed=1)
 if sys.argv[2] == "dp":
@@ -30,6 +30,7 @@ if sys.argv[2] == "dp":
     dp.request_mode("joystick"); sim.run(1.0); dp.request_mode("auto_position")
 else:
     sim.run(1.0)
+gc.collect(); gc.disable()          # collections at different moments would dominate the difference
 for _ in range(int(sys.argv[1])): sim.step()
 """
 
@@ -38,7 +39,7 @@ def count(tree: Path, steps: int, kind: str) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         script = Path(tmp) / "run.py"
         script.write_text(SCRIPT)
-        env = {**os.environ, "PYTHONPATH": str(tree)}
+        env = {**os.environ, "PYTHONPATH": str(tree), "PYTHONHASHSEED": "0"}
         out = subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={tmp}/cg.out",
                               sys.executable, str(script), str(steps), kind],
                              cwd=tree, env=env, capture_output=True, text=True, check=True)
