@@ -9,9 +9,11 @@ which import this module again (as __mp_main__) and must stay free of it.
 """
 from __future__ import annotations
 
+import asyncio
 import errno
 import logging
 import re
+import signal
 import socket
 import sys
 
@@ -27,7 +29,7 @@ def load_settings(argv: list[str] | None = None) -> Settings:
     try:
         return CliApp.run(Settings, cli_args=sys.argv[1:] if argv is None else argv)
     except ValidationError as err:
-        print(f"error: {validation_detail(err, Settings)}", file=sys.stderr)
+        print(f"error: {validation_detail(err, Settings).removeprefix('(root): ')}", file=sys.stderr)
     except SettingsError as err:
         print(f"error: {err}", file=sys.stderr)
     raise SystemExit(2)
@@ -37,6 +39,9 @@ def load_settings(argv: list[str] | None = None) -> Settings:
 # grows it past a megabyte, i.e. seconds of stale frames queued for a slow client before it drops any;
 # 64 KiB (the kernel doubles it) still carries 20 Hz frames across a 100 ms round trip.
 SNDBUF = 64 * 1024
+# SIGTERM: clients are told and their streams end at once; what is left gets this long, the workers 2 s
+# more (server/engine.py), so the process is gone within 5 s.
+SHUTDOWN_GRACE_S = 2
 
 
 class RedactTokens(logging.Filter):
@@ -90,8 +95,10 @@ def main(argv: list[str] | None = None) -> int:
     port = settings.port
     shown = "127.0.0.1" if host in ("0.0.0.0", "::", "") else host
 
-    config = uvicorn.Config(app, log_level=settings.log_level, ws_max_size=1 << 16, ws_ping_interval=20.0,
-                            ws_ping_timeout=20.0, timeout_graceful_shutdown=3, access_log=False)
+    # ws_max_size is the protocol's cap (beyond it the connection closes, 1009); below it a message over
+    # server.limits.MAX_WS_MESSAGE gets an error reply and the connection stays.
+    config = uvicorn.Config(app, log_level=settings.log_level, ws_max_size=1 << 20, ws_ping_interval=20.0,
+                            ws_ping_timeout=20.0, timeout_graceful_shutdown=SHUTDOWN_GRACE_S, access_log=False)
     server = uvicorn.Server(config)
     for name in ("uvicorn", "uvicorn.error", "uvicorn.access"):
         logging.getLogger(name).addFilter(RedactTokens())
@@ -109,10 +116,37 @@ def main(argv: list[str] | None = None) -> int:
             print(f"DP console: http://{shown}:{port}/", flush=True)
 
     server.startup = startup  # type: ignore[method-assign]
+    original_exit = server.handle_exit
+
+    def handle_exit(sig, frame):
+        # SIGTERM/Ctrl-C: tell every websocket client first and end their streams, so uvicorn's graceful
+        # shutdown has no connection left to wait for; the workers stop in the lifespan's end.
+        if not server.should_exit and loop is not None:
+            loop.call_soon_threadsafe(app.state.services.engine.tell_clients,
+                                      {"type": "notice", "event": "shutdown",
+                                       "message": "server: shutting down; the console reconnects when it is back"},
+                                      True)
+        original_exit(sig, frame)
+
+    loop = None
+
+    async def serve():
+        nonlocal loop
+        loop = asyncio.get_running_loop()
+        await server.serve(sockets=[sock])
+
+    server.handle_exit = handle_exit  # type: ignore[method-assign]
+    # uvicorn re-raises the signal it shut down on, to the handler it found: a quiet one, so a SIGTERM ends
+    # with the lines below and exit code 0 instead of death by signal.
+    signal.signal(signal.SIGTERM, lambda *_: None)
     try:
-        server.run(sockets=[sock])
+        with asyncio.Runner(loop_factory=config.get_loop_factory()) as runner:
+            runner.run(serve())
     except KeyboardInterrupt:
         pass
+    log.info("stopped")
+    logging.shutdown()
+    sys.stdout.flush()
     return 0 if server.started else 1
 
 

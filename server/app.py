@@ -15,36 +15,62 @@ from fastapi.responses import HTMLResponse, JSONResponse
 from fastapi.routing import APIRoute
 from fastapi.staticfiles import StaticFiles
 from pydantic import BaseModel, ValidationError
+from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.routing import Match, Mount
 
-from server import metrics
+from server import commands, metrics
 from server.deps import Services
 from server.engine import Engine
-from server.errors import ERROR_RESPONSES, CommandError, validation_detail
+from server.errors import ERROR_RESPONSES, CommandError, responses, validation_detail
+from server.guard import RequestGuard, allowed_hosts
 from server.presets import PresetStore
 from server.routes import ROUTERS
 from server.settings import Settings
 from server.tasks import spawn
 from server.thesis import ThesisRuns
 from server.twin_jobs import Helper
-from sim.config import load_scenario, scenario_names
+from sim.config import catalog
 
 log = logging.getLogger("server")
+# Paths the web console's static files never answer, so a wrong method on an API route is that route's
+# 405 (with its Allow header), not the static files' "GET, HEAD".
+API_PREFIXES = ("/api/", "/ws/", "/metrics", "/openapi.json", "/docs", "/redoc")
+
+
+class WebMount(Mount):
+    def matches(self, scope):
+        if scope.get("path", "").startswith(API_PREFIXES):
+            return Match.NONE, {}
+        return super().matches(scope)
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or Settings()
+    cat = catalog()
+    for bad in cat.invalid:
+        log.error("skipped invalid %s file %s", bad["kind"], bad["error"])
+    if not cat.scenarios:
+        raise SystemExit("error: no valid scenario file: " + "; ".join(b["error"] for b in cat.invalid))
+    if settings.scenario not in cat.scenarios:
+        fallback = "training" if "training" in cat.scenarios else next(iter(cat.scenarios))
+        log.error("default scenario %r is invalid; using %r instead", settings.scenario, fallback)
+        settings = settings.model_copy(update={"scenario": fallback})
     engine = Engine(workers=settings.workers, max_sessions=settings.max_sessions, mode=settings.worker_mode,
                     use_dp=settings.dp, log_level=settings.log_level.upper())
     helper = Helper()
-    svc = Services(settings=settings, engine=engine, presets=PresetStore(settings.presets_file), helper=helper,
-                   thesis=ThesisRuns(helper),
-                   scenarios=[{"name": n, "description": load_scenario(n).description,
-                               "default": n == settings.scenario} for n in scenario_names()])
+    scenarios = [{"name": n, "description": s.description, "default": n == settings.scenario, "valid": True,
+                  "kind": "scenario"} for n, s in cat.scenarios.items()]
+    scenarios += [{"name": b["name"], "description": "", "default": False, "valid": False, "kind": b["kind"],
+                   "file": b["file"], "error": b["error"]} for b in cat.invalid]
+    svc = Services(settings=settings, engine=engine, presets=PresetStore(settings.presets_file, settings.max_presets),
+                   helper=helper, thesis=ThesisRuns(helper), scenarios=scenarios, invalid=cat.invalid)
     svc.metrics = metrics.registry(engine, lambda: svc.viewer)
 
     @contextlib.asynccontextmanager
     async def lifespan(app: FastAPI):
         await engine.start()
+        svc.presets.builtin = frozenset(engine.dp_presets)
+        commands.GAIN_SCHEMA.update(engine.gain_schema or {})
         if settings.viser:
             from server.viewer import HullView
             svc.viewer = await asyncio.to_thread(HullView, engine, settings.host, settings.viser_port, settings.hdri)
@@ -62,7 +88,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                   description="Sessions of the DP simulator, streamed over websockets; see docs/architecture.md.")
     app.state.services = svc
     app.add_exception_handler(CommandError, command_error)
+    app.add_exception_handler(StarletteHTTPException, http_error)
     app.add_exception_handler(RequestValidationError, request_validation_error)
+    app.add_middleware(RequestGuard, hosts=allowed_hosts(settings.host, settings.allow_host),
+                       origins=settings.allow_origin, max_body=settings.max_body)
     for router in ROUTERS:
         app.include_router(router, responses=ERROR_RESPONSES)
 
@@ -74,9 +103,91 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         return HTMLResponse("<!doctype html><title>DP console</title><p>The web console (web/index.html) is "
                             "missing. The API is up: <a href='/docs'>/docs</a>.</p>")
 
+    plain_openapi = app.openapi
+
+    def openapi() -> dict:
+        if app.openapi_schema is None:
+            app.openapi_schema = honest_openapi(plain_openapi(), engine.gain_schema, list(cat.vessels.values()),
+                                                list(cat.scenarios))
+        return app.openapi_schema
+
+    app.openapi = openapi   # type: ignore[method-assign]
+
     if settings.web_dir.is_dir():
-        app.mount("/", StaticFiles(directory=settings.web_dir, html=True), name="web")
+        app.router.routes.append(WebMount("/", StaticFiles(directory=settings.web_dir, html=True), name="web"))
     return app
+
+
+def honest_openapi(spec: dict, gain_schema: dict | None = None, vessels: list | None = None,
+                   scenarios: list[str] | None = None) -> dict:
+    """What FastAPI cannot see: the refusals of server/guard.py (every write may meet the Origin check and
+    the body limits), the DP system's gain schema (known once a worker reported it) in the bodies that
+    carry gains, the vessels' actuator limits in the actuators command, the valid scenario names, and
+    references into a model's own $defs, which are moved to components/schemas."""
+    writes = {"post", "put", "patch", "delete"}
+    for ops in spec["paths"].values():
+        for method, op in ops.items():
+            if method not in writes:
+                continue
+            extra = (403, 413) + ((400, 415) if "requestBody" in op else ())
+            for code, body in responses(*extra).items():
+                op["responses"].setdefault(str(code), {"description": body["description"],
+                                                       "content": {"application/json": {
+                                                           "schema": {"$ref": "#/components/schemas/ErrorDetail"}}}})
+    schemas = spec.setdefault("components", {}).setdefault("schemas", {})
+
+    def lift(node):
+        if isinstance(node, dict):
+            for name, sub in node.pop("$defs", {}).items():
+                schemas.setdefault(name, lift(sub))
+            for k, v in node.items():
+                if k == "$ref" and isinstance(v, str) and v.startswith("#/$defs/"):
+                    node[k] = "#/components/schemas/" + v.removeprefix("#/$defs/")
+                else:
+                    lift(v)
+        elif isinstance(node, list):
+            for v in node:
+                lift(v)
+        return node
+
+    lift(spec)
+    create = schemas.get("CreateSession", {}).get("properties", {})
+    if scenarios and "scenario" in create:
+        create["scenario"]["anyOf"] = [{"type": "string", "enum": scenarios}, {"type": "null"}]
+    act = schemas.get("ActuatorsCmd", {}).get("properties", {})
+    if vessels and "omega" in act:
+        main = max(v.actuators.main.omega_max for v in vessels)
+        bow = max(v.actuators.bow.omega_max for v in vessels)
+        rudder = max(v.actuators.rudder.delta_max_deg for v in vessels)
+        act["omega"]["prefixItems"] = [{"type": "number", "minimum": -w, "maximum": w} for w in (main, main, bow)]
+        act["delta_deg"]["prefixItems"] = [{"type": "number", "minimum": -rudder, "maximum": rudder}] * 2
+        act["omega"]["description"] += " (each within the vessel's limit: 422 beyond it)"
+    if gain_schema:
+        groups = {g: {**sch, "minProperties": 1} for g, sch in gain_schema.items()}
+        preset = schemas.get("Preset", {}).get("properties", {})
+        if "gains" in preset:
+            preset["gains"] = {"type": "object", "properties": groups, "additionalProperties": False,
+                               "minProperties": 1, "description": preset["gains"].get("description", "")}
+        if "GainsCmd" in schemas:
+            schemas["GainsCmd"] = {
+                "description": schemas["GainsCmd"].get("description", ""),
+                "oneOf": [{"type": "object", "required": ["group", "values"], "additionalProperties": False,
+                           "properties": {"group": {"const": g}, "values": sch}} for g, sch in groups.items()]}
+    return spec
+
+
+async def http_error(request: Request, err: StarletteHTTPException) -> JSONResponse:
+    """Starlette's own refusals in the API's error format; a 405 lists every method of the path (its
+    routes are one per method, and Starlette names only the first one's)."""
+    headers = dict(err.headers or {})
+    if err.status_code == 405:
+        path = request.scope.get("path", "")
+        methods = sorted({m for r in request.app.routes if isinstance(r, APIRoute) and r.path_regex.match(path)
+                          for m in r.methods})
+        headers["Allow"] = ", ".join(methods)
+        return JSONResponse({"detail": f"method: {request.method} is not allowed here (allowed: "
+                                       f"{', '.join(methods)})"}, status_code=405, headers=headers)
+    return JSONResponse({"detail": str(err.detail)}, status_code=err.status_code, headers=headers)
 
 
 async def command_error(request: Request, err: CommandError) -> JSONResponse:

@@ -8,22 +8,39 @@ server/session.py, shared with the replay.
 """
 from __future__ import annotations
 
-import math
 from typing import Annotated, Any
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    ValidationError,
+    create_model,
+    field_validator,
+    model_validator,
+)
 
 from server.errors import CommandError, validation_detail
-from sim.config import F
-from sim.names import AllocationMethod, FaultMode, FaultTarget, GainGroup, Mode
-from sim.twin import TwinConfig
+from server.presets import check_gain_set
+from sim.config import Current, F, Waves, Wind
+from sim.names import SENSOR_FAULT_MODES, AllocationMethod, FaultMode, FaultTarget, GainGroup, Mode
 
 MAX_RATE = 50.0   # Hz, cap on a client's frame rate (10-20 Hz for the console, up to 50 Hz for the 3D view)
 
 
+def _whole(v: Any) -> Any:
+    """JSON Schema's integer is any number without a fraction (2.0 included); a boolean is none."""
+    return int(v) if isinstance(v, float) and v.is_integer() and abs(v) < 2**63 else v
+
+
+Int = Annotated[int, BeforeValidator(_whole)]
+
+
 class Cmd(BaseModel):
-    # Unknown keys are typos; NaN/inf never reach the simulation.
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    # Unknown keys are typos; NaN/inf never reach the simulation; strict: a number is never a boolean or a
+    # string ("1.5"), as the OpenAPI schema says (vectors are therefore lists: strict tuples refuse them).
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True)
 
 
 class ModeCmd(Cmd):
@@ -38,23 +55,23 @@ class SetpointCmd(Cmd):
     heading_deg: float = F(0.0, -360.0, 360.0, "deg", "setpoint heading")
 
 
+# The DP system's gain schema ({group: JSON schema}), once a worker reported it (server/app.py): the types
+# of a gains command are checked against it here, its ranges by the DP system (so a refusal is logged).
+GAIN_SCHEMA: dict = {}
+
+
 class GainsCmd(Cmd):
     """Change gains of one group; each value is range-checked against the DP system's gain schema."""
     group: GainGroup
-    values: dict[str, Any]   # ranges are the DP system's (gain_schema), checked there; finiteness here
+    values: dict[str, Any] = Field(max_length=64)
 
-    @field_validator("values")
-    @classmethod
-    def _finite(cls, values: dict) -> dict:
-        for name, v in values.items():
-            if isinstance(v, bool | str) or (isinstance(v, int | float) and math.isfinite(v)):
-                continue
-            if isinstance(v, list) and all(isinstance(x, int | float) and not isinstance(x, bool)
-                                           and math.isfinite(x) for x in v):
-                continue
-            raise ValueError(f"{name}: must be a finite number, a list of finite numbers, a boolean or a name, got "
-                             f"{v!r}")
-        return values
+    @model_validator(mode="after")
+    def _typed(self) -> GainsCmd:
+        try:
+            check_gain_set({self.group: self.values}, GAIN_SCHEMA or None, ranges=False, prefix="")
+        except CommandError as err:
+            raise ValueError(err.message) from None
+        return self
 
 
 class PresetCmd(Cmd):
@@ -81,23 +98,82 @@ Delta = Annotated[float, Field(ge=-90.0, le=90.0)]
 
 class ActuatorsCmd(Cmd):
     """Direct actuator set-points (standby): shaft speeds and rudder angles."""
-    omega: tuple[Omega, Omega, Omega]   # rev/s: port, starboard, bow (limits of the vessel checked on apply)
-    delta_deg: tuple[Delta, Delta] = (0.0, 0.0)   # deg: port, starboard rudder
+    omega: list[Omega] = Field(min_length=3, max_length=3, json_schema_extra={"unit": "rev/s"},
+                               description="shaft speeds: port, starboard, bow (the vessel's limits checked on apply)")
+    delta_deg: list[Delta] = Field([0.0, 0.0], min_length=2, max_length=2, json_schema_extra={"unit": "deg"},
+                                   description="rudder angles: port, starboard")
+
+
+def _partial(model: type[BaseModel]) -> type[Cmd]:
+    """`model` with every field optional (a change names only what changes), ranges and types kept."""
+    fields = {}
+    for name, info in model.model_fields.items():
+        ann = Int if info.annotation is int else info.annotation
+        fields[name] = (ann, Field(None, ge=_bound(info, "ge"), le=_bound(info, "le"), description=info.description,
+                                   json_schema_extra=info.json_schema_extra))
+    return create_model(f"{model.__name__}Change", __base__=Cmd, __doc__=f"A change of {model.__name__.lower()} "
+                        "(only the fields given change).", **fields)
+
+
+def _bound(info, kind: str) -> float | None:
+    return next((getattr(m, kind) for m in info.metadata if hasattr(m, kind)), None)
+
+
+def _not_null(schema: dict) -> None:
+    """The fields of a partial change may be left out but are never null (the schema says so)."""
+    for p in schema.get("properties", {}).values():
+        options = p.pop("anyOf", None)
+        if options:
+            p.update(next(o for o in options if o.get("type") != "null"))
+        p.pop("default", None)
+
+
+CurrentChange, WindChange, WavesChange = _partial(Current), _partial(Wind), _partial(Waves)
+for _m in (CurrentChange, WindChange, WavesChange):
+    _m.model_config["json_schema_extra"] = _not_null
+    _m.model_rebuild(force=True)
 
 
 class EnvironmentCmd(Cmd):
     """Change current, wind or waves (partial: only the given fields change)."""
-    # Partial sub-models of sim.config.Environment; merged and range-checked by Simulation.set_environment.
-    current: dict[str, Any] | None = None
-    wind: dict[str, Any] | None = None
-    waves: dict[str, Any] | None = None
+    model_config = ConfigDict(json_schema_extra=lambda s: (_not_null(s), s.update(minProperties=1)))
+    # Merged into the session's environment and checked as a whole by Simulation.set_environment.
+    current: CurrentChange | None = None
+    wind: WindChange | None = None
+    waves: WavesChange | None = None
+
+    @field_validator("current", "wind", "waves", mode="before")
+    @classmethod
+    def _given(cls, v: Any) -> Any:
+        if v is None:
+            raise ValueError("must be an object of the fields to change (leave the key out to change nothing)")
+        return v
+
+
+# The fault modes each kind of target has (sim/simulation.py Simulation.set_fault).
+FAULT_MODES_OF = {("port", "starboard", "bow"): ("none", "trip"),
+                  ("port_rudder", "starboard_rudder"): ("none", "stuck"),
+                  ("position", "heading", "imu"): SENSOR_FAULT_MODES}
+
+
+def _fault_schema(s: dict) -> None:
+    s["oneOf"] = [{"properties": {"target": {"enum": list(ts)}, "mode": {"enum": list(ms)}}}
+                  for ts, ms in FAULT_MODES_OF.items()]
 
 
 class FaultCmd(Cmd):
     """Inject or clear a fault: sensors drop out, freeze, jump, drift or get noisy; thrusters trip; rudders stick."""
+    model_config = ConfigDict(json_schema_extra=_fault_schema)
     target: FaultTarget
     mode: FaultMode
     magnitude: float = F(0.0, -1000.0, 1000.0, "", "jump offset / drift rate / noise factor")
+
+    @model_validator(mode="after")
+    def _mode_of_target(self) -> FaultCmd:
+        modes = next(ms for ts, ms in FAULT_MODES_OF.items() if self.target in ts)
+        if self.mode not in modes:
+            raise ValueError(f"mode: {self.mode!r} is not a fault of {self.target} (allowed: {', '.join(modes)})")
+        return self
 
 
 class PauseCmd(Cmd):
@@ -110,7 +186,7 @@ class ResumeCmd(Cmd):
 
 class StepCmd(Cmd):
     """Take n physics steps while paused."""
-    n: int = F(1, 1, 250, "steps", "physics steps to take while paused")
+    n: Int = F(1, 1, 250, "steps", "physics steps to take while paused")
 
 
 class SpeedCmd(Cmd):
@@ -150,10 +226,7 @@ def canonical(kind: str, cmd: Cmd) -> dict:
     """{"type": kind, **fields} with defaults filled in: the form of the event log."""
     if isinstance(cmd, EnvironmentCmd) and not any(v is not None for v in (cmd.current, cmd.wind, cmd.waves)):
         raise CommandError(422, "environment: give at least one of current, wind, waves")
-    out = {"type": kind, **cmd.model_dump(mode="json")}
-    if kind == "environment":
-        out = {k: v for k, v in out.items() if v is not None}
-    return out
+    return {"type": kind, **cmd.model_dump(mode="json", exclude_none=kind == "environment")}
 
 
 class SubscribeMsg(Cmd):
@@ -161,9 +234,22 @@ class SubscribeMsg(Cmd):
     rate: float = F(20.0, 0.5, MAX_RATE, "Hz", "state frames per second for this client")
 
 
+class TwinRunSpec(Cmd):
+    """How one run of the twin allocates thrust (sim.twin.TwinRun, strict)."""
+    allocation: AllocationMethod
+    alpha_max_deg: float | None = F(None, 0.0, 45.0, "deg",
+                                    "rudder force-direction sector α_max (7.55); the scenario's when omitted")
+
+
+class TwinSpec(Cmd):
+    a: TwinRunSpec
+    b: TwinRunSpec
+
+
 class CreateSession(Cmd):
     """A new session of a scenario and seed, optionally an A/B twin."""
-    scenario: str | None = Field(None, description="scenario name (GET /api/scenarios); the server default if omitted")
-    seed: int = F(1, 0, 2**63 - 1, "", "seed of all random streams")
-    twin: TwinConfig | None = Field(None, description="A/B twin: two runs of this scenario and seed that differ "
-                                                      "only in the allocation (server/twin.py)")
+    scenario: str | None = Field(None, max_length=200,
+                                 description="scenario name (GET /api/scenarios); the server default if omitted")
+    seed: Int = F(1, 0, 2**53 - 1, "", "seed of all random streams (a JSON number stays exact up to 2^53)")
+    twin: TwinSpec | None = Field(None, description="A/B twin: two runs of this scenario and seed that differ "
+                                                    "only in the allocation (server/twin.py)")

@@ -2,9 +2,13 @@
 
     async def route(rec: SessionDep): ...            # the session {sid}, or 404
     async def route(rec: ControlledSession): ...     # ... and the caller holds its control token (401/403)
+    async def route(who: Writer): ...                # any session's token or the instructor's (presets)
+
+The instructor's token (--instructor-token) stands for every session's.
 """
 from __future__ import annotations
 
+import hmac
 from dataclasses import dataclass
 from typing import Annotated, Any
 
@@ -14,7 +18,7 @@ from fastapi.security import APIKeyHeader
 
 from server.engine import Engine, SessionRecord
 from server.errors import CommandError
-from server.presets import PresetStore
+from server.presets import PresetStore, owner_of
 from server.settings import Settings
 from server.thesis import ThesisRuns
 from server.twin_jobs import Helper
@@ -31,9 +35,13 @@ class Services:
     helper: Helper
     thesis: ThesisRuns
     scenarios: list[dict]
+    invalid: list[dict]                   # configuration files skipped at start, with their reason
     viewer: Any = None                    # server.viewer.HullView while the 3D view runs
-    gain_schema: dict | None = None       # the DP system's gain schema, once a session reported it
     metrics: Any = None                   # the prometheus-client registry of GET /metrics
+
+    def is_instructor(self, token: str | None) -> bool:
+        mine = self.settings.instructor_token
+        return token is not None and mine is not None and hmac.compare_digest(token.encode(), mine.encode())
 
 
 def services(conn: HTTPConnection) -> Services:
@@ -62,13 +70,35 @@ token_header = APIKeyHeader(name=TOKEN_HEADER, scheme_name="ControlToken", auto_
                                         "client can watch but not steer")
 
 
-def require_token(rec: SessionDep, token: Annotated[str | None, Security(token_header)]) -> SessionRecord:
+def require_token(rec: SessionDep, svc: ServicesDep,
+                  token: Annotated[str | None, Security(token_header)]) -> SessionRecord:
     if token is None:
-        raise CommandError(401, f"{TOKEN_HEADER}: missing: commands need the session's control token "
+        raise CommandError(401, f"{TOKEN_HEADER}: missing: this needs the session's control token "
                                 "(returned by POST /api/sessions); without it a client can watch but not steer")
-    if not rec.token_ok(token):
+    if not rec.token_ok(token) and not svc.is_instructor(token):
         raise CommandError(403, f"{TOKEN_HEADER}: does not match the control token of session {rec.id}")
     return rec
 
 
 ControlledSession = Annotated[SessionRecord, Depends(require_token)]
+
+
+@dataclass
+class Author:
+    """Who writes a preset: the hash of their token, and whether it is the instructor's."""
+    owner: str
+    instructor: bool
+
+
+def require_writer(svc: ServicesDep, token: Annotated[str | None, Security(token_header)]) -> Author:
+    if token is None:
+        raise CommandError(401, f"{TOKEN_HEADER}: missing: saving or deleting a preset needs a control token "
+                                "(of a running session, from POST /api/sessions, or the instructor's)")
+    if svc.is_instructor(token):
+        return Author(owner_of(token), True)
+    if not any(rec.token_ok(token) for rec in list(svc.engine.sessions.values())):
+        raise CommandError(403, f"{TOKEN_HEADER}: not the control token of any running session")
+    return Author(owner_of(token), False)
+
+
+Writer = Annotated[Author, Depends(require_writer)]

@@ -1,7 +1,20 @@
-"""The web process's side of the workers: sessions, requests, and the fan-out of frames to clients.
+"""The web process's side of the workers: sessions, requests, the fan-out of frames to clients, the
+event logs, and the supervision of the workers.
 
 Sessions run in worker processes (server/host.py), spread over the cores, so the event loop here
 only moves bytes: it never steps a simulation. Each worker is reached over one server.rpc.Channel.
+
+Supervision: a worker pings every BEAT_PERIOD_S from a thread and beats from its main loop. One that
+is silent for HEARTBEAT_TIMEOUT_S (stopped, dead) or whose main loop has not beaten for STALL_TIMEOUT_S
+(stuck) or whose pipe closes (exited) is killed and replaced, and its
+sessions are restored on the replacement from what this process keeps of each session: its latest
+checkpoint (a pickled copy the worker sends every CHECKPOINT_STEPS steps or CHECKPOINT_EVENTS log
+entries) and the event log since. The simulation is deterministic, so replaying that log from the
+checkpoint gives the state bit for bit; the clients stay attached and are told.
+
+The event log of each session lives here (the worker sends every entry as it logs it), so reading it
+never waits on a worker. It is bounded: LOG_KEEP entries per session in memory. Older entries are
+dropped once a checkpoint covers them; keeping them for good is the recording database's job.
 """
 from __future__ import annotations
 
@@ -10,7 +23,9 @@ import functools
 import hmac
 import logging
 import multiprocessing as mp
+import os
 import secrets
+import signal
 import threading
 import time
 from dataclasses import dataclass, field
@@ -18,15 +33,23 @@ from typing import Any
 
 from server.commands import MAX_RATE
 from server.errors import CommandError
-from server.host import LATENESS_BUCKETS, Host, worker_main
+from server.host import BEAT_PERIOD_S, LATENESS_BUCKETS, Host, worker_main
+from server.limits import TokenBucket
 from server.rpc import Channel
 from server.streaming import ClientStream
 from server.tasks import spawn
 
 log = logging.getLogger("server.engine")
 REQUEST_TIMEOUT_S = 15.0
-VIEWER_RATE = 50.0   # Hz, the 3D view's frame rate
+SUMMARY_TIMEOUT_S = 2.0      # a list of sessions never waits longer on a worker; stale figures instead
+VIEWER_RATE = 50.0           # Hz, the 3D view's frame rate
 REAP_PERIOD_S = 30.0
+HEARTBEAT_TIMEOUT_S = 1.5    # silent this long = stopped or dead: detected within 2 s with the check below
+STALL_TIMEOUT_S = 5.0        # main loop without a beat this long = stuck
+SUPERVISE_PERIOD_S = 0.1
+START_TIMEOUT_S = 60.0       # a worker's imports and first DP system (a busy machine)
+LOG_KEEP = 5000              # event-log entries kept in memory per session (see the module doc)
+COMMAND_RATE = (100.0, 200)  # commands per second to one session, sustained and burst (429 beyond)
 
 
 @dataclass
@@ -36,6 +59,7 @@ class SessionRecord:
     scenario: str
     seed: int
     worker: Worker
+    twin: dict | None = None
     created: float = field(default_factory=time.monotonic)
     last_active: float = field(default_factory=time.monotonic)
     clients: dict[int, ClientStream] = field(default_factory=dict)
@@ -44,9 +68,26 @@ class SessionRecord:
     latest_wall: float = 0.0
     frames_sent: int = 0              # by clients since gone, so the totals survive them
     frames_dropped: int = 0
+    # The event log (entries as the worker logged them), its bound and the recovery state.
+    log: list[dict] = field(default_factory=list)
+    log_first: int = 0                # index of log[0] in the whole log
+    head: dict | None = None          # the first entry's command: {type: session, scenario, seed, dp, twin?}
+    checkpoint: dict | None = None    # {"step", "events", "blob"} from the worker
+    step: int = 0                     # latest step index heard of (frames, beats, answers)
+    paused: bool = False
+    speed: float = 1.0
+    error: str | None = None
+    info: dict | None = None          # latest summary from the worker
+    recovering: bool = False
+    recoveries: int = 0
+    commands: TokenBucket = field(default_factory=lambda: TokenBucket(*COMMAND_RATE))
 
     def token_ok(self, token: str | None) -> bool:
         return token is not None and hmac.compare_digest(token.encode(), self.token.encode())
+
+    @property
+    def log_count(self) -> int:
+        return self.log_first + len(self.log)
 
 
 class Worker:
@@ -57,6 +98,10 @@ class Worker:
         self.mode = mode
         self.sessions: set[str] = set()
         self.stats: dict = {}
+        self.info: dict = {}
+        self.failed = False
+        self.started = time.monotonic()
+        self.last_beat = self.ready_at = self.started
         self.ready: asyncio.Future = engine.loop.create_future()
         if mode == "process":
             ctx = mp.get_context("spawn")   # never fork a process that already runs threads
@@ -76,11 +121,27 @@ class Worker:
 
     @property
     def alive(self) -> bool:
-        return self.channel.alive
+        return self.channel.alive and not self.failed
+
+    @property
+    def healthy(self) -> bool:
+        """Running, started, and heard from within a beat or two: a worker to give new work."""
+        return (self.alive and self.ready.done()
+                and time.monotonic() - self.channel.last_heard < 2 * BEAT_PERIOD_S + 0.25)
 
     @property
     def pid(self) -> int | None:
         return getattr(self.proc, "pid", None)
+
+    def kill(self) -> None:
+        """SIGKILL (works on a stopped process too) and reap, so no orphan process is left."""
+        if self.mode != "process":
+            return
+        try:
+            os.kill(self.proc.pid, signal.SIGKILL)
+        except (ProcessLookupError, TypeError):
+            pass
+        self.proc.join(2.0)
 
 
 def _thread_worker(conn, index: int, use_dp: bool) -> None:
@@ -108,69 +169,242 @@ class Engine:
         self.sessions: dict[str, SessionRecord] = {}
         self.dp_available = False
         self.dp_reason = ""
+        self.dp_presets: list[str] = []
+        self.gain_schema: dict | None = None
         self.viewer_session: str | None = None
         self.viewer_active = False
         self.counters = {"frames_sent": 0, "frames_dropped": 0, "commands": {}, "command_errors": 0,
-                         "sessions_created": 0, "clients_total": 0}
+                         "sessions_created": 0, "clients_total": 0, "worker_failures": 0,
+                         "sessions_recovered": 0, "sessions_lost": 0}
         self.started = time.monotonic()
         self.stopping = False
+        self.degraded: dict[int, str] = {}     # worker index -> why, while it is being replaced
+        self._supervisor: asyncio.Task | None = None
+        self._quick_failures: dict[int, int] = {}
 
     # ------------------------------------------------------------------ life cycle
     async def start(self) -> None:
         self.loop = asyncio.get_running_loop()
         self.workers = [Worker(i, self, self.mode) for i in range(self.n_workers)]
-        infos = await asyncio.wait_for(asyncio.gather(*(w.ready for w in self.workers)), 60.0)
+        infos = await asyncio.wait_for(asyncio.gather(*(w.ready for w in self.workers)), START_TIMEOUT_S)
         self.dp_available = all(i["dp"] for i in infos)
         self.dp_reason = next((i["dp_reason"] for i in infos if not i["dp"]), "")
+        self.dp_presets = infos[0].get("presets", [])
+        self.gain_schema = infos[0].get("gain_schema")
         if not self.dp_available:
             log.warning("DP system not attached: %s (mode, setpoint, gains, preset, allocation answer 503)",
                         self.dp_reason)
+        self._supervisor = spawn(self._supervise(), name="worker-supervisor")
 
     async def stop(self) -> None:
         self.stopping = True
+        if self._supervisor is not None:
+            self._supervisor.cancel()
         for w in self.workers:
             try:
                 w.channel.notify("stop")
             except CommandError:
                 pass
-        deadline = time.monotonic() + 3.0
+        deadline = time.monotonic() + 2.0
         for w in self.workers:
             await asyncio.to_thread(w.proc.join, max(0.0, deadline - time.monotonic()))
             if self.mode == "process" and w.proc.is_alive():
-                w.proc.terminate()
+                w.kill()
             w.channel.close("was stopped")
 
+    def tell_clients(self, msg: dict, close: bool = False) -> None:
+        """A message to every client (e.g. the server shutting down); close: end their streams too."""
+        for rec in self.sessions.values():
+            for c in list(rec.clients.values()):
+                c.send_message(msg)
+                if close:
+                    c.end()
+
+    # ------------------------------------------------------------------ supervision
+    async def _supervise(self) -> None:
+        while not self.stopping:
+            await asyncio.sleep(SUPERVISE_PERIOD_S)
+            now = time.monotonic()
+            for w in list(self.workers):
+                if w.failed or not w.ready.done():
+                    if not w.failed and now - w.started > START_TIMEOUT_S:
+                        self._fail(w, f"did not start within {START_TIMEOUT_S:g} s")
+                    continue
+                silent, stalled = now - w.channel.last_heard, now - max(w.last_beat, w.ready_at)
+                if self.mode == "process" and silent > HEARTBEAT_TIMEOUT_S:
+                    self._fail(w, f"hung: no heartbeat for {silent:.1f} s")
+                elif self.mode == "process" and stalled > STALL_TIMEOUT_S:
+                    self._fail(w, f"stuck: its main loop has not run for {stalled:.1f} s")
+                elif self.mode == "process" and not w.proc.is_alive():
+                    self._fail(w, f"exited with code {w.proc.exitcode}")
+
     def _on_worker_exit(self, w: Worker) -> None:
-        if self.stopping or self.workers[w.index] is not w:
+        if not self.stopping:
+            self._fail(w, "exited")
+
+    def _fail(self, w: Worker, why: str) -> None:
+        """Kill a hung or dead worker, start its replacement and restore its sessions there."""
+        if w.failed or self.stopping or self.workers[w.index] is not w:
             return
-        # A crashed worker takes its sessions with it; tell their clients and start a fresh worker.
-        log.error("session worker %d exited; its %d sessions are lost; starting a new worker",
-                  w.index, len(w.sessions))
-        for sid in list(w.sessions):
-            rec = self.sessions.pop(sid, None)
-            if rec is not None:
-                for c in list(rec.clients.values()):
-                    c.close_session("its worker process exited")
+        w.failed = True
+        self.counters["worker_failures"] += 1
+        self.degraded[w.index] = f"session worker {w.index} {why}; replacing it"
+        lost = [self.sessions[sid] for sid in w.sessions if sid in self.sessions]
+        log.error("session worker %d (pid %s) %s: killing it, restoring its %d sessions on a new worker",
+                  w.index, w.pid, why, len(lost))
+        for rec in lost:
+            rec.recovering = True
+        w.kill()
+        w.channel.close(why)             # every request still waiting on it fails now (503)
         w.sessions.clear()
-        spawn(self._respawn(w.index), name=f"respawn-worker-{w.index}")
+        spawn(self._replace(w.index, lost), name=f"replace-worker-{w.index}")
 
-    async def _respawn(self, index: int) -> None:
-        w = Worker(index, self, self.mode)
-        self.workers[index] = w
+    async def _replace(self, index: int, lost: list[SessionRecord]) -> None:
+        t0 = time.monotonic()
+        old = self.workers[index]
+        if not old.ready.done():             # it failed before it was ready: do not respawn in a tight loop
+            self._quick_failures[index] = self._quick_failures.get(index, 0) + 1
+            await asyncio.sleep(min(10.0, 0.5 * 2 ** self._quick_failures[index]))
+        else:
+            self._quick_failures[index] = 0
+        if self.stopping:
+            return
+        new = Worker(index, self, self.mode)
+        self.workers[index] = new
         try:
-            await asyncio.wait_for(w.ready, 60.0)
-            log.info("session worker %d restarted", index)
-        except Exception:
-            log.exception("session worker %d did not restart", index)
+            await asyncio.wait_for(asyncio.shield(new.ready), START_TIMEOUT_S)
+        except Exception as err:
+            log.error("session worker %d did not restart: %s", index, err)
+            new.failed = True
+        for rec in lost:
+            if rec.id not in self.sessions:
+                continue                  # deleted meanwhile
+            target = new if new.alive else next((w for w in self.workers if w.healthy), None)
+            await self._restore(rec, target)
+        if new.alive:
+            self.degraded.pop(index, None)
+            log.info("session worker %d replaced in %.1f s; %d sessions restored", index, time.monotonic() - t0,
+                     len(lost))
 
+    async def _restore(self, rec: SessionRecord, w: Worker | None) -> None:
+        ck = rec.checkpoint
+        start = ck["events"] if ck is not None else 1
+        if start < rec.log_first:
+            why = "its event log since the last checkpoint is no longer in memory"
+        elif rec.head is None:
+            why = "its event log has no head entry"
+        elif w is None:
+            why = "no session worker is running"
+        else:
+            why = ""
+        until = max([rec.step] + [e["step"] for e in rec.log])
+        args = {"sid": rec.id, "head": rec.head,
+                "checkpoint": ck, "events": rec.log[start - rec.log_first:], "until_step": until,
+                "paused": rec.paused, "speed": rec.speed, "n_events": rec.log_count}
+        if not why:
+            try:
+                await w.channel.call("restore", args, timeout=self.request_timeout, in_thread=True)
+            except CommandError as err:
+                why = err.message
+        if why:
+            log.error("session %s could not be restored: %s", rec.id, why)
+            self.counters["sessions_lost"] += 1
+            self._drop(rec, f"its worker failed and it could not be restored ({why})")
+            return
+        rec.worker = w
+        w.sessions.add(rec.id)
+        rec.recovering = False
+        rec.recoveries += 1
+        rec.step = until
+        self.counters["sessions_recovered"] += 1
+        rate, rec.rate = rec.rate, 0.0
+        self._set_rate(rec, rate)
+        for c in list(rec.clients.values()):
+            c.send_message({"type": "notice", "event": "recovered", "step": until,
+                            "message": f"session: recovered after worker failure (replayed to step {until})"})
+        log.info("session %s restored on worker %d at step %d", rec.id, w.index, until)
+
+    def _drop(self, rec: SessionRecord, why: str) -> None:
+        if self.sessions.pop(rec.id, None) is None:
+            return
+        rec.worker.sessions.discard(rec.id)
+        for c in list(rec.clients.values()):
+            c.close_session(why)
+
+    @property
+    def health(self) -> dict:
+        return {"ok": not self.degraded and all(w.alive for w in self.workers),
+                "degraded": list(self.degraded.values()),
+                "workers": [{"index": w.index, "pid": w.pid, "alive": w.alive, "ready": w.ready.done(),
+                             "sessions": len(w.sessions),
+                             "heard_s": round(time.monotonic() - w.channel.last_heard, 3)} for w in self.workers]}
+
+    # ------------------------------------------------------------------ events from the workers
     def _on_event(self, w: Worker, kind: str, payload: Any) -> None:
         if kind == "frames":
             self._on_frames(payload)
+        elif kind == "log":
+            self._on_log(payload)
+        elif kind == "ping":
+            pass                          # the channel noted the time
+        elif kind == "beat":
+            w.last_beat = time.monotonic()
+            for sid, step in payload.items():
+                rec = self.sessions.get(sid)
+                if rec is not None and rec.worker is w:
+                    rec.step = max(rec.step, step)
+        elif kind == "checkpoint":
+            self._on_checkpoint(w, payload)
         elif kind == "stats":
             w.stats = payload
         elif kind == "ready":
             if not w.ready.done():
+                w.ready_at = time.monotonic()
                 w.ready.set_result(payload)
+
+    def _on_log(self, rows: list) -> None:
+        for sid, entry in rows:
+            rec = self.sessions.get(sid)
+            if rec is None:
+                continue
+            rec.log.append(entry)
+            cmd = entry["command"]
+            kind = cmd.get("type")
+            if kind == "session" and rec.head is None:
+                rec.head = cmd
+            if entry["result"].get("ok", True):
+                if kind == "pause":
+                    rec.paused = True
+                elif kind == "resume":
+                    rec.paused = False
+                elif kind == "speed":
+                    rec.speed = float(cmd["factor"])
+            if kind == "error":
+                rec.error = entry["result"].get("error")
+            rec.step = max(rec.step, entry["step"])
+            if len(rec.log) > LOG_KEEP * 5 // 4:
+                self._trim(rec)
+
+    def _trim(self, rec: SessionRecord) -> None:
+        """Keep LOG_KEEP entries, but never one the restore still needs (after the latest checkpoint)."""
+        needed = rec.checkpoint["events"] if rec.checkpoint is not None else 0
+        drop = min(len(rec.log) - LOG_KEEP, needed - rec.log_first)
+        if drop > 0:
+            del rec.log[:drop]
+            rec.log_first += drop
+
+    def _on_checkpoint(self, w: Worker, ck: dict) -> None:
+        rec = self.sessions.get(ck["sid"])
+        if rec is None or rec.worker is not w:
+            return
+        rec.checkpoint = ck
+        if len(rec.log) > LOG_KEEP:
+            self._trim(rec)
+
+    def events(self, rec: SessionRecord, since: int, limit: int) -> tuple[list[dict], int]:
+        """Entries [since, since + limit) still in memory, and the index of the first one kept."""
+        lo = max(since, rec.log_first) - rec.log_first
+        return rec.log[lo:lo + limit], rec.log_first
 
     # ------------------------------------------------------------------ requests
     def submit(self, w: Worker, op: str, **args) -> asyncio.Future:
@@ -186,35 +420,50 @@ class Engine:
             raise CommandError(404, f"session: no session {sid!r}")
         return rec
 
+    def _check_reachable(self, rec: SessionRecord) -> None:
+        if rec.recovering:
+            raise CommandError(503, f"session: {rec.id} is being restored after its worker failed; retry in a "
+                                    "moment")
+
+    async def session_request(self, rec: SessionRecord, op: str, **args) -> Any:
+        self._check_reachable(rec)
+        return await self.request(rec.worker, op, sid=rec.id, **args)
+
     async def create(self, scenario: str, seed: int, twin: dict | None = None) -> SessionRecord:
         if len(self.sessions) >= self.max_sessions:
             raise CommandError(429, f"session limit reached: {len(self.sessions)} of {self.max_sessions} sessions "
                                     "are running; delete one (DELETE /api/sessions/{id}) or start the server "
                                     "with a higher --max-sessions")
-        live = [w for w in self.workers if w.alive]
+        live = [w for w in self.workers if w.healthy]
         if not live:
-            raise CommandError(503, "no session worker is running")
+            raise CommandError(503, "no session worker is ready (one is being replaced after a failure); retry in "
+                                    "a few seconds")
         w = min(live, key=lambda w: len(w.sessions))
         sid = secrets.token_hex(4)
         while sid in self.sessions:
             sid = secrets.token_hex(4)
-        rec = SessionRecord(sid, secrets.token_urlsafe(18), scenario, seed, w)
+        rec = SessionRecord(sid, secrets.token_urlsafe(18), scenario, seed, w, twin)
         # Reserve the slot before awaiting, so concurrent creates respect the limit.
         self.sessions[sid] = rec
         w.sessions.add(sid)
+        # The worker refuses a create that reaches it after the deadline (CLOCK_MONOTONIC is system-wide),
+        # so a create this side gave up on never starts there late.
+        deadline = time.monotonic() + self.request_timeout
         try:
-            await self.request(w, "create", sid=sid, scenario=scenario, seed=seed, twin=twin)
+            info = await self.request(w, "create", sid=sid, scenario=scenario, seed=seed, twin=twin,
+                                      deadline=deadline)
         except BaseException:
             self.sessions.pop(sid, None)
             w.sessions.discard(sid)
-            # The worker may still create it (a timeout, a cancelled request): the delete queued behind
-            # the create removes it there too, so no orphan session steps on unseen.
+            # It may be on its way in the worker (a timeout, a cancelled request): the delete queued behind
+            # the create removes it there too.
             if w.alive:
                 try:
                     w.channel.notify("delete", {"sid": sid})
                 except CommandError:
                     pass
             raise
+        rec.info = info
         self.counters["sessions_created"] += 1
         log.info("session %s created: scenario %s, seed %d, worker %d", sid, scenario, seed, w.index)
         return rec
@@ -231,10 +480,11 @@ class Engine:
             c.close_session("it was deleted")
         if self.viewer_session == sid:
             self.set_viewer_session(next((s for s, r in self.sessions.items() if r.clients), None))
-        try:
-            await self.request(rec.worker, "delete", sid=sid)
-        except CommandError:
-            pass
+        if not rec.recovering:
+            try:
+                await self.request(rec.worker, "delete", sid=sid)
+            except CommandError:
+                pass
         log.info("session %s deleted", sid)
         return True
 
@@ -262,28 +512,40 @@ class Engine:
                 log.exception("idle-session reaper: pass failed")
 
     def submit_command(self, rec: SessionRecord, cmd: dict) -> asyncio.Future:
+        self._check_reachable(rec)
+        if not rec.commands.take():
+            raise CommandError(429, f"{cmd['type']}: more than {COMMAND_RATE[0]:g} commands per second to session "
+                                    f"{rec.id}; slow down")
         rec.last_active = time.monotonic()
         kind = cmd["type"]
         self.counters["commands"][kind] = self.counters["commands"].get(kind, 0) + 1
         fut = self.submit(rec.worker, "command", sid=rec.id, cmd=cmd)
-        fut.add_done_callback(self._count_error)
+        fut.add_done_callback(functools.partial(self._command_done, rec))
         return fut
 
-    def _count_error(self, fut: asyncio.Future) -> None:
-        if not fut.cancelled() and fut.exception() is not None:
+    def _command_done(self, rec: SessionRecord, fut: asyncio.Future) -> None:
+        if fut.cancelled():
+            return
+        if fut.exception() is not None:
             self.counters["command_errors"] += 1
+        else:
+            rec.step = max(rec.step, fut.result()["step"])
 
     async def command(self, rec: SessionRecord, cmd: dict) -> dict:
         return await rec.worker.channel.wait(cmd["type"], self.submit_command(rec, cmd), self.request_timeout)
 
     async def summaries(self) -> dict[str, dict]:
-        out: dict[str, dict] = {}
-        replies = await asyncio.gather(*(self.request(w, "summary") for w in self.workers if w.alive),
+        """The workers' figures for their sessions; a worker that does not answer in SUMMARY_TIMEOUT_S
+        leaves the figures it gave last."""
+        workers = [w for w in self.workers if w.healthy]
+        replies = await asyncio.gather(*(w.channel.call("summary", timeout=SUMMARY_TIMEOUT_S) for w in workers),
                                        return_exceptions=True)
         for r in replies:
             if isinstance(r, dict):
-                out.update(r)
-        return out
+                for sid, info in r.items():
+                    if sid in self.sessions:
+                        self.sessions[sid].info = info
+        return {sid: rec.info for sid, rec in self.sessions.items() if rec.info is not None}
 
     def summary(self, rec: SessionRecord, info: dict | None) -> dict:
         info = info or {}
@@ -291,7 +553,8 @@ class Engine:
                 "t": info.get("t"), "step": info.get("step"), "mode": info.get("mode"),
                 "paused": info.get("paused"), "speed": info.get("speed"), "clients": len(rec.clients),
                 "behind_s": info.get("behind_s"), "dp": info.get("dp"), "error": info.get("error"),
-                "worker": rec.worker.index, "twin": info.get("twin")}
+                "worker": rec.worker.index, "twin": info.get("twin", rec.twin), "recovering": rec.recovering,
+                "recoveries": rec.recoveries, "events": rec.log_count}
 
     # ------------------------------------------------------------------ streaming
     def attach(self, rec: SessionRecord, client: ClientStream) -> None:
@@ -342,18 +605,21 @@ class Engine:
             rec.rate = rate
             if rate == 0:
                 rec.latest = None     # no frames flow now: this one will go stale
+            if rec.recovering:
+                return                # the restore sends it
             try:
                 rec.worker.channel.notify("rate", {"sid": rec.id, "rate": rate})
             except CommandError:
                 pass
 
     def _on_frames(self, frames: list) -> None:
-        for sid, wall, text, pub_rate, force in frames:
+        for sid, wall, text, pub_rate, force, step in frames:
             rec = self.sessions.get(sid)
             if rec is None:
                 continue
             rec.latest = text
             rec.latest_wall = wall
+            rec.step = max(rec.step, step)
             for c in rec.clients.values():
                 c.offer(text, wall, pub_rate, force)
 

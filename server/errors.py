@@ -21,7 +21,28 @@ class ErrorDetail(BaseModel):
                         examples=["north: Input should be less than or equal to 1000 (allowed range [-1000, 1000] m)"])
 
 
-ERROR_RESPONSES: dict = {code: {"model": ErrorDetail} for code in ("422", "4XX", "5XX")}
+WHY = {
+    400: "malformed JSON, or an unknown command type",
+    401: "the control token (X-Control-Token) is missing",
+    403: "the token does not match, or a cross-site write (Origin)",
+    404: "no such session, preset, job or scenario",
+    409: "refused in the present state (e.g. a mode without its sensors, a step while running, a limit)",
+    413: "the request body (or a preset) is too large",
+    415: "the request body is not application/json",
+    421: "the Host header is not a name this server answers to (DNS rebinding)",
+    422: "a field is missing, of the wrong type or out of its range",
+    429: "a limit is reached (sessions, clients, commands per second)",
+    503: "a session worker is down or being replaced, or the DP system is not available",
+    504: "a session worker did not answer in time",
+}
+
+
+def responses(*codes: int) -> dict:
+    """OpenAPI `responses` for these error statuses, all with the one error body."""
+    return {code: {"model": ErrorDetail, "description": WHY[code]} for code in codes}
+
+
+ERROR_RESPONSES: dict = responses(421, 422)
 
 
 class CommandError(Exception):
@@ -38,7 +59,8 @@ def validation_detail(err: ValidationError, model: type[BaseModel]) -> str:
     parts = []
     for e in err.errors():
         one = ValidationError.from_exception_data(err.title, [_line_error(e)])
-        parts.append(format_validation_error(one, model).replace("Value error, ", "") + _item_range(model, e["loc"]))
+        text = format_validation_error(one, model).replace("Value error, ", "").removeprefix("(root): ")
+        parts.append(text + _item_range(model, e["loc"]))
     return "; ".join(parts)
 
 

@@ -7,8 +7,16 @@ so the simulated time never drifts from wall-clock time however long it runs; th
 *when* Simulation.step() runs, never what it computes. Lateness of a step = the wall time it
 finished − the time it was due.
 
-Requests (server/rpc.py): op ∈ create, delete, command, state, events, gains, twin_log, summary, rate, stop.
-Events out: "frames" [(sid, wall, text, pub_rate, force)] · "stats" {...} once a second · "ready" {...} at start.
+Requests (server/rpc.py): op ∈ create, restore, delete, command, state, gains, twin_log, summary, rate, stop.
+Events out: "frames" [(sid, wall, text, pub_rate, force, step)] · "log" [(sid, entry)] every event-log entry,
+before the answer of the request that made it · "checkpoint" {sid, step, events, blob} · "beat" {sid: step}
+every BEAT_PERIOD_S from the main loop · "ping" every BEAT_PERIOD_S from a thread of its own · "stats" {...}
+once a second · "ready" {...} at start.
+
+The web process's hang detector (server/engine.py) takes silence (no ping: the process is stopped or
+dead) within HEARTBEAT_TIMEOUT_S, and a main loop without beats (stuck in one request or step) within
+STALL_TIMEOUT_S: the two are apart so that a long but legitimate pass on a CPU-starved machine is not
+taken for a hang.
 """
 from __future__ import annotations
 
@@ -16,6 +24,7 @@ import bisect
 import json
 import logging
 import math
+import threading
 import time
 from typing import Any
 
@@ -23,7 +32,8 @@ import orjson
 
 from server.errors import CommandError
 from server.rpc import answer, event
-from server.session import Session, load_dp_class
+from server.session import Session, _jsonable, load_dp_class
+from sim.config import ConfigError
 
 log = logging.getLogger("server.host")
 
@@ -38,6 +48,12 @@ IDLE_FRAME_S = 1.0         # a paused session still sends a frame this often (cl
 # for every single step and pay an O(sessions) pass each time (O(N²) per second); a 2 ms floor batches the
 # due steps of many sessions into one pass and adds at most 2 ms of lateness (one control period is 40 ms).
 MIN_SLEEP_S = 0.002
+BEAT_PERIOD_S = 0.25
+# A checkpoint of a session (server/session.py Session.checkpoint, ~50 kB, ~2 ms) every this many steps or
+# log entries bounds both what the web process keeps of its log and the replay a restore needs (1000 steps
+# at ~0.2 ms each: 0.2 s).
+CHECKPOINT_STEPS = 1000
+CHECKPOINT_EVENTS = 500
 
 
 def dumps(obj) -> str:
@@ -63,6 +79,8 @@ class RunningSession:
         self.prompt = False        # a command arrived: publish right after the next GNC update
         self.prompt_ready = False
         self.overruns = 0
+        self.ckpt_step = session.sim.step_count
+        self.ckpt_events = session.n_events
         self.anchor(now)
 
     def anchor(self, now: float) -> None:
@@ -84,12 +102,27 @@ class RunningSession:
         return {"id": self.s.id, "scenario": self.s.scenario, "seed": self.s.seed, "t": sim.t,
                 "step": sim.step_count, "mode": self.s.mode, "paused": self.paused, "speed": self.speed,
                 "behind_s": self.behind(now), "dp": self.s.dp is not None, "error": self.s.error,
-                "events": len(self.s.events), "twin": self.s.twin}
+                "events": self.s.n_events, "twin": self.s.twin}
+
+
+class LockedConn:
+    """The worker's end of the pipe, shared by the main loop and the ping thread: one send at a time."""
+
+    def __init__(self, conn):
+        self.conn = conn
+        self.lock = threading.Lock()
+
+    def send(self, msg) -> None:
+        with self.lock:
+            self.conn.send(msg)
+
+    def __getattr__(self, name):
+        return getattr(self.conn, name)
 
 
 class Host:
     def __init__(self, conn, index: int = 0, use_dp: bool = True, clock=time.monotonic):
-        self.conn = conn
+        self.conn = LockedConn(conn)
         self.index = index
         self.use_dp = use_dp
         self.clock = clock
@@ -102,24 +135,28 @@ class Host:
         self.lat_count = 0
         self.lat_max = 0.0          # over the last stats period
         self.next_stats = 0.0
+        self.next_beat = 0.0
         self.out_frames: list[tuple] = []
+        self.checkpoint_errors = 0
 
     # ------------------------------------------------------------------ main loop
     def run(self) -> None:
-        cls, reason = load_dp_class()
-        event(self.conn, "ready", {"index": self.index, "dp": cls is not None, "dp_reason": reason})
+        threading.Thread(target=self._ping, name="ping", daemon=True).start()
+        event(self.conn, "ready", self._ready())
         timeout = 0.0
         while self.running:
             if self.conn.poll(max(0.0, timeout)):
                 self._drain()
             now = self.clock()
             self._step_due(now)
+            self._ship()
             self._publish(self.clock())
+            self._beat()
             if now >= self.next_stats:
                 self._send_stats(now)
             if not self.running:
                 break
-            nxt = min([rs.next_due() for rs in self.sessions.values()] + [self.next_stats] +
+            nxt = min([rs.next_due() for rs in self.sessions.values()] + [self.next_stats, self.next_beat] +
                       [rs.next_pub for rs in self.sessions.values() if rs.dirty and rs.pub_rate > 0] +
                       [rs.last_pub_wall + IDLE_FRAME_S for rs in self.sessions.values()
                        if rs.paused and rs.pub_rate > 0])
@@ -136,7 +173,66 @@ class Host:
             answer(self.conn, req_id, f"worker {self.index}: {op}", self._dispatch, op, args)
 
     def _dispatch(self, op: str, args: dict) -> Any:
-        return getattr(self, "op_" + op)(**args)
+        try:
+            return getattr(self, "op_" + op)(**args)
+        finally:
+            self._ship()          # the log entries a request made go out before its answer
+
+    def _ready(self) -> dict:
+        """What the web process learns at start: the DP system, its preset names and gain schema."""
+        cls, reason = load_dp_class()
+        out = {"index": self.index, "dp": cls is not None, "dp_reason": reason, "presets": [], "gain_schema": None}
+        if cls is not None and self.use_dp:
+            try:
+                from sim.config import catalog, load_vessel
+                scen = next(iter(catalog().scenarios.values()))
+                dp = cls(load_vessel(scen.vessel), scen)
+                out.update(presets=list(dp.presets()), gain_schema=_jsonable(dp.gain_schema()))
+            except Exception as err:          # no valid scenario file must not stop the worker
+                log.warning("no preset names and gain schema at start: %s", err)
+        return out
+
+    def _ping(self) -> None:
+        """Proof of life from a thread of its own: stops only with the process (SIGSTOP, SIGKILL, exit)."""
+        while self.running:
+            try:
+                event(self.conn, "ping", None)
+            except (OSError, ValueError):
+                return
+            time.sleep(BEAT_PERIOD_S)
+
+    def _beat(self, force: bool = False) -> None:
+        now = self.clock()
+        if force or now >= self.next_beat:
+            self.next_beat = now + BEAT_PERIOD_S
+            event(self.conn, "beat", {sid: rs.s.sim.step_count for sid, rs in self.sessions.items()})
+
+    def _ship(self) -> None:
+        """Send the sessions' new log entries, then any checkpoint that is due (in that order, so a
+        checkpoint always covers exactly the entries before it)."""
+        rows = []
+        for sid, rs in self.sessions.items():
+            if rs.s.events:
+                rows += [(sid, e) for e in rs.s.events]
+                rs.s.events.clear()
+        if rows:
+            event(self.conn, "log", rows)
+        for rs in self.sessions.values():
+            if (rs.s.sim.step_count - rs.ckpt_step >= CHECKPOINT_STEPS
+                    or rs.s.n_events - rs.ckpt_events >= CHECKPOINT_EVENTS):
+                self._checkpoint(rs)
+
+    def _checkpoint(self, rs: RunningSession) -> None:
+        rs.ckpt_step, rs.ckpt_events = rs.s.sim.step_count, rs.s.n_events
+        try:
+            blob = rs.s.checkpoint()
+        except Exception as err:      # recovery then replays from the seed, as long as the log allows
+            self.checkpoint_errors += 1
+            if self.checkpoint_errors == 1:
+                log.warning("session %s: no checkpoint (%s: %s)", rs.s.id, type(err).__name__, err)
+            return
+        event(self.conn, "checkpoint", {"sid": rs.s.id, "step": rs.ckpt_step, "events": rs.ckpt_events,
+                                        "blob": blob})
 
     def _step_due(self, now: float) -> None:
         for rs in list(self.sessions.values()):
@@ -164,6 +260,7 @@ class Host:
                 rs.dirty = True
             if self.clock() >= self.next_stats:      # timely stats even when a pass is long
                 self._send_stats(self.clock())
+            self._beat()
 
     def _step(self, rs: RunningSession) -> bool:
         try:
@@ -173,8 +270,7 @@ class Host:
             rs.s.error = f"{type(err).__name__}: {err}"
             rs.paused = True
             rs.dirty = True
-            rs.s.events.append({"step": rs.s.sim.step_count, "t": rs.s.sim.t, "command": {"type": "error"},
-                                "result": {"ok": False, "error": rs.s.error}})
+            rs.s.log_error(rs.s.error)
             return False
         self.steps += 1
         return True
@@ -191,7 +287,7 @@ class Host:
     def _frame(self, rs: RunningSession, now: float) -> str:
         snap = rs.s.sim.snapshot()
         snap["session"] = {"id": rs.s.id, "paused": rs.paused, "speed": rs.speed, "behind_s": rs.behind(now),
-                           "error": rs.s.error, "events": len(rs.s.events)}
+                           "error": rs.s.error, "events": rs.s.n_events}
         return '{"type":"state",' + dumps(snap)[1:]
 
     def _publish(self, now: float, force_sid: str | None = None) -> None:
@@ -206,7 +302,7 @@ class Host:
             force = rs.s.id == force_sid or rs.prompt_ready
             if not (scheduled or idle or force):
                 continue
-            self.out_frames.append((rs.s.id, now, self._frame(rs, now), rs.pub_rate, force))
+            self.out_frames.append((rs.s.id, now, self._frame(rs, now), rs.pub_rate, force, rs.s.sim.step_count))
             rs.dirty = rs.prompt_ready = False
             rs.last_pub_wall = now
             if now >= rs.next_pub - 0.5 * period:
@@ -236,9 +332,36 @@ class Host:
     def op_stop(self) -> None:
         self.running = False
 
-    def op_create(self, sid: str, scenario: str, seed: int, twin: dict | None = None) -> dict:
+    def op_create(self, sid: str, scenario: str, seed: int, twin: dict | None = None,
+                  deadline: float | None = None) -> dict:
+        if deadline is not None and time.monotonic() > deadline:
+            raise CommandError(504, f"create: session {sid} reached the worker after the web process stopped "
+                                    "waiting for it; not created")
+        try:
+            session = Session(sid, scenario, seed, self.use_dp, twin)
+        except ConfigError as err:
+            raise CommandError(422, f"scenario: {err}") from None
         now = self.clock()
-        rs = RunningSession(Session(sid, scenario, seed, self.use_dp, twin), now)
+        rs = RunningSession(session, now)
+        self.sessions[sid] = rs
+        return rs.info(now)
+
+    def op_restore(self, sid: str, head: dict, checkpoint: dict | None, events: list, until_step: int,
+                   paused: bool, speed: float, n_events: int) -> dict:
+        """A session of a failed worker: from its checkpoint (or its seed), its log since replayed to
+        `until_step`, bit for bit (server/replay.py), beating meanwhile so this worker is not taken for hung."""
+        from server.replay import run_to
+        session = Session.restore(sid, head, checkpoint["blob"] if checkpoint else None, n_events)
+        error = next((e["result"].get("error") for e in events if e["command"].get("type") == "error"), None)
+        if error is not None:     # it had stopped on an error: up to that step, and stopped again
+            until_step = min(until_step, max(e["step"] for e in events if e["command"].get("type") == "error"))
+        run_to(session.sim, session.dp, session.dp_reason, events, until_step, tick=self._beat)
+        now = self.clock()
+        rs = RunningSession(session, now)
+        rs.paused = paused or error is not None
+        rs.speed = speed
+        rs.anchor(now)
+        session.error = error
         self.sessions[sid] = rs
         return rs.info(now)
 
@@ -261,15 +384,11 @@ class Host:
         rs = self._get(sid)
         return self._frame(rs, self.clock())
 
-    def op_events(self, sid: str, since: int = 0) -> list:
-        return self._get(sid).s.events[since:]
-
     def op_gains(self, sid: str) -> dict:
         rs = self._get(sid)
         dp = rs.s.dp
         if dp is None:
             raise CommandError(503, f"gains: not available: {rs.s.dp_reason}")
-        from server.session import _jsonable
         return _jsonable({"values": dp.gains(), "schema": dp.gain_schema(), "presets": list(dp.presets())})
 
     def op_twin_log(self, sid: str, every_s: float = 0.1) -> dict:

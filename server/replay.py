@@ -22,9 +22,8 @@ class ReplayMismatch(AssertionError):
     """A command's outcome in the replay differs from the log (the log is not from this code)."""
 
 
-def replay(events: list[dict], until_step: int | None = None) -> Simulation:
-    """Re-run the logged session up to `until_step` (default: the last logged command's step)."""
-    head = events[0]["command"]
+def start(head: dict):
+    """(sim, dp or None, reason) of a logged session's head entry {type: session, scenario, seed, dp, twin?}."""
     if head.get("type") != "session":
         raise ValueError("events: the first event must be the session's creation {type: session, scenario, seed}")
     if head.get("twin") is not None:      # an A/B twin session (server/twin.py)
@@ -34,15 +33,20 @@ def replay(events: list[dict], until_step: int | None = None) -> Simulation:
         sim, dp, reason = new_simulation(head["scenario"], head["seed"], use_dp=head.get("dp", True))
     if head.get("dp", True) and dp is None:
         raise ValueError(f"events: the log was made with the DP system, which is not available: {reason}")
-    cmds = [e for e in events[1:] if e["command"]["type"] not in REALTIME_ONLY | {"error"}]
-    if until_step is None:
-        until_step = max([e["step"] for e in cmds], default=0)
+    return sim, dp, reason
+
+
+def run_to(sim: Simulation, dp, reason: str, events: list[dict], until_step: int, tick=None) -> Simulation:
+    """Apply the logged simulation commands at their step indices while stepping to `until_step`.
+    tick(): called every 100 steps (a worker's heartbeat while it restores a session)."""
+    cmds = [e for e in events if e["command"]["type"] not in REALTIME_ONLY | {"error", "session"}]
     i = 0
     while True:
         while i < len(cmds) and cmds[i]["step"] <= sim.step_count:
             e = cmds[i]
             if e["step"] < sim.step_count:
-                raise ValueError(f"events: step indices must not decrease (event {i + 1} at step {e['step']})")
+                raise ValueError(f"events: step indices must not decrease (event {i + 1} at step {e['step']}, "
+                                 f"the simulation is at step {sim.step_count})")
             try:
                 apply_command(sim, dp, e["command"], reason)
                 ok = True
@@ -55,6 +59,17 @@ def replay(events: list[dict], until_step: int | None = None) -> Simulation:
         if sim.step_count >= until_step:
             return sim
         sim.step()
+        if tick is not None and sim.step_count % 100 == 0:
+            tick()
+
+
+def replay(events: list[dict], until_step: int | None = None) -> Simulation:
+    """Re-run the logged session up to `until_step` (default: the last logged command's step)."""
+    sim, dp, reason = start(events[0]["command"])
+    if until_step is None:
+        until_step = max([e["step"] for e in events[1:] if e["command"]["type"] not in REALTIME_ONLY],
+                         default=0)
+    return run_to(sim, dp, reason, events[1:], until_step)
 
 
 def main(argv: list[str] | None = None) -> int:

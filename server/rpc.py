@@ -16,6 +16,7 @@ import asyncio
 import itertools
 import logging
 import threading
+import time
 import traceback
 from collections.abc import Callable
 from typing import Any
@@ -34,6 +35,7 @@ class Channel:
         self.on_event = on_event
         self.on_exit = on_exit
         self.alive = True
+        self.last_heard = time.monotonic()   # set by the reader thread: the worker heartbeat's clock
         self._ids = itertools.count(1)
         self._pending: dict[int, tuple[asyncio.Future, Callable[[Any], None] | None]] = {}
         self._send_lock = threading.Lock()   # sends come from the loop and from to_thread (large exports)
@@ -97,6 +99,7 @@ class Channel:
                 msg = self.conn.recv()
             except (EOFError, OSError, TypeError):
                 break
+            self.last_heard = time.monotonic()
             try:
                 self.loop.call_soon_threadsafe(self._on_message, msg)
             except RuntimeError:      # the loop is closed (shutdown)

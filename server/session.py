@@ -8,12 +8,15 @@ from __future__ import annotations
 
 import logging
 import math
+import pickle
 from typing import Any
 
+import cloudpickle
 import numpy as np
 
 from server.commands import NEEDS_DP, REALTIME_ONLY
 from server.errors import CommandError
+from server.presets import check_gain_set
 from sim.config import ConfigError
 from sim.simulation import Simulation
 
@@ -110,7 +113,7 @@ def _apply(sim: Simulation, dp: Any, kind: str, c: dict) -> Any:
         dp.set_setpoint(c["north"], c["east"], math.radians(c["heading_deg"]))
         return {"north": c["north"], "east": c["east"], "heading_deg": c["heading_deg"]}
     if kind == "gains":
-        return dp.set_gains(c["group"], c["values"])
+        return _apply_gain_set(dp, {c["group"]: c["values"]}, prefix="values.")[c["group"]]
     if kind == "preset":
         gains = c.get("gains")
         if gains is not None:                    # a preset saved on the server, resolved into the log
@@ -120,7 +123,10 @@ def _apply(sim: Simulation, dp: Any, kind: str, c: dict) -> Any:
             raise CommandError(404, f"name: unknown preset {c['name']!r} (allowed: {', '.join(presets)})")
         return {"controller": dp.set_gains("controller", {"preset": c["name"]})}
     if kind == "allocation":
-        dp.set_allocator(c["method"], c.get("alpha_max_deg"))
+        try:
+            dp.set_allocator(c["method"], c.get("alpha_max_deg"))
+        except ValueError as err:       # the fields are valid (checked before): refused in this session's state
+            raise CommandError(409, str(err) if str(err).startswith("allocation") else f"allocation: {err}") from None
         return {"method": c["method"], "alpha_max_deg": c.get("alpha_max_deg")}
     if kind == "joystick":
         if dp is not None:
@@ -149,16 +155,28 @@ def _apply(sim: Simulation, dp: Any, kind: str, c: dict) -> Any:
     raise CommandError(400, f"type: unknown command type {kind!r}")
 
 
-def _apply_gain_set(dp: Any, gains: dict) -> dict:
-    """A named gain set {group: {name: value}} (a preset). Groups are applied in a fixed order."""
+def _apply_gain_set(dp: Any, gains: dict, prefix: str = "gains.{group}.") -> dict:
+    """A gain set {group: {name: value}} (a gains command, a preset), groups in a fixed order. Each value
+    is checked against the DP system's schema first (422 naming it and its range); what the DP system
+    refuses beyond that is the combination with the gains it has (e.g. an unstable closed loop): 409."""
+    schema = getattr(dp, "_gain_schema_cache", None)
+    if schema is None:                       # ~20 ms to build, and fixed for the DP system's life
+        schema = dp._gain_schema_cache = _jsonable(dp.gain_schema())
+    check_gain_set(gains, schema, ranges=True, prefix=prefix)
     applied = {}
     for group in sorted(gains):
-        applied[group] = dp.set_gains(group, gains[group])
+        try:
+            applied[group] = dp.set_gains(group, gains[group])
+        except ValueError as err:
+            raise CommandError(409, f"gains: {group}: refused with the present gains: {err}") from None
     return applied
 
 
 class Session:
-    """The simulation of one session plus its log. Owned by one worker (server/host.py)."""
+    """The simulation of one session plus its log. Owned by one worker (server/host.py).
+
+    `events` holds the entries logged since the worker last shipped them to the web process, which
+    keeps the log (server/engine.py); `n_events` counts them all."""
 
     def __init__(self, sid: str, scenario: str, seed: int, use_dp: bool = True, twin: dict | None = None):
         self.id = sid
@@ -170,12 +188,39 @@ class Session:
             self.sim, self.dp, self.dp_reason = new_simulation(scenario, seed, use_dp)
         self.scenario = self.sim.scenario.name
         self.seed = int(seed)
-        self.events: list[dict] = [{
-            "step": 0, "t": 0.0,
-            "command": {"type": "session", "scenario": scenario, "seed": self.seed, "dp": self.dp is not None,
-                        **({"twin": twin} if twin is not None else {})},
-            "result": {"ok": True}}]
+        self.events: list[dict] = []
+        self.n_events = 0
         self.error: str | None = None
+        self._log(0, 0.0, {"type": "session", "scenario": scenario, "seed": self.seed, "dp": self.dp is not None,
+                           **({"twin": twin} if twin is not None else {})}, {"ok": True})
+
+    @classmethod
+    def restore(cls, sid: str, head: dict, checkpoint: bytes | None, n_events: int) -> Session:
+        """The session of a failed worker, from its checkpoint (or from the seed), before its log since
+        is replayed (server/replay.py). Nothing is logged: the log is the web process's already."""
+        self = cls.__new__(cls)
+        self.id = sid
+        self.twin = head.get("twin")
+        if checkpoint is not None:
+            self.sim, self.dp, self.dp_reason = pickle.loads(checkpoint)
+        else:
+            from server.replay import start
+            self.sim, self.dp, self.dp_reason = start(head)
+        self.scenario = self.sim.scenario.name
+        self.seed = int(head["seed"])
+        self.events = []
+        self.n_events = n_events
+        self.error = None
+        return self
+
+    def checkpoint(self) -> bytes:
+        """The whole simulation and DP system, pickled: restored, it steps on bit for bit. cloudpickle,
+        because parts of the DP system hold closures the standard pickle refuses."""
+        return cloudpickle.dumps((self.sim, self.dp, self.dp_reason), protocol=pickle.HIGHEST_PROTOCOL)
+
+    def _log(self, step: int, t: float, cmd: dict, result: dict) -> None:
+        self.events.append({"step": step, "t": t, "command": cmd, "result": result})
+        self.n_events += 1
 
     def apply(self, cmd: dict) -> Any:
         """Apply and log a simulation command at the current step index (before the next step)."""
@@ -183,15 +228,16 @@ class Session:
         try:
             result = apply_command(self.sim, self.dp, cmd, self.dp_reason)
         except CommandError as err:
-            self.events.append({"step": step, "t": t, "command": cmd,
-                                "result": {"ok": False, "status": err.status, "error": err.message}})
+            self._log(step, t, cmd, {"ok": False, "status": err.status, "error": err.message})
             raise
-        self.events.append({"step": step, "t": t, "command": cmd, "result": {"ok": True, "value": result}})
+        self._log(step, t, cmd, {"ok": True, "value": result})
         return result
 
     def log_realtime(self, cmd: dict, result: Any) -> None:
-        self.events.append({"step": self.sim.step_count, "t": self.sim.t, "command": cmd,
-                            "result": {"ok": True, "value": result}})
+        self._log(self.sim.step_count, self.sim.t, cmd, {"ok": True, "value": result})
+
+    def log_error(self, message: str) -> None:
+        self._log(self.sim.step_count, self.sim.t, {"type": "error"}, {"ok": False, "error": message})
 
     @property
     def mode(self) -> str:

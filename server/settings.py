@@ -13,10 +13,10 @@ import os
 from pathlib import Path
 from typing import Literal
 
-from pydantic import AliasChoices, Field, field_validator
+from pydantic import AliasChoices, Field, model_validator
 from pydantic_settings import BaseSettings, CliImplicitFlag, CliSuppress, SettingsConfigDict
 
-from sim.config import scenario_names
+from sim.config import scenario_names, use_config_dir
 
 ROOT = Path(__file__).resolve().parent.parent
 Hdri = Literal["apartment", "city", "dawn", "forest", "lobby", "night", "park", "studio", "sunset", "warehouse"]
@@ -39,20 +39,36 @@ class Settings(BaseSettings):
     max_sessions: int = Field(100, ge=1, le=100_000, description="session limit (429 beyond it)")
     workers: int = Field(min(2, os.cpu_count() or 1), ge=1, le=64,
                          description="session worker processes (default: the cores, at most 2)")
-    allow_origin: list[str] = Field([], description="extra websocket Origin to accept (repeatable); by default "
-                                                    "only the same host")
+    allow_origin: list[str] = Field([], description="extra Origin to accept on websockets and REST writes "
+                                                    "(repeatable; * = any); by default only the same host")
+    allow_host: list[str] = Field([], description="extra Host name to serve (repeatable; * = any); by default "
+                                                  "only loopback names and --host (stops DNS rebinding)")
+    instructor_token: str | None = Field(None, min_length=16, max_length=256,
+                                         description="a token that steers every session and writes every preset "
+                                                     "(X-Control-Token); none by default")
     idle_timeout: float = Field(1800.0, ge=0.0, description="remove a session after this many seconds without "
                                                             "clients or commands (0 = never)")
+    config_dir: Path | None = Field(None, description="take vessels/ and scenarios/ from this directory instead "
+                                                      "of config/")
     presets_file: Path | None = Field(None, description="keep saved gain presets in this JSON file")
+    max_presets: int = Field(100, ge=0, le=10_000, description="most user presets kept (409 beyond)")
+    max_body: int = Field(64 * 1024, ge=1024, le=16 * 1024 * 1024,
+                          description="largest REST request body [bytes] (413 beyond)")
+    ws_rate: float = Field(30.0, ge=1.0, le=1000.0, description="websocket messages per second a client may send "
+                                                                "(sustained; excess ones get an error reply)")
+    ws_burst: int = Field(60, ge=1, le=10_000, description="websocket messages a client may send at once")
     log_level: Literal["debug", "info", "warning", "error"] = Field("info", description="log level")
     # For tests and debugging, not in --help: sessions in threads of this process, no DP system.
     worker_mode: CliSuppress[Literal["process", "thread"]] = "process"
     dp: CliSuppress[bool] = True
     web_dir: CliSuppress[Path] = ROOT / "web"
 
-    @field_validator("scenario")
-    @classmethod
-    def _known_scenario(cls, name: str) -> str:
-        if name not in scenario_names():
-            raise ValueError(f"unknown scenario {name!r} (allowed: {', '.join(scenario_names())})")
-        return name
+    @model_validator(mode="after")
+    def _known_scenario(self) -> Settings:
+        if self.config_dir is not None:
+            if not (self.config_dir / "scenarios").is_dir():
+                raise ValueError(f"config_dir: {self.config_dir} has no scenarios/ directory")
+            use_config_dir(self.config_dir)
+        if self.scenario not in scenario_names():
+            raise ValueError(f"scenario: unknown scenario {self.scenario!r} (allowed: {', '.join(scenario_names())})")
+        return self

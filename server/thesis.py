@@ -15,6 +15,7 @@ from typing import Annotated
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from server.commands import Int
 from server.errors import CommandError
 from server.tasks import spawn
 from sim.config import F
@@ -25,8 +26,8 @@ MAX_JOBS_KEPT = 4
 
 class ThesisRunRequest(BaseModel):
     """The arguments of `python -m sim.experiments.rudder_step` (its defaults when omitted)."""
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
-    seed: int = F(1, 0, 2**31 - 1, "", "seed of the sensor noise")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True)
+    seed: Int = F(1, 0, 2**31 - 1, "", "seed of the sensor noise")
     duration: float = F(60.0, 4.0, 120.0, "s", "length of each run")
     alpha_max: list[Annotated[float, Field(ge=0.0, le=45.0)]] = Field(
         [0.0, 10.0, 20.0, 32.0], min_length=1, max_length=6, json_schema_extra={"unit": "deg"},

@@ -5,7 +5,9 @@ ConfigError naming the file, the field and that range.
 """
 from __future__ import annotations
 
+import os
 import tomllib
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
@@ -15,8 +17,19 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from sim.names import AllocationMethod, Mode, SensorFaultMode
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
-VESSEL_DIR = CONFIG_DIR / "vessels"
-SCENARIO_DIR = CONFIG_DIR / "scenarios"
+# Vessels and scenarios may come from another directory (DP_CONFIG_DIR, `python -m server --config-dir`);
+# read from the environment so the server's spawned worker processes see the same files.
+_SCENARIO_ROOT = Path(os.environ.get("DP_CONFIG_DIR") or CONFIG_DIR)
+VESSEL_DIR = _SCENARIO_ROOT / "vessels"
+SCENARIO_DIR = _SCENARIO_ROOT / "scenarios"
+
+
+def use_config_dir(path: str | Path) -> None:
+    """Take vessels/ and scenarios/ from `path` from now on, in this process and the ones it starts."""
+    global VESSEL_DIR, SCENARIO_DIR, _catalog
+    os.environ["DP_CONFIG_DIR"] = str(Path(path).resolve())
+    VESSEL_DIR, SCENARIO_DIR = Path(path) / "vessels", Path(path) / "scenarios"
+    _catalog = None
 
 
 class ConfigError(ValueError):
@@ -326,13 +339,35 @@ def _read_toml(path: Path) -> dict:
         raise ConfigError(f"{path}: no such file") from None
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"{path}: malformed TOML: {err}") from None
+    except UnicodeDecodeError as err:          # a binary file: tomllib decodes before it parses
+        raise ConfigError(f"{path}: not UTF-8 text (byte {err.start}: {err.reason}); TOML files are text") from None
+    except OSError as err:
+        raise ConfigError(f"{path}: cannot be read: {err.strerror or err}") from None
 
 
 def load_vessel(name_or_path: str | Path = "cybership2") -> Vessel:
     path = Path(name_or_path)
     if path.suffix != ".toml":
         path = VESSEL_DIR / f"{name_or_path}.toml"
-    return validate(Vessel, _read_toml(path), str(path))
+    vessel = validate(Vessel, _read_toml(path), str(path))
+    check_vessel(vessel, str(path))
+    return vessel
+
+
+def check_vessel(v: Vessel, source: str = "") -> None:
+    """Cross-field checks: the mass matrix M of Lindegaard (2003) eq. (2.66) must be positive definite
+    (M = Mᵀ > 0, Fossen (2005) eq. (138)), or ν̇ = M⁻¹(...) has no meaning. Surge is m − X_u̇ > 0 by the
+    field ranges; the sway-yaw block [[m − Y_v̇, m x_G − Y_ṙ], [m x_G − N_v̇, I_z − N_ṙ]] is checked here
+    (its symmetric part, since Y_ṙ and N_v̇ are given separately)."""
+    m, a = v.rigid_body, v.added_mass
+    m22 = m.mass - a.y_vdot
+    m23 = 0.5 * ((m.mass * m.xg - a.y_rdot) + (m.mass * m.xg - a.n_vdot))
+    m33 = m.iz - a.n_rdot
+    det = m22 * m33 - m23 * m23
+    if det <= 0.0:
+        raise ConfigError(f"{source}: added_mass: the mass matrix is not positive definite (sway-yaw determinant "
+                          f"(m - Y_vdot)(I_z - N_rdot) - (m x_G - Y_rdot)^2 = {det:g} kg^2 m^2, must be > 0); "
+                          "check rigid_body.xg, added_mass.y_rdot and added_mass.n_vdot")
 
 
 def scenario_names() -> list[str]:
@@ -363,3 +398,53 @@ def check_scenario(scen: Scenario, source: str = "") -> None:
     if not (VESSEL_DIR / f"{scen.vessel}.toml").exists():
         raise ConfigError(f"{source}: vessel: unknown vessel '{scen.vessel}' "
                           f"(allowed: {', '.join(sorted(p.stem for p in VESSEL_DIR.glob('*.toml')))})")
+
+
+# --------------------------------------------------------------------------- the catalogue
+
+@dataclass
+class Catalog:
+    """Every configuration file under config/, validated in full once: the valid scenarios and vessels,
+    and the invalid files with their reason (one line each: file, field, allowed range)."""
+    scenarios: dict[str, Scenario] = field(default_factory=dict)
+    vessels: dict[str, Vessel] = field(default_factory=dict)
+    invalid: list[dict] = field(default_factory=list)     # {"kind", "name", "file", "error"}
+
+
+_catalog: Catalog | None = None
+
+
+def catalog(refresh: bool = False) -> Catalog:
+    """The catalogue of config/ (loaded on first use; refresh=True reads the files again). A bad file
+    is skipped (the server logs one line for it, never a traceback) and the others are served; a
+    scenario whose vessel is invalid is invalid too, so no session ever meets a bad vessel at creation."""
+    global _catalog
+    if _catalog is not None and not refresh:
+        return _catalog
+    cat = Catalog()
+    for path in sorted(VESSEL_DIR.glob("*.toml")):
+        try:
+            cat.vessels[path.stem] = load_vessel(path)
+        except ConfigError as err:
+            cat.invalid.append({"kind": "vessel", "name": path.stem, "file": _shown(path),
+                                "error": str(err).replace(str(path), _shown(path))})
+    bad_vessels = {b["name"]: b["error"] for b in cat.invalid}
+    for path in sorted(SCENARIO_DIR.glob("*.toml")):
+        try:
+            scen = load_scenario(path)
+            if scen.vessel in bad_vessels:
+                raise ConfigError(f"{path}: vessel: '{scen.vessel}' is invalid: {bad_vessels[scen.vessel]}")
+            cat.scenarios[path.stem] = scen
+        except ConfigError as err:
+            cat.invalid.append({"kind": "scenario", "name": path.stem, "file": _shown(path),
+                                "error": str(err).replace(str(path), _shown(path))})
+    _catalog = cat
+    return cat
+
+
+def _shown(path: Path) -> str:
+    """The file as a user names it: relative to the repository when it is in it."""
+    try:
+        return str(path.resolve().relative_to(CONFIG_DIR.parent))
+    except ValueError:
+        return str(path)

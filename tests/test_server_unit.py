@@ -14,7 +14,7 @@ from server.commands import CommandError, parse_command
 from server.host import Host
 from server.hull import hull_mesh, quat_from_euler, rotate, vessel_pose
 from server.replay import ReplayMismatch, replay
-from server.routes.stream import origin_allowed
+from server.guard import origin_allowed
 from server.session import Session, apply_command, joystick_capacity, new_simulation
 from server.streaming import ClientStream
 
@@ -248,13 +248,20 @@ def test_openapi_describes_every_body_and_response():
                 assert body and body["$ref"].split("/")[-1] in schemas, f"{where}: no request-body schema"
             ok = [c for code, c in op["responses"].items() if code.startswith("2")]
             assert ok and all(c.get("content") for c in ok), f"{where}: success answer not described"
-            for code in ("422", "4XX"):   # errors are {"detail": "<field>: ..."}, not FastAPI's list
-                ref = op["responses"][code]["content"]["application/json"]["schema"]["$ref"]
-                assert ref.endswith("/ErrorDetail"), f"{where}: {code} is {ref}"
+            codes = set(op["responses"])
+            assert "421" in codes and not {"4XX", "5XX", "default"} & codes, f"{where}: {sorted(codes)}"
+            if method in ("post", "delete"):     # the guard's refusals (server/guard.py) are documented
+                assert {"403", "413"} <= codes, f"{where}: {sorted(codes)}"
+            for code, c in op["responses"].items():   # errors are {"detail": "<field>: ..."}, not FastAPI's list
+                if code[0] in "45" and where != "GET /api/health":
+                    ref = c["content"]["application/json"]["schema"]["$ref"]
+                    assert ref.endswith("/ErrorDetail"), f"{where}: {code} is {ref}"
     assert posts >= 16        # sessions, 13 commands, presets, thesis run
     assert "HTTPValidationError" not in schemas
     mode = spec["paths"]["/api/sessions/{sid}/commands/mode"]["post"]
     assert mode["security"] == [{"ControlToken": []}]
+    assert {"401", "403", "404", "409", "422", "429", "503", "504"} <= set(mode["responses"])
+    assert "$defs" not in json.dumps(spec)
     assert schemas["ModeCmd"]["properties"]["mode"]["enum"][0] == "standby"
 
 

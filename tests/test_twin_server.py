@@ -73,7 +73,7 @@ def test_sway_step_twin_one_clock_same_sea_and_ratio_from_the_log(srv, http):
         assert f["environment"] == f["b"]["environment"]
     assert len({f["environment"]["waves"]["elevation"] for f in frames}) > 5     # a moving sea
     # an allocation change would end the comparison: refused, naming the field
-    r = command(http, s, "allocation", {"method": "qp"}, status=422)
+    r = command(http, s, "allocation", {"method": "qp"}, status=409)
     assert r["detail"].startswith("allocation:")
     command(http, s, "pause", {})
     state = http.get(f"/api/sessions/{s['id']}/state").json()

@@ -27,9 +27,10 @@ from server.commands import (
     canonical,
 )
 from server.deps import ControlledSession, ServicesDep, SessionDep
-from server.errors import CommandError
+from server.errors import CommandError, responses
 
-router = APIRouter(prefix="/api/sessions/{sid}/commands", tags=["commands"])
+router = APIRouter(prefix="/api/sessions/{sid}/commands", tags=["commands"],
+                   responses=responses(401, 403, 404, 409, 422, 429, 503, 504))
 
 # The commands whose fields all have defaults: their body may be left out.
 PauseBody = Annotated[PauseCmd, Body(default_factory=PauseCmd)]

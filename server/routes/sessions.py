@@ -2,23 +2,31 @@
 and the DP system's gains (docs/architecture.md "Server API")."""
 from __future__ import annotations
 
+import asyncio
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Body, Response
+import orjson
+from fastapi import APIRouter, Body, Query, Response
 from pydantic import BaseModel, Field
 
 from server.commands import CreateSession
 from server.deps import ControlledSession, EngineDep, ServicesDep, SessionDep
-from server.errors import CommandError
-from sim.config import scenario_names
+from server.errors import CommandError, responses
 
 router = APIRouter(tags=["sessions"])
+Offset = Annotated[int, Query(ge=0, le=1_000_000, description="first item of the page")]
+Limit = Annotated[int, Query(ge=1, le=500, description="items per page")]
+TOTAL = {"X-Total-Count": {"description": "items in all pages", "schema": {"type": "integer"}}}
 
 
 class ScenarioInfo(BaseModel):
     name: str
     description: str
     default: bool
+    valid: bool = Field(True, description="false: the file was skipped at start (see error)")
+    kind: str = Field("scenario", description="scenario, or vessel for an invalid vessel file")
+    file: str | None = None
+    error: str | None = Field(None, description="why the file was skipped: file, field, allowed range")
 
 
 class SessionCreated(BaseModel):
@@ -45,6 +53,9 @@ class SessionSummary(BaseModel):
     error: str | None = None
     worker: int
     twin: dict[str, Any] | None = None
+    recovering: bool = Field(False, description="being restored after its worker failed")
+    recoveries: int = Field(0, description="times it was restored after a worker failure")
+    events: int = Field(0, description="entries in its event log")
 
 
 class Deleted(BaseModel):
@@ -66,61 +77,89 @@ class Event(BaseModel):
 
 
 STATE_SCHEMA = {"type": "object", "description": "the latest state frame (docs/architecture.md \"Snapshot\")"}
+EVENT_HEADERS = {"X-Total-Count": {"description": "entries logged in all", "schema": {"type": "integer"}},
+                 "X-First-Index": {"description": "the oldest entry still in memory (older ones are gone)",
+                                   "schema": {"type": "integer"}},
+                 "X-Next-Since": {"description": "`since` of the next page", "schema": {"type": "integer"}}}
+
+
+def page_response(items: list, headers: dict) -> Response:
+    return Response(orjson.dumps(items), media_type="application/json",
+                    headers={k: str(v) for k, v in headers.items()})
 
 
 @router.get("/api/scenarios")
 async def list_scenarios(svc: ServicesDep) -> list[ScenarioInfo]:
+    """The scenarios to start a session from; invalid configuration files are listed too (valid: false),
+    with the reason they were skipped."""
     return svc.scenarios
 
 
-@router.post("/api/sessions", status_code=201, responses={429: {"description": "the session limit is reached"}})
+@router.post("/api/sessions", status_code=201, responses=responses(422, 429, 503, 504))
 async def create_session(body: Annotated[CreateSession, Body(default_factory=CreateSession)],
                          svc: ServicesDep) -> SessionCreated:
     """Start a session (a single run or an A/B twin); its control token is in the answer, only here."""
     name = body.scenario or svc.settings.scenario
-    if name not in scenario_names():
-        raise CommandError(422, f"scenario: unknown scenario {name!r} (allowed: {', '.join(scenario_names())})")
+    valid = [s["name"] for s in svc.scenarios if s["valid"] and s["kind"] == "scenario"]
+    if name not in valid:
+        bad = next((s for s in svc.scenarios if s["name"] == name and s["kind"] == "scenario"), None)
+        why = f"invalid: {bad['error']}" if bad else f"unknown scenario {name!r} (allowed: {', '.join(valid)})"
+        raise CommandError(422, f"scenario: {why}")
     twin = body.twin.model_dump() if body.twin is not None else None
     rec = await svc.engine.create(name, body.seed, twin)
     return SessionCreated(id=rec.id, control_token=rec.token, scenario=name, seed=body.seed,
                           ws=f"/ws/sessions/{rec.id}", twin=twin)
 
 
-@router.get("/api/sessions")
-async def list_sessions(engine: EngineDep) -> list[SessionSummary]:
+@router.get("/api/sessions", responses={200: {"headers": TOTAL}})
+async def list_sessions(engine: EngineDep, offset: Offset = 0, limit: Limit = 100) -> list[SessionSummary]:
+    """The sessions running, a page at a time (X-Total-Count: all of them)."""
     infos = await engine.summaries()
-    return [engine.summary(rec, infos.get(sid)) for sid, rec in list(engine.sessions.items())]
+    recs = list(engine.sessions.values())
+    rows = [engine.summary(rec, infos.get(rec.id)) for rec in recs[offset:offset + limit]]
+    return page_response(rows, {"X-Total-Count": len(recs)})
 
 
-@router.get("/api/sessions/{sid}")
+@router.get("/api/sessions/{sid}", responses=responses(404, 503, 504))
 async def get_session(rec: SessionDep, engine: EngineDep) -> SessionSummary:
-    info = await engine.request(rec.worker, "summary")
-    return engine.summary(rec, info.get(rec.id))
+    info = rec.info
+    if not rec.recovering:
+        info = (await engine.request(rec.worker, "summary")).get(rec.id, rec.info)
+    return engine.summary(rec, info)
 
 
 @router.get("/api/sessions/{sid}/state", response_class=Response,
-            responses={200: {"content": {"application/json": {"schema": STATE_SCHEMA}}}})
+            responses={200: {"content": {"application/json": {"schema": STATE_SCHEMA}}}, **responses(404, 503, 504)})
 async def get_state(rec: SessionDep, engine: EngineDep) -> Response:
     """The latest state frame, as the websocket sends it (the worker's JSON text, passed through)."""
-    return Response(await engine.request(rec.worker, "state", sid=rec.id), media_type="application/json")
+    return Response(await engine.session_request(rec, "state"), media_type="application/json")
 
 
-@router.delete("/api/sessions/{sid}")
+@router.delete("/api/sessions/{sid}", responses=responses(401, 403, 404))
 async def delete_session(rec: ControlledSession, engine: EngineDep) -> Deleted:
     await engine.delete(rec.id)
     return Deleted(deleted=rec.id)
 
 
-@router.get("/api/sessions/{sid}/events")
-async def get_events(rec: SessionDep, engine: EngineDep, since: int = 0) -> list[Event]:
-    """The event log from entry `since` on: enough to replay the session from its seed (server/replay.py)."""
-    return await engine.request(rec.worker, "events", sid=rec.id, since=max(0, since))
+@router.get("/api/sessions/{sid}/events", responses={200: {"headers": EVENT_HEADERS}, **responses(401, 403, 404)})
+async def get_events(rec: ControlledSession, engine: EngineDep,
+                     since: Annotated[int, Query(ge=0, le=2**62, description="index of the first entry")] = 0,
+                     limit: Annotated[int, Query(ge=1, le=5000, description="entries per page")] = 1000
+                     ) -> list[Event]:
+    """The event log from entry `since` on, a page at a time: enough to replay the session from its seed
+    (server/replay.py). Needs the session's control token (or the instructor's). The server keeps the
+    latest entries of each session in memory; X-First-Index says which is the oldest still there."""
+    rows, first = engine.events(rec, since, limit)
+    nxt = max(since, first) + len(rows)
+    body = await asyncio.to_thread(orjson.dumps, rows)     # a large page never holds up the frames
+    return Response(body, media_type="application/json",
+                    headers={"X-Total-Count": str(rec.log_count), "X-First-Index": str(first),
+                             "X-Next-Since": str(nxt)})
 
 
-@router.get("/api/sessions/{sid}/gains", tags=["gains"])
+@router.get("/api/sessions/{sid}/gains", tags=["gains"], responses=responses(404, 503, 504))
 async def get_gains(rec: SessionDep, svc: ServicesDep) -> Gains:
     """The gains of the session's DP system, their schema (units, ranges) and the preset names."""
-    out = await svc.engine.request(rec.worker, "gains", sid=rec.id)
-    svc.gain_schema = out["schema"]
-    out["presets"] = list(dict.fromkeys(list(out["presets"]) + [p["name"] for p in svc.presets.list()]))
+    out = await svc.engine.session_request(rec, "gains")
+    out["presets"] = list(dict.fromkeys(list(out["presets"]) + svc.presets.names()))
     return out

@@ -1,12 +1,17 @@
 """WS /ws/sessions/{sid}?rate=20&token=...: state frames out, commands in (docs/architecture.md
-"Server API"). Without the token a connection watches only. The Origin must be this host."""
+"Server API"). Without the token a connection watches only. The Origin must be this host (and the
+Host one the server answers to: server/guard.py).
+
+Every message gets an answer: an ack, or an error naming what was wrong. A client may send --ws-rate
+messages per second (--ws-burst at once); the excess is answered with a rate-limit error and never
+parsed, so a flood costs its sender, not the other clients. Messages are at most MAX_WS_MESSAGE bytes
+and nested at most MAX_JSON_DEPTH deep, checked before they are parsed."""
 from __future__ import annotations
 
 import asyncio
 import contextlib
 import json
 import logging
-from urllib.parse import urlsplit
 
 from fastapi import APIRouter, WebSocket
 from pydantic import ValidationError
@@ -16,21 +21,15 @@ from server.commands import COMMANDS, MAX_RATE, SubscribeMsg, parse_command
 from server.deps import Services, ServicesDep
 from server.engine import SessionRecord
 from server.errors import CommandError, validation_detail
+from server.guard import origin_allowed
+from server.limits import MAX_JSON_DEPTH, MAX_WS_MESSAGE, TokenBucket, json_too_deep
 from server.streaming import ClientStream
 from server.tasks import spawn
 
 log = logging.getLogger("server.stream")
 router = APIRouter()
 ACK_TIMEOUT_S = 15.0
-
-
-def origin_allowed(origin: str | None, host: str | None, allowed: list[str] | tuple[str, ...]) -> bool:
-    """Same-host only: the Origin's host:port must be the Host the client connected to (or listed)."""
-    if origin is None:
-        return True                       # not a browser (browsers always send Origin on websockets)
-    if origin in allowed or "*" in allowed:
-        return True
-    return host is not None and urlsplit(origin).netloc.lower() == host.lower()
+__all__ = ["router", "origin_allowed"]
 
 
 @router.websocket("/ws/sessions/{sid}")
@@ -52,7 +51,7 @@ async def ws_session(websocket: WebSocket, sid: str, svc: ServicesDep, rate: flo
         used = min(max(rate, 0.5), MAX_RATE) if rate == rate else 20.0
         notes.append(f"rate: {rate:g} Hz is outside the allowed range [0.5, {MAX_RATE:g}] Hz; using {used:g} Hz")
         rate = used
-    can_control = rec.token_ok(token)
+    can_control = rec.token_ok(token) or svc.is_instructor(token)
     if token is not None and not can_control:
         notes.append(f"token: does not match the control token of session {sid}; this connection can watch "
                      "but not steer")
@@ -68,11 +67,19 @@ async def ws_session(websocket: WebSocket, sid: str, svc: ServicesDep, rate: flo
     client.send_message({"type": "hello", "session": sid, "rate": rate, "control": can_control,
                          "dp": engine.dp_available})
     sender = spawn(client.run_sender(), name=f"ws-sender-{client.id}")
+    bucket = TokenBucket(svc.settings.ws_rate, svc.settings.ws_burst)
     try:
         while not client.closed and not client.session_gone:
+            await client.room()        # replies not taken yet hold up reading this client, no one else
             msg = await websocket.receive()
             if msg["type"] == "websocket.disconnect":
                 break
+            if not bucket.take():
+                client.rate_limited += 1
+                client.send_message({"type": "error", "message": f"rate limit: more than {svc.settings.ws_rate:g} "
+                                     f"messages per second (burst {svc.settings.ws_burst}) from this connection; "
+                                     "message ignored"})
+                continue
             text = msg.get("text")
             if text is None and msg.get("bytes") is not None:
                 try:
@@ -80,7 +87,11 @@ async def ws_session(websocket: WebSocket, sid: str, svc: ServicesDep, rate: flo
                 except UnicodeDecodeError:
                     client.send_message({"type": "error", "message": "message: not UTF-8 text"})
                     continue
-            await handle_message(svc, rec, client, text or "")
+            try:
+                await handle_message(svc, rec, client, text or "")
+            except Exception as err:     # a bug must cost one message, not the connection
+                log.exception("websocket message of session %s failed", rec.id)
+                client.send_message({"type": "error", "message": f"internal error: {type(err).__name__}"})
     except (WebSocketDisconnect, RuntimeError):
         pass
     finally:
@@ -96,9 +107,17 @@ async def ws_session(websocket: WebSocket, sid: str, svc: ServicesDep, rate: flo
 
 
 async def handle_message(svc: Services, rec: SessionRecord, client: ClientStream, text: str) -> None:
+    if len(text) > MAX_WS_MESSAGE:
+        client.send_message({"type": "error", "message": f"message: {len(text)} characters is over the limit of "
+                                                         f"{MAX_WS_MESSAGE} (allowed range [0, {MAX_WS_MESSAGE}])"})
+        return
+    if json_too_deep(text):
+        client.send_message({"type": "error", "message": f"message: JSON nested deeper than {MAX_JSON_DEPTH} "
+                                                         "levels"})
+        return
     try:
         data = json.loads(text)
-    except ValueError as err:
+    except (ValueError, RecursionError) as err:
         client.send_message({"type": "error", "message": f"malformed JSON: {err}"})
         return
     if not isinstance(data, dict):

@@ -1,23 +1,38 @@
 """The server itself: readiness, the vessel drawn by the console, the 3D view's address, metrics."""
 from __future__ import annotations
 
-from fastapi import APIRouter, Request
+from typing import Annotated
+
+from fastapi import APIRouter, Query, Request
 from fastapi.responses import JSONResponse, Response
 from pydantic import BaseModel, Field
 
-from server.deps import EngineDep, ServicesDep
-from server.errors import CommandError
+from server.deps import ServicesDep
+from server.errors import CommandError, ErrorDetail, responses
 from server.metrics import render
-from sim.config import ConfigError, load_scenario, load_vessel, scenario_names
+from sim.config import catalog
 
 router = APIRouter(tags=["server"])
 
 
+class WorkerHealth(BaseModel):
+    index: int
+    pid: int | None
+    alive: bool
+    ready: bool
+    sessions: int
+    heard_s: float = Field(description="seconds since its last heartbeat")
+
+
 class Health(BaseModel):
     ok: bool
+    status: str = Field(description="ok, or degraded while a failed session worker is replaced")
+    degraded: list[str] = Field(description="what is wrong, while it lasts")
     workers: int = Field(description="session workers running")
     sessions: int
     dp: bool = Field(description="the DP system is part of this build")
+    worker_detail: list[WorkerHealth]
+    invalid_config: list[str] = Field(description="configuration files skipped at start (GET /api/scenarios)")
 
 
 class Hull(BaseModel):
@@ -56,28 +71,30 @@ class ViserInfo(BaseModel):
     clients: int
 
 
-@router.get("/api/health", responses={503: {"model": Health, "description": "a session worker is down"}})
-async def health(engine: EngineDep) -> Health:
-    """Readiness: every session worker is running."""
-    alive = sum(1 for w in engine.workers if w.alive)
-    body = Health(ok=alive == len(engine.workers) and alive > 0, workers=alive, sessions=len(engine.sessions),
-                  dp=engine.dp_available)
+@router.get("/api/health", responses={503: {"model": Health, "description": "a session worker is down or "
+                                                                          "being replaced"}})
+async def health(svc: ServicesDep) -> Health:
+    """Readiness: every session worker is running and beating (503 with the reason while one is replaced)."""
+    engine = svc.engine
+    h = engine.health
+    alive = sum(1 for w in h["workers"] if w["alive"])
+    body = Health(ok=h["ok"], status="ok" if h["ok"] else "degraded", degraded=h["degraded"], workers=alive,
+                  sessions=len(engine.sessions), dp=engine.dp_available, worker_detail=h["workers"],
+                  invalid_config=[b["error"] for b in svc.invalid])
     if not body.ok:
         return JSONResponse(body.model_dump(), status_code=503)
     return body
 
 
-@router.get("/api/vessel")
-async def vessel(svc: ServicesDep, scenario: str | None = None) -> VesselLayout:
+@router.get("/api/vessel", responses=responses(404, 422))
+async def vessel(svc: ServicesDep, scenario: Annotated[str | None, Query(max_length=200)] = None) -> VesselLayout:
     """Geometry and thruster layout of the vessel of a scenario (the server's default scenario when
     omitted), from its config/vessels/*.toml: what the console draws."""
     name = scenario or svc.settings.scenario
-    if name not in scenario_names():
-        raise CommandError(404, f"scenario: unknown scenario {name!r} (allowed: {', '.join(scenario_names())})")
-    try:
-        v = load_vessel(load_scenario(name).vessel)
-    except ConfigError as err:
-        raise CommandError(500, str(err)) from None
+    cat = catalog()
+    if name not in cat.scenarios:
+        raise CommandError(404, f"scenario: unknown scenario {name!r} (allowed: {', '.join(cat.scenarios)})")
+    v = cat.vessels[cat.scenarios[name].vessel]
     a = v.actuators
     mains = [Actuator(name=n, kind="main", x=xy[0], y=xy[1], omega_max=a.main.omega_max,
                       thrust_max=a.main.k_tp * a.main.omega_max ** 2, rudder=True)
@@ -88,12 +105,12 @@ async def vessel(svc: ServicesDep, scenario: str | None = None) -> VesselLayout:
                         rudder=Rudder(delta_max_deg=a.rudder.delta_max_deg, rate_max_deg=a.rudder.rate_max_deg))
 
 
-@router.get("/api/viser", responses={503: {"description": "the 3D view is off (--no-viser)"}})
+@router.get("/api/viser", responses={404: {"model": ErrorDetail, "description": "the 3D view is off (--no-viser)"}})
 async def viser_info(request: Request, svc: ServicesDep) -> ViserInfo:
     """Where the 3D view (a viser server on its own port) is, and the session it follows."""
     v = svc.viewer
     if v is None:
-        raise CommandError(503, "3D view: not running (the server was started with --no-viser)")
+        raise CommandError(404, "3D view: not running (the server was started with --no-viser)")
     host = request.url.hostname or svc.settings.host
     return ViserInfo(port=v.port, url=f"http://{host}:{v.port}/", session=svc.engine.viewer_session,
                      clients=v.client_count())

@@ -19,6 +19,7 @@ from pydantic import BaseModel
 
 from server.deps import Services, ServicesDep, SessionDep
 from server.engine import SessionRecord
+from server.errors import responses
 from server.thesis import ThesisRunRequest
 
 router = APIRouter(tags=["twin"])
@@ -49,14 +50,14 @@ def _download(body: bytes | str, media: str, name: str) -> Response:
 
 
 async def _log(svc: Services, rec: SessionRecord, every: float) -> dict:
-    return await svc.engine.request(rec.worker, "twin_log", sid=rec.id, every_s=every)
+    return await svc.engine.session_request(rec, "twin_log", every_s=every)
 
 
 def _stem(out: dict, sid: str) -> str:
     return f"twin-{out['scenario']}-seed{out['seed']}-{sid}-t{out['t']:.0f}s"
 
 
-@router.get("/api/sessions/{sid}/twin.csv", response_class=Response, responses=CSV)
+@router.get("/api/sessions/{sid}/twin.csv", response_class=Response, responses={**CSV, **responses(404, 409, 503, 504)})
 async def twin_csv(rec: SessionDep, svc: ServicesDep, every: Every = 0.1):
     """The twin's comparison as CSV (409 for a single-run session)."""
     out = await _log(svc, rec, every)
@@ -64,7 +65,7 @@ async def twin_csv(rec: SessionDep, svc: ServicesDep, every: Every = 0.1):
     return _download(text, "text/csv; charset=utf-8", _stem(out, rec.id) + ".csv")
 
 
-@router.get("/api/sessions/{sid}/twin.png", response_class=Response, responses=PNG)
+@router.get("/api/sessions/{sid}/twin.png", response_class=Response, responses={**PNG, **responses(404, 409, 503, 504)})
 async def twin_png(rec: SessionDep, svc: ServicesDep):
     """The twin's comparison plotted."""
     out = await _log(svc, rec, 0.1)
@@ -72,7 +73,7 @@ async def twin_png(rec: SessionDep, svc: ServicesDep):
     return _download(png, "image/png", _stem(out, rec.id) + ".png")
 
 
-@router.post("/api/thesis-run", status_code=202)
+@router.post("/api/thesis-run", status_code=202, responses=responses(409, 503))
 async def thesis_start(body: Annotated[ThesisRunRequest, Body(default_factory=ThesisRunRequest)],
                        svc: ServicesDep) -> JobInfo:
     """Run the thesis' Ch. 7 sway step in the background; the same request while it runs joins it,
@@ -80,23 +81,23 @@ async def thesis_start(body: Annotated[ThesisRunRequest, Body(default_factory=Th
     return svc.thesis.start(body.model_dump()).info(full=False)
 
 
-@router.get("/api/thesis-run/{jid}")
+@router.get("/api/thesis-run/{jid}", responses=responses(404))
 async def thesis_get(jid: str, svc: ServicesDep) -> JobInfo:
     """A thesis run's status, progress and, when done, its result."""
     return svc.thesis.get(jid).info()
 
 
-@router.get("/api/thesis-run/{jid}/result.json")
+@router.get("/api/thesis-run/{jid}/result.json", responses=responses(404, 409))
 async def thesis_json(jid: str, svc: ServicesDep) -> dict[str, Any]:
     """The CLI's JSON (409 until done)."""
     return svc.thesis.done(jid).payload["result"]
 
 
-@router.get("/api/thesis-run/{jid}/plot.png", response_class=Response, responses=PNG)
+@router.get("/api/thesis-run/{jid}/plot.png", response_class=Response, responses={**PNG, **responses(404, 409)})
 async def thesis_png(jid: str, svc: ServicesDep):
     return _download(svc.thesis.done(jid).payload["png"], "image/png", f"rudder_step-{jid}.png")
 
 
-@router.get("/api/thesis-run/{jid}/data.csv", response_class=Response, responses=CSV)
+@router.get("/api/thesis-run/{jid}/data.csv", response_class=Response, responses={**CSV, **responses(404, 409)})
 async def thesis_data(jid: str, svc: ServicesDep):
     return _download(svc.thesis.done(jid).payload["csv"], "text/csv; charset=utf-8", f"rudder_step-{jid}.csv")
