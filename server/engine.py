@@ -336,7 +336,7 @@ class Engine:
         return {"ok": not self.degraded and all(w.alive for w in self.workers),
                 "degraded": list(self.degraded.values()),
                 "workers": [{"index": w.index, "pid": w.pid, "alive": w.alive, "ready": w.ready.done(),
-                             "sessions": len(w.sessions),
+                             "sessions": len(w.sessions), "worker_sessions": w.stats.get("sessions"),
                              "heard_s": round(time.monotonic() - w.channel.last_heard, 3)} for w in self.workers]}
 
     # ------------------------------------------------------------------ events from the workers
@@ -425,11 +425,33 @@ class Engine:
             raise CommandError(503, f"session: {rec.id} is being restored after its worker failed; retry in a "
                                     "moment")
 
+    async def state(self, rec: SessionRecord) -> str:
+        """The session's latest state frame (JSON text); its step is one a restore must reach."""
+        text, step = await self.session_request(rec, "state")
+        rec.step = max(rec.step, step)
+        return text
+
     async def session_request(self, rec: SessionRecord, op: str, **args) -> Any:
         self._check_reachable(rec)
         return await self.request(rec.worker, op, sid=rec.id, **args)
 
     async def create(self, scenario: str, seed: int, twin: dict | None = None) -> SessionRecord:
+        """A new session on the least busy healthy worker. If that worker fails before it answers, the
+        create is tried once more on a healthy one (the replacement, with one worker)."""
+        try:
+            return await self._create_on(self._pick_worker(), scenario, seed, twin)
+        except CommandError as err:
+            if err.status != 503 or self.stopping:
+                raise
+        deadline = time.monotonic() + START_TIMEOUT_S / 4
+        while not any(w.healthy for w in self.workers):
+            if time.monotonic() > deadline:
+                raise CommandError(503, "no session worker is ready (one is being replaced after a failure); "
+                                        "retry in a few seconds")
+            await asyncio.sleep(0.1)
+        return await self._create_on(self._pick_worker(), scenario, seed, twin)
+
+    def _pick_worker(self) -> Worker:
         if len(self.sessions) >= self.max_sessions:
             raise CommandError(429, f"session limit reached: {len(self.sessions)} of {self.max_sessions} sessions "
                                     "are running; delete one (DELETE /api/sessions/{id}) or start the server "
@@ -438,7 +460,9 @@ class Engine:
         if not live:
             raise CommandError(503, "no session worker is ready (one is being replaced after a failure); retry in "
                                     "a few seconds")
-        w = min(live, key=lambda w: len(w.sessions))
+        return min(live, key=lambda w: len(w.sessions))
+
+    async def _create_on(self, w: Worker, scenario: str, seed: int, twin: dict | None) -> SessionRecord:
         sid = secrets.token_hex(4)
         while sid in self.sessions:
             sid = secrets.token_hex(4)

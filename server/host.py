@@ -380,9 +380,9 @@ class Host:
             rs.next_pub = self.clock()
             rs.dirty = True
 
-    def op_state(self, sid: str) -> str:
+    def op_state(self, sid: str) -> tuple[str, int]:
         rs = self._get(sid)
-        return self._frame(rs, self.clock())
+        return self._frame(rs, self.clock()), rs.s.sim.step_count
 
     def op_gains(self, sid: str) -> dict:
         rs = self._get(sid)

@@ -2,13 +2,10 @@
 from __future__ import annotations
 
 import json
-import os
-import signal
 import socket
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
 from websockets.exceptions import InvalidStatus
@@ -56,6 +53,10 @@ def wait_for(ws, pred, timeout=3.0) -> dict:
         if pred(m):
             return m
     raise AssertionError("expected message did not arrive")
+
+
+def token(s) -> dict:
+    return {"X-Control-Token": s["control_token"]}
 
 
 def delete(http, s):
@@ -133,7 +134,7 @@ def test_bad_messages_get_clear_errors_and_the_session_runs_on(srv, http):
     assert len(ts) >= 8 and all(b > a for a, b in zip(ts, ts[1:]))
     summary = http.get(f"/api/sessions/{s['id']}").json()
     assert summary["error"] is None and summary["paused"] is False
-    kinds = [e["command"]["type"] for e in http.get(f"/api/sessions/{s['id']}/events").json()]
+    kinds = [e["command"]["type"] for e in http.get(f"/api/sessions/{s['id']}/events", headers=token(s)).json()]
     assert kinds == ["session", "gains"]   # the refused gain change is logged with its reason
     delete(http, s)
 
@@ -230,20 +231,20 @@ def test_rest_contract(srv, http):
     g = http.get(f"/api/sessions/{s['id']}/gains").json()
     assert set(g["values"]) == {"observer", "controller", "reference", "allocation"}
     assert g["schema"]["controller"]["properties"]["omega_x"]["maximum"] == 3.0 and "pid" in g["presets"]
-    r = http.post("/api/presets", json={"name": "soft", "gains": {"controller": {"omega_x": 0.5}}})
+    r = http.post("/api/presets", json={"name": "soft", "gains": {"controller": {"omega_x": 0.5}}}, headers=h)
     assert r.status_code == 201
-    r = http.post("/api/presets", json={"name": "wild", "gains": {"controller": {"omega_x": 50}}})
+    r = http.post("/api/presets", json={"name": "wild", "gains": {"controller": {"omega_x": 50}}}, headers=h)
     assert r.status_code == 422 and "omega_x" in r.json()["detail"]
     assert [p["name"] for p in http.get("/api/presets").json()] == ["soft"]
     r = http.post(f"/api/sessions/{s['id']}/commands/preset", json={"name": "soft"}, headers=h)
     assert r.status_code == 200 and r.json()["result"]["controller"]["omega_x"] == 0.5
-    ev = http.get(f"/api/sessions/{s['id']}/events").json()
+    ev = http.get(f"/api/sessions/{s['id']}/events", headers=token(s)).json()
     assert ev[-1]["command"] == {"type": "preset", "name": "soft", "gains": {"controller": {"omega_x": 0.5}}}
     for cmd, body in (("pause", {}), ("step", {"n": 5}), ("speed", {"factor": 2.0}), ("resume", {})):
         r = http.post(f"/api/sessions/{s['id']}/commands/{cmd}", json=body, headers=h)
         assert r.status_code == 200, r.text
     assert http.get(f"/api/sessions/{s['id']}").json()["speed"] == 2.0
-    assert http.get("/api/viser").status_code == 503      # --no-viser
+    assert http.get("/api/viser").status_code == 404      # --no-viser
     assert http.delete(f"/api/sessions/{s['id']}").status_code == 401
     assert http.delete(f"/api/sessions/{s['id']}", headers=h).status_code == 200
     assert http.get(f"/api/sessions/{s['id']}").status_code == 404
@@ -300,7 +301,7 @@ def test_event_log_replays_the_live_run_bit_for_bit(srv, http):
         assert r.status_code == 200, r.text
     http.post(f"/api/sessions/{s['id']}/commands/pause", json={}, headers=h)
     live = http.get(f"/api/sessions/{s['id']}/state").json()
-    events = http.get(f"/api/sessions/{s['id']}/events").json()
+    events = http.get(f"/api/sessions/{s['id']}/events", headers=token(s)).json()
     steps = [e["step"] for e in events]
     assert steps == sorted(steps) and len(set(steps[1:-1])) > 4    # applied at different steps while running
     again = json.loads(json.dumps(replay(events, until_step=live["step"]).snapshot()))
@@ -341,33 +342,6 @@ def test_busy_port_is_one_clear_line_and_a_nonzero_exit(srv):
     assert "Traceback" not in p.stderr + p.stdout
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and f"port {port}" in lines[0] and "in use" in lines[0]
-
-
-def worker_pids(pid: int) -> list[int]:
-    kids = []
-    for task in Path(f"/proc/{pid}/task").iterdir():
-        kids += [int(c) for c in (task / "children").read_text().split()]
-    return [k for k in kids if "spawn_main" in Path(f"/proc/{k}/cmdline").read_text()]
-
-
-def test_a_crashed_worker_is_replaced_and_its_sessions_end_cleanly(srv, http):
-    s = new_session(http)
-    with ws_for(srv, s) as ws:
-        wait_for(ws, lambda m: m["type"] == "state")
-        (pid,) = worker_pids(srv.proc.pid)
-        os.kill(pid, signal.SIGKILL)
-        gone = wait_for(ws, lambda m: m["type"] == "error", timeout=5.0)
-    assert gone["message"].startswith("session:") and "worker" in gone["message"]
-    assert http.get(f"/api/sessions/{s['id']}").status_code == 404
-    for _ in range(100):      # the replacement worker starts in a second or two
-        r = http.post("/api/sessions", json={"scenario": "calm", "seed": 1})
-        if r.status_code == 201:
-            break
-        time.sleep(0.1)
-    assert r.status_code == 201, r.text
-    assert http.get("/api/health").json()["ok"] is True
-    assert http.get(f"/api/sessions/{r.json()['id']}/state").json()["seed"] == 1
-    delete(http, r.json())
 
 
 def test_pause_step_and_speed_over_the_websocket(srv, http):

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from server.commands import CommandError, parse_command
+from server.guard import origin_allowed
 from server.host import Host
 from server.hull import hull_mesh, quat_from_euler, rotate, vessel_pose
 from server.replay import ReplayMismatch, replay
-from server.guard import origin_allowed
 from server.session import Session, apply_command, joystick_capacity, new_simulation
 from server.streaming import ClientStream
 

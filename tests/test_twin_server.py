@@ -29,6 +29,10 @@ def new_twin(http, scenario="training", seed=4, twin=TWIN) -> dict:
     return r.json()
 
 
+def token(s) -> dict:
+    return {"X-Control-Token": s["control_token"]}
+
+
 def command(http, s, kind, body, status=200):
     r = http.post(f"/api/sessions/{s['id']}/commands/{kind}", json=body,
                   headers={"X-Control-Token": s["control_token"]})
@@ -95,7 +99,7 @@ def test_sway_step_twin_one_clock_same_sea_and_ratio_from_the_log(srv, http):
     assert png.headers["content-type"] == "image/png" and png.content[:8] == b"\x89PNG\r\n\x1a\n"
     assert "attachment" in png.headers["content-disposition"]
     # the event log replays the twin bit for bit from the seed
-    events = http.get(f"/api/sessions/{s['id']}/events").json()
+    events = http.get(f"/api/sessions/{s['id']}/events", headers=token(s)).json()
     assert events[0]["command"]["twin"]["b"] == {"allocation": "rudder", "alpha_max_deg": 32.0}
     again = json.loads(json.dumps(replay(events, until_step=state["step"]).snapshot()))
     for k in ("type", "session"):

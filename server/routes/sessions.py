@@ -132,7 +132,7 @@ async def get_session(rec: SessionDep, engine: EngineDep) -> SessionSummary:
             responses={200: {"content": {"application/json": {"schema": STATE_SCHEMA}}}, **responses(404, 503, 504)})
 async def get_state(rec: SessionDep, engine: EngineDep) -> Response:
     """The latest state frame, as the websocket sends it (the worker's JSON text, passed through)."""
-    return Response(await engine.session_request(rec, "state"), media_type="application/json")
+    return Response(await engine.state(rec), media_type="application/json")
 
 
 @router.delete("/api/sessions/{sid}", responses=responses(401, 403, 404))

@@ -20,7 +20,8 @@ class WorkerHealth(BaseModel):
     pid: int | None
     alive: bool
     ready: bool
-    sessions: int
+    sessions: int = Field(description="sessions this process assigned to it")
+    worker_sessions: int | None = Field(description="sessions the worker itself reported last (stats, 1 s)")
     heard_s: float = Field(description="seconds since its last heartbeat")
 
 
