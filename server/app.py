@@ -56,7 +56,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         log.error("default scenario %r is invalid; using %r instead", settings.scenario, fallback)
         settings = settings.model_copy(update={"scenario": fallback})
     engine = Engine(workers=settings.workers, max_sessions=settings.max_sessions, mode=settings.worker_mode,
-                    use_dp=settings.dp, log_level=settings.log_level.upper())
+                    use_dp=settings.dp, log_level=settings.log_level.upper(), command_rate=settings.command_rate)
     helper = Helper()
     scenarios = [{"name": n, "description": s.description, "default": n == settings.scenario, "valid": True,
                   "kind": "scenario"} for n, s in cat.scenarios.items()]

@@ -49,7 +49,8 @@ STALL_TIMEOUT_S = 5.0        # main loop without a beat this long = stuck
 SUPERVISE_PERIOD_S = 0.1
 START_TIMEOUT_S = 60.0       # a worker's imports and first DP system (a busy machine)
 LOG_KEEP = 5000              # event-log entries kept in memory per session (see the module doc)
-COMMAND_RATE = (100.0, 200)  # commands per second to one session, sustained and burst (429 beyond)
+COMMAND_RATE = 100.0         # commands per second to one session, sustained (twice that at once); 429 beyond
+MAX_IN_FLIGHT = 64           # commands of one session sent and not yet answered (costly ones queue up); 429 beyond
 
 
 @dataclass
@@ -80,7 +81,8 @@ class SessionRecord:
     info: dict | None = None          # latest summary from the worker
     recovering: bool = False
     recoveries: int = 0
-    commands: TokenBucket = field(default_factory=lambda: TokenBucket(*COMMAND_RATE))
+    in_flight: int = 0
+    commands: TokenBucket = field(default_factory=lambda: TokenBucket(COMMAND_RATE, 2 * COMMAND_RATE))
 
     def token_ok(self, token: str | None) -> bool:
         return token is not None and hmac.compare_digest(token.encode(), self.token.encode())
@@ -156,8 +158,9 @@ def _thread_worker(conn, index: int, use_dp: bool) -> None:
 class Engine:
     def __init__(self, workers: int = 2, max_sessions: int = 100, mode: str = "process",
                  use_dp: bool = True, log_level: str = "INFO", max_clients_per_session: int = 32,
-                 request_timeout: float = REQUEST_TIMEOUT_S):
+                 request_timeout: float = REQUEST_TIMEOUT_S, command_rate: float = COMMAND_RATE):
         self.n_workers = max(1, workers)
+        self.command_rate = command_rate
         self.max_sessions = max_sessions
         self.max_clients = max_clients_per_session
         self.mode = mode
@@ -303,7 +306,7 @@ class Engine:
                 "paused": rec.paused, "speed": rec.speed, "n_events": rec.log_count}
         if not why:
             try:
-                await w.channel.call("restore", args, timeout=self.request_timeout, in_thread=True)
+                await w.channel.call("restore", args, timeout=self.request_timeout)
             except CommandError as err:
                 why = err.message
         if why:
@@ -466,7 +469,8 @@ class Engine:
         sid = secrets.token_hex(4)
         while sid in self.sessions:
             sid = secrets.token_hex(4)
-        rec = SessionRecord(sid, secrets.token_urlsafe(18), scenario, seed, w, twin)
+        rec = SessionRecord(sid, secrets.token_urlsafe(18), scenario, seed, w, twin,
+                            commands=TokenBucket(self.command_rate, 2 * self.command_rate))
         # Reserve the slot before awaiting, so concurrent creates respect the limit.
         self.sessions[sid] = rec
         w.sessions.add(sid)
@@ -537,17 +541,22 @@ class Engine:
 
     def submit_command(self, rec: SessionRecord, cmd: dict) -> asyncio.Future:
         self._check_reachable(rec)
+        if rec.in_flight >= MAX_IN_FLIGHT:
+            raise CommandError(429, f"{cmd['type']}: {rec.in_flight} commands of session {rec.id} are still being "
+                                    "applied; wait for their answers")
         if not rec.commands.take():
-            raise CommandError(429, f"{cmd['type']}: more than {COMMAND_RATE[0]:g} commands per second to session "
+            raise CommandError(429, f"{cmd['type']}: more than {self.command_rate:g} commands per second to session "
                                     f"{rec.id}; slow down")
         rec.last_active = time.monotonic()
         kind = cmd["type"]
         self.counters["commands"][kind] = self.counters["commands"].get(kind, 0) + 1
         fut = self.submit(rec.worker, "command", sid=rec.id, cmd=cmd)
+        rec.in_flight += 1
         fut.add_done_callback(functools.partial(self._command_done, rec))
         return fut
 
     def _command_done(self, rec: SessionRecord, fut: asyncio.Future) -> None:
+        rec.in_flight -= 1
         if fut.cancelled():
             return
         if fut.exception() is not None:

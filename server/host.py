@@ -49,6 +49,7 @@ IDLE_FRAME_S = 1.0         # a paused session still sends a frame this often (cl
 # due steps of many sessions into one pass and adds at most 2 ms of lateness (one control period is 40 ms).
 MIN_SLEEP_S = 0.002
 BEAT_PERIOD_S = 0.25
+DRAIN_BUDGET_S = 0.01      # requests answered per pass of the loop, at most this long (one step is ~0.2 ms)
 # A checkpoint of a session (server/session.py Session.checkpoint, ~50 kB, ~2 ms) every this many steps or
 # log entries bounds both what the web process keeps of its log and the replay a restore needs (1000 steps
 # at ~0.2 ms each: 0.2 s).
@@ -163,7 +164,10 @@ class Host:
             timeout = min(max(nxt - self.clock(), MIN_SLEEP_S), 0.5)
 
     def _drain(self) -> None:
-        while self.running and self.conn.poll(0):
+        """Answer the requests waiting, for at most DRAIN_BUDGET_S: a flood of (costly) commands then
+        queues up in the pipe instead of stopping the clock of every session here."""
+        end = self.clock() + DRAIN_BUDGET_S
+        while self.running and self.conn.poll(0) and self.clock() < end:
             try:
                 msg = self.conn.recv()
             except (EOFError, OSError):

@@ -8,13 +8,15 @@ server/host.py, or the job helper, server/twin_jobs.py).
 `Channel` is the parent's end. Every request has an id, `call` a timeout, and when the child exits
 (or the channel is closed because it is replaced) every request still waiting fails at once with a
 503, so no caller ever waits for an answer that cannot come. A reader thread per channel hands the
-child's messages to the event loop in the order they were sent.
+child's messages to the event loop in the order they were sent; a writer thread sends the requests in
+the order they were made, so the event loop never blocks on a full pipe (a busy child, a large payload).
 """
 from __future__ import annotations
 
 import asyncio
 import itertools
 import logging
+import queue
 import threading
 import time
 import traceback
@@ -38,14 +40,16 @@ class Channel:
         self.last_heard = time.monotonic()   # set by the reader thread: the worker heartbeat's clock
         self._ids = itertools.count(1)
         self._pending: dict[int, tuple[asyncio.Future, Callable[[Any], None] | None]] = {}
-        self._send_lock = threading.Lock()   # sends come from the loop and from to_thread (large exports)
+        self._outbox: queue.SimpleQueue = queue.SimpleQueue()
         self._reader = threading.Thread(target=self._read, name=f"rpc-{name}", daemon=True)
         self._reader.start()
+        self._writer = threading.Thread(target=self._write, name=f"rpc-out-{name}", daemon=True)
+        self._writer.start()
 
     # ------------------------------------------------------------------ requests
     def submit(self, op: str, args: dict | None = None, progress: Callable[[Any], None] | None = None,
                send: bool = True) -> tuple[int, asyncio.Future]:
-        """Register a request and (unless send=False) send it now, so requests keep their order."""
+        """Register a request and (unless send=False) queue it now, so requests keep their order."""
         if not self.alive:
             raise CommandError(503, f"{self.name} is not running")
         req_id = next(self._ids)
@@ -61,16 +65,9 @@ class Channel:
         return req_id, fut
 
     async def call(self, op: str, args: dict | None = None, timeout: float = 15.0,
-                   progress: Callable[[Any], None] | None = None, in_thread: bool = False) -> Any:
-        """Send a request and wait for its answer: CommandError 504 after `timeout` s, 503 if the child exits.
-        in_thread: pipe the request from a thread (a large payload must not hold up the event loop)."""
-        req_id, fut = self.submit(op, args, progress, send=not in_thread)
-        if in_thread:
-            try:
-                await asyncio.to_thread(self.send, (op, req_id, args or {}))
-            except BaseException:
-                fut.cancel()
-                raise
+                   progress: Callable[[Any], None] | None = None) -> Any:
+        """Send a request and wait for its answer: CommandError 504 after `timeout` s, 503 if the child exits."""
+        req_id, fut = self.submit(op, args, progress)
         return await self.wait(op, fut, timeout)
 
     async def wait(self, op: str, fut: asyncio.Future, timeout: float) -> Any:
@@ -84,13 +81,20 @@ class Channel:
         self.send((op, None, args or {}))
 
     def send(self, msg: tuple) -> None:
+        """Queue a message for the writer thread (never blocks)."""
         if not self.alive:
             raise CommandError(503, f"{self.name} is not running")
-        try:
-            with self._send_lock:
+        self._outbox.put(msg)
+
+    def _write(self) -> None:
+        while True:
+            msg = self._outbox.get()
+            if msg is None:
+                return
+            try:
                 self.conn.send(msg)
-        except (OSError, ValueError) as err:      # the pipe broke: the child is gone
-            raise CommandError(503, f"{self.name} is not running ({err})") from None
+            except (OSError, ValueError):  # the pipe broke: the child is gone; the reader closes the channel
+                return
 
     # ------------------------------------------------------------------ answers
     def _read(self) -> None:
@@ -135,6 +139,7 @@ class Channel:
         if not self.alive:
             return
         self.alive = False
+        self._outbox.put(None)
         for fut, _ in list(self._pending.values()):
             if not fut.done():
                 fut.set_exception(CommandError(503, f"{self.name} {why} before it answered"))

@@ -54,9 +54,11 @@ class Settings(BaseSettings):
     max_presets: int = Field(100, ge=0, le=10_000, description="most user presets kept (409 beyond)")
     max_body: int = Field(64 * 1024, ge=1024, le=16 * 1024 * 1024,
                           description="largest REST request body [bytes] (413 beyond)")
-    ws_rate: float = Field(30.0, ge=1.0, le=1000.0, description="websocket messages per second a client may send "
+    ws_rate: float = Field(30.0, ge=1.0, le=100_000.0, description="websocket messages per second a client may send "
                                                                 "(sustained; excess ones get an error reply)")
-    ws_burst: int = Field(60, ge=1, le=10_000, description="websocket messages a client may send at once")
+    ws_burst: int = Field(60, ge=1, le=100_000, description="websocket messages a client may send at once")
+    command_rate: float = Field(100.0, ge=1.0, le=100_000.0, description="commands per second one session accepts, "
+                                                                       "from all its clients (429 beyond)")
     log_level: Literal["debug", "info", "warning", "error"] = Field("info", description="log level")
     # For tests and debugging, not in --help: sessions in threads of this process, no DP system.
     worker_mode: CliSuppress[Literal["process", "thread"]] = "process"

@@ -143,7 +143,7 @@ class Helper:
                    timeout: float | None = None) -> Any:
         channel = self._ensure()
         # Piped from a thread: a large export must not hold up the event loop.
-        return await channel.call(op, args, timeout or TIMEOUTS.get(op, 120.0), progress, in_thread=True)
+        return await channel.call(op, args, timeout or TIMEOUTS.get(op, 120.0), progress)
 
     def stop(self) -> None:
         if self.proc is None:
