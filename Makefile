@@ -8,7 +8,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 PIP := $(VENV)/bin/pip
 
-.PHONY: run test lint install install-test web chromium experiments bench clean
+.PHONY: run test lint fuzz soak install install-test web chromium experiments bench clean
 
 $(VENV)/.installed: pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -42,6 +42,15 @@ run: install
 
 test: install-test lint
 	$(PY) -m pytest
+
+# schemathesis at length: 200 cases per operation (~50 000 in all), a random seed, the thesis run included.
+fuzz: install-test
+	DP_FUZZ_EXAMPLES=$${DP_FUZZ_EXAMPLES:-200} DP_FUZZ_SEED=$${DP_FUZZ_SEED:-$$(date +%s)} DP_FUZZ_ALL=1 \
+	  $(PY) -m pytest tests/test_schemathesis.py -s -o timeout=7200
+
+# The 20-minute soak (bench/soak.py --help for a shorter one); its figures go into docs/benchmarks.md.
+soak: install-test
+	$(PY) bench/soak.py
 
 # ruff with the rule set of pyproject.toml ([tool.ruff]); `$(PY) -m ruff check --fix ...` sorts imports.
 lint: install-test
