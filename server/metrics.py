@@ -28,6 +28,16 @@ class EngineCollector(Collector):
         yield _gauge("dp_session_limit", "Most sessions the server accepts (429 beyond).", e.max_sessions)
         yield _counter("dp_sessions_created", "Sessions created since start.", e.counters["sessions_created"])
         yield _gauge("dp_workers_alive", "Session worker processes running.", sum(1 for w in e.workers if w.alive))
+        yield _counter("dp_worker_failures", "Session workers found hung or dead, killed and replaced.",
+                       e.counters["worker_failures"])
+        yield _counter("dp_sessions_recovered", "Sessions restored on a new worker after a worker failure.",
+                       e.counters["sessions_recovered"])
+        yield _counter("dp_sessions_lost", "Sessions that could not be restored after a worker failure.",
+                       e.counters["sessions_lost"])
+        yield _gauge("dp_event_log_entries", "Event-log entries kept in memory, all sessions.",
+                     sum(len(r.log) for r in sessions.values()))
+        yield _gauge("dp_checkpoint_bytes", "Bytes of the sessions' latest checkpoints kept for recovery.",
+                     sum(len(r.checkpoint["blob"]) for r in sessions.values() if r.checkpoint))
         yield _counter("dp_steps", "Physics steps taken, all sessions.", sum(s["steps"] for s in stats))
         steps: dict[str, int] = {}
         for s in stats:

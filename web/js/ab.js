@@ -68,7 +68,7 @@ for (const w of ['a', 'b']) {
 
 async function loadScenarios(wanted) {
   try {
-    const list = await get('/api/scenarios');
+    const list = (await get('/api/scenarios')).filter((s) => s.valid !== false);   // startable ones only
     const def = wanted || list.find((s) => s.default)?.name || 'training';
     $('tw-scenario').replaceChildren(...list.map((s) => el('option', { value: s.name, title: s.description, text: s.name })));
     $('tw-scenario').value = list.some((s) => s.name === def) ? def : list[0]?.name;

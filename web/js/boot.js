@@ -50,7 +50,8 @@ async function openPicker(dlg, link) {
   if (!dlg.open) dlg.showModal();
   try {
     const [scenarios, sessions] = await Promise.all([get('/api/scenarios'), get('/api/sessions')]);
-    scen.replaceChildren(...scenarios.map((s) => el('button', {
+    // Invalid configuration files are listed too (valid: false, with the reason): shown, not startable.
+    scen.replaceChildren(...scenarios.filter((s) => s.valid !== false).map((s) => el('button', {
       'data-scenario': s.name,
       onclick: async () => {
         const seed = Number.parseInt(dlg.querySelector('#pick-seed').value, 10);
@@ -59,7 +60,10 @@ async function openPicker(dlg, link) {
           dlg.close();
         } catch (e) { err.textContent = e.detail || String(e); }
       },
-    }, el('b', { text: s.name }), el('small', { text: s.description || '' }))));
+    }, el('b', { text: s.name }), el('small', { text: s.description || '' }))),
+    ...scenarios.filter((s) => s.valid === false).map((s) => el('button', {
+      disabled: true, title: s.error, 'data-invalid': s.name,
+    }, el('b', { text: `${s.name} (invalid ${s.kind || 'scenario'} file)` }), el('small', { text: s.error || '' }))));
     sess.replaceChildren(...(sessions.length ? sessions.map((s) => el('button', {
       'data-session': s.id,
       onclick: async () => {

@@ -204,7 +204,7 @@ $('preset-save').addEventListener('click', async () => {
   const name = $('preset-name').value.trim();
   $('preset-err').textContent = '';
   try {
-    await post('/api/presets', { name, gains: values });
+    await post('/api/presets', { name, gains: values }, { token: link.token });   // needs a control token
     message(`Preset "${name}" saved on the server`, 'info', 3000);
     await load();
     $('preset-list').value = name;
