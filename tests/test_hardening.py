@@ -17,6 +17,7 @@ from websockets.sync.client import connect
 
 from server.limits import TokenBucket, json_too_deep
 from server.testing import ROOT
+from sim.names import GAIN_GROUPS
 
 INSTRUCTOR = "instructor-secret-0123456789"
 # A websocket client may send 100 messages a second here (30 by default), so the fuzz gets parsed.
@@ -161,15 +162,14 @@ def test_bodies_are_bounded_in_size_depth_and_type(srv, http):
     delete(http, s)
 
 
-def test_schema_bad_config_and_openapi_references_resolve(http):
+def test_openapi_references_resolve_and_carry_the_gain_schema(http):
     spec = http.get("/openapi.json").json()
     text = json.dumps(spec)
     refs = {r.split('"')[0] for r in text.split('"$ref": "')[1:]}
     schemas = spec["components"]["schemas"]
     assert refs and all(r.startswith("#/components/schemas/") and r.rsplit("/", 1)[1] in schemas for r in refs)
     gains = schemas["GainsCmd"]["oneOf"]              # the DP system's own gain schema, once a worker told it
-    assert {g["properties"]["group"]["const"] for g in gains} == {"observer", "controller", "reference",
-                                                                   "allocation"}
+    assert {g["properties"]["group"]["const"] for g in gains} == set(GAIN_GROUPS)
 
 
 # ---------------------------------------------------------------------- websocket fuzz
