@@ -135,15 +135,17 @@ class Worker:
     def pid(self) -> int | None:
         return getattr(self.proc, "pid", None)
 
-    def kill(self) -> None:
-        """SIGKILL (works on a stopped process too) and reap, so no orphan process is left."""
+    def kill(self, reap: bool = True) -> None:
+        """SIGKILL (works on a stopped process too) and reap, so no orphan process is left (reap=False:
+        the caller reaps it, off the event loop)."""
         if self.mode != "process":
             return
         try:
             os.kill(self.proc.pid, signal.SIGKILL)
         except (ProcessLookupError, TypeError):
             pass
-        self.proc.join(2.0)
+        if reap:
+            self.proc.join(2.0)
 
 
 def _thread_worker(conn, index: int, use_dp: bool) -> None:
@@ -257,7 +259,7 @@ class Engine:
                   w.index, w.pid, why, len(lost))
         for rec in lost:
             rec.recovering = True
-        w.kill()
+        w.kill(reap=False)               # reaped by _replace, in a thread
         w.channel.close(why)             # every request still waiting on it fails now (503)
         w.sessions.clear()
         spawn(self._replace(w.index, lost), name=f"replace-worker-{w.index}")
@@ -265,6 +267,8 @@ class Engine:
     async def _replace(self, index: int, lost: list[SessionRecord]) -> None:
         t0 = time.monotonic()
         old = self.workers[index]
+        if self.mode == "process":
+            await asyncio.to_thread(old.proc.join, 5.0)
         if not old.ready.done():             # it failed before it was ready: do not respawn in a tight loop
             self._quick_failures[index] = self._quick_failures.get(index, 0) + 1
             await asyncio.sleep(min(10.0, 0.5 * 2 ** self._quick_failures[index]))

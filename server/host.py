@@ -139,6 +139,7 @@ class Host:
         self.next_beat = 0.0
         self.out_frames: list[tuple] = []
         self.checkpoint_errors = 0
+        self.to_ship: set[str] = set()      # sessions with log entries not sent yet
 
     # ------------------------------------------------------------------ main loop
     def run(self) -> None:
@@ -214,17 +215,33 @@ class Host:
     def _ship(self) -> None:
         """Send the sessions' new log entries, then any checkpoint that is due (in that order, so a
         checkpoint always covers exactly the entries before it)."""
+        if not self.to_ship:
+            return
+        sids, self.to_ship = self.to_ship, set()
         rows = []
-        for sid, rs in self.sessions.items():
-            if rs.s.events:
+        for sid in sids:
+            rs = self.sessions.get(sid)
+            if rs is not None and rs.s.events:
                 rows += [(sid, e) for e in rs.s.events]
                 rs.s.events.clear()
         if rows:
             event(self.conn, "log", rows)
-        for rs in self.sessions.values():
-            if (rs.s.sim.step_count - rs.ckpt_step >= CHECKPOINT_STEPS
-                    or rs.s.n_events - rs.ckpt_events >= CHECKPOINT_EVENTS):
+        for sid in sids:
+            rs = self.sessions.get(sid)
+            if rs is not None and rs.s.n_events - rs.ckpt_events >= CHECKPOINT_EVENTS:
                 self._checkpoint(rs)
+
+    def _add(self, rs: RunningSession) -> None:
+        """A session starts running here (created or restored)."""
+        rs.s.on_log = self.to_ship.add
+        self.sessions[rs.s.id] = rs
+        if rs.s.events:
+            self.to_ship.add(rs.s.id)
+
+    def _checkpoint_if_due(self, rs: RunningSession) -> None:
+        if rs.s.sim.step_count - rs.ckpt_step >= CHECKPOINT_STEPS:
+            self._ship()          # entries first: the checkpoint covers them
+            self._checkpoint(rs)
 
     def _checkpoint(self, rs: RunningSession) -> None:
         rs.ckpt_step, rs.ckpt_events = rs.s.sim.step_count, rs.s.n_events
@@ -262,6 +279,7 @@ class Host:
                 due = rs.due_wall(sim.step_count + 1)
             if n:
                 rs.dirty = True
+                self._checkpoint_if_due(rs)
             if self.clock() >= self.next_stats:      # timely stats even when a pass is long
                 self._send_stats(self.clock())
             self._beat()
@@ -347,7 +365,7 @@ class Host:
             raise CommandError(422, f"scenario: {err}") from None
         now = self.clock()
         rs = RunningSession(session, now)
-        self.sessions[sid] = rs
+        self._add(rs)
         return rs.info(now)
 
     def op_restore(self, sid: str, head: dict, checkpoint: dict | None, events: list, until_step: int,
@@ -366,7 +384,7 @@ class Host:
         rs.speed = speed
         rs.anchor(now)
         session.error = error
-        self.sessions[sid] = rs
+        self._add(rs)
         return rs.info(now)
 
     def op_delete(self, sid: str) -> dict:
@@ -433,6 +451,7 @@ class Host:
             for _ in range(cmd["n"]):
                 if not self._step(rs):
                     break
+            self._checkpoint_if_due(rs)
             result = {"step": rs.s.sim.step_count, "t": rs.s.sim.t}
         else:
             result = rs.s.apply(cmd)

@@ -1,10 +1,11 @@
-"""Replay a session from its event log (GET /api/sessions/{id}/events), bit for bit.
+"""Replay a session from its event log (GET /api/sessions/{id}/events, with its control token), bit for bit.
 
     python -m server.replay events.json --until 1500 --out snapshot.json
 
 The first event names the scenario and seed; every simulation command is re-applied at the step
 index it was applied at live (before that step runs). Real-time commands (pause, resume, step,
-speed) only decided when steps ran, so they are skipped.
+speed) only decided when steps ran, so they are skipped. `start` and `run_to` are also how a session
+worker restores the sessions of a failed one (server/host.py op_restore), from a checkpoint or the seed.
 """
 from __future__ import annotations
 

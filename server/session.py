@@ -191,6 +191,7 @@ class Session:
         self.events: list[dict] = []
         self.n_events = 0
         self.error: str | None = None
+        self.on_log = None                # the worker's hook: this session has entries to ship
         self._log(0, 0.0, {"type": "session", "scenario": scenario, "seed": self.seed, "dp": self.dp is not None,
                            **({"twin": twin} if twin is not None else {})}, {"ok": True})
 
@@ -211,6 +212,7 @@ class Session:
         self.events = []
         self.n_events = n_events
         self.error = None
+        self.on_log = None
         return self
 
     def checkpoint(self) -> bytes:
@@ -221,6 +223,8 @@ class Session:
     def _log(self, step: int, t: float, cmd: dict, result: dict) -> None:
         self.events.append({"step": step, "t": t, "command": cmd, "result": result})
         self.n_events += 1
+        if self.on_log is not None:
+            self.on_log(self.id)
 
     def apply(self, cmd: dict) -> Any:
         """Apply and log a simulation command at the current step index (before the next step)."""

@@ -269,6 +269,29 @@ def test_websocket_fuzz_every_message_answered_and_others_unaffected(srv, http):
     delete(http, s)
 
 
+def test_frames_forced_by_commands_stay_within_the_clients_rate(srv, http):
+    s = new_session(http, seed=6)
+    with connect(f"{srv.ws_url}/ws/sessions/{s['id']}?rate=20&token={s['control_token']}", open_timeout=10,
+                 max_queue=None) as ws:
+        ws.send(json.dumps({"type": "mode", "mode": "joystick"}))
+        time.sleep(1.0)
+        frames, t0 = 0, time.monotonic()
+        i = 0
+        while time.monotonic() - t0 < 3.0:               # 60 commands a second, each forcing a frame out early
+            ws.send(json.dumps({"type": "joystick", "surge": 0.01 * (i % 50), "sway": 0.0, "yaw": 0.0}))
+            i += 1
+            end = t0 + i / 60
+            while (left := end - time.monotonic()) > 0:
+                try:
+                    frames += ws.recv(timeout=left).startswith('{"type":"state"')
+                except TimeoutError:
+                    break
+        wall = time.monotonic() - t0
+    assert i >= 170 and frames <= 20 * wall / 0.95 + 1, (frames, wall)
+    assert frames >= 15 * wall, (frames, wall)
+    delete(http, s)
+
+
 # ---------------------------------------------------------------------- no request stalls the frames
 LOAD = """
 import sys, httpx, json

@@ -170,6 +170,30 @@ def test_replay_reproduces_the_session_bit_for_bit():
         replay(events, until_step=200)
 
 
+@pytest.mark.parametrize("twin", [None, {"a": {"allocation": "pinv"}, "b": {"allocation": "rudder"}}])
+def test_checkpoint_then_log_restores_the_session_bit_for_bit(twin):
+    # What a worker failure's restore does (server/host.py op_restore): the checkpoint, then the log since.
+    from server.replay import run_to
+    live = Session("x", "training", 5, twin=twin)
+    live.apply(parse_command("mode", {"mode": "joystick"}))
+    live.apply(parse_command("joystick", {"surge": 0.5, "sway": 0.1, "yaw": -0.2}))
+    for _ in range(150):
+        live.sim.step()
+    blob, since = live.checkpoint(), live.n_events
+    head = live.events[0]["command"]
+    for k in range(150, 300):
+        if k == 200:
+            live.apply(parse_command("setpoint", {"north": 0.2, "east": -0.1}))
+            live.apply(parse_command("environment", {"current": {"speed": 0.04}}))
+        live.sim.step()
+    back = Session.restore("x", head, blob, since)
+    run_to(back.sim, back.dp, back.dp_reason, live.events[since:], 300)
+    assert json.dumps(back.sim.snapshot()) == json.dumps(live.sim.snapshot())
+    from_seed = Session.restore("x", head, None, 1)          # no checkpoint: the whole log from the seed
+    run_to(from_seed.sim, from_seed.dp, from_seed.dp_reason, live.events[1:], 300)
+    assert json.dumps(from_seed.sim.snapshot()) == json.dumps(live.sim.snapshot())
+
+
 # ---------------------------------------------------------------------- streaming
 class _WS:
     def __init__(self):

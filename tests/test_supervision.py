@@ -109,6 +109,8 @@ def test_failed_worker_is_replaced_and_its_sessions_restored_bit_for_bit(srv, ht
             step_to(http, s, top)
         same_script(http, (victim, twin), [("joystick", {"surge": -0.3, "sway": 0.1, "yaw": 0.0}),
                                            ("step", {"n": 40})])
+        kept = [ln for ln in http.get("/metrics").text.splitlines() if ln.startswith("dp_checkpoint_bytes")]
+        assert float(kept[0].split()[-1]) > 10_000, kept
     before = http.get(f"/api/sessions/{victim['id']}").json()["step"]
     pid = worker_pid(http, v_worker)
     with connect(f"{srv.ws_url}/ws/sessions/{victim['id']}", open_timeout=10) as ws:
