@@ -13,12 +13,14 @@ entries) and the event log since. The simulation is deterministic, so replaying 
 checkpoint gives the state bit for bit; the clients stay attached and are told.
 
 The event log of each session lives here (the worker sends every entry as it logs it), so reading it
-never waits on a worker. It is bounded: LOG_KEEP entries per session in memory. Older entries are
-dropped once a checkpoint covers them; keeping them for good is the recording database's job.
+never waits on a worker. It is bounded: LOG_KEEP entries per session in memory, each kept as its compact
+JSON (~200 bytes; a dict of dicts costs ~1 kB). Older entries are dropped once a checkpoint covers them;
+keeping them for good is the recording database's job (it takes over in `_on_log` and `_trim`).
 """
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import functools
 import hmac
 import logging
@@ -30,6 +32,8 @@ import threading
 import time
 from dataclasses import dataclass, field
 from typing import Any
+
+import orjson
 
 from server.commands import MAX_RATE
 from server.errors import CommandError
@@ -48,7 +52,7 @@ HEARTBEAT_TIMEOUT_S = 1.5    # silent this long = stopped or dead: detected with
 STALL_TIMEOUT_S = 5.0        # main loop without a beat this long = stuck
 SUPERVISE_PERIOD_S = 0.1
 START_TIMEOUT_S = 60.0       # a worker's imports and first DP system (a busy machine)
-LOG_KEEP = 5000              # event-log entries kept in memory per session (see the module doc)
+LOG_KEEP = 2000              # event-log entries kept in memory per session (see the module doc): ~0.5 MB
 COMMAND_RATE = 100.0         # commands per second to one session, sustained (twice that at once); 429 beyond
 MAX_IN_FLIGHT = 64           # commands of one session sent and not yet answered (costly ones queue up); 429 beyond
 
@@ -70,7 +74,8 @@ class SessionRecord:
     frames_sent: int = 0              # by clients since gone, so the totals survive them
     frames_dropped: int = 0
     # The event log (entries as the worker logged them), its bound and the recovery state.
-    log: list[dict] = field(default_factory=list)
+    log: list[bytes] = field(default_factory=list)   # each entry as JSON
+    log_bytes: int = 0
     log_first: int = 0                # index of log[0] in the whole log
     head: dict | None = None          # the first entry's command: {type: session, scenario, seed, dp, twin?}
     checkpoint: dict | None = None    # {"step", "events", "blob"} from the worker
@@ -304,15 +309,19 @@ class Engine:
             why = "no session worker is running"
         else:
             why = ""
-        until = max([rec.step] + [e["step"] for e in rec.log])
-        args = {"sid": rec.id, "head": rec.head,
-                "checkpoint": ck, "events": rec.log[start - rec.log_first:], "until_step": until,
+        until = rec.step                  # at least every logged entry's step (_on_log)
+        args = {"sid": rec.id, "head": rec.head, "checkpoint": ck,
+                "events": [orjson.loads(b) for b in rec.log[max(0, start - rec.log_first):]], "until_step": until,
                 "paused": rec.paused, "speed": rec.speed, "n_events": rec.log_count}
         if not why:
             try:
                 await w.channel.call("restore", args, timeout=self.request_timeout)
             except CommandError as err:
                 why = err.message
+        if not why and rec.id not in self.sessions:       # deleted while it was being restored
+            with contextlib.suppress(CommandError):
+                w.channel.notify("delete", {"sid": rec.id})
+            return
         if why:
             log.error("session %s could not be restored: %s", rec.id, why)
             self.counters["sessions_lost"] += 1
@@ -374,7 +383,9 @@ class Engine:
             rec = self.sessions.get(sid)
             if rec is None:
                 continue
-            rec.log.append(entry)
+            text = orjson.dumps(entry, option=orjson.OPT_SERIALIZE_NUMPY)
+            rec.log.append(text)
+            rec.log_bytes += len(text)
             cmd = entry["command"]
             kind = cmd.get("type")
             if kind == "session" and rec.head is None:
@@ -397,6 +408,7 @@ class Engine:
         needed = rec.checkpoint["events"] if rec.checkpoint is not None else 0
         drop = min(len(rec.log) - LOG_KEEP, needed - rec.log_first)
         if drop > 0:
+            rec.log_bytes -= sum(len(b) for b in rec.log[:drop])
             del rec.log[:drop]
             rec.log_first += drop
 
@@ -408,8 +420,8 @@ class Engine:
         if len(rec.log) > LOG_KEEP:
             self._trim(rec)
 
-    def events(self, rec: SessionRecord, since: int, limit: int) -> tuple[list[dict], int]:
-        """Entries [since, since + limit) still in memory, and the index of the first one kept."""
+    def events(self, rec: SessionRecord, since: int, limit: int) -> tuple[list[bytes], int]:
+        """Entries [since, since + limit) still in memory (JSON each), and the index of the first one kept."""
         lo = max(since, rec.log_first) - rec.log_first
         return rec.log[lo:lo + limit], rec.log_first
 

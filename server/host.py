@@ -217,7 +217,8 @@ class Host:
         checkpoint always covers exactly the entries before it)."""
         if not self.to_ship:
             return
-        sids, self.to_ship = self.to_ship, set()
+        sids = list(self.to_ship)
+        self.to_ship.clear()              # in place: the sessions' on_log hooks hold this set's add
         rows = []
         for sid in sids:
             rs = self.sessions.get(sid)

@@ -36,6 +36,8 @@ class EngineCollector(Collector):
                        e.counters["sessions_lost"])
         yield _gauge("dp_event_log_entries", "Event-log entries kept in memory, all sessions.",
                      sum(len(r.log) for r in sessions.values()))
+        yield _gauge("dp_event_log_bytes", "Bytes of the event-log entries kept in memory (as JSON), all sessions.",
+                     sum(r.log_bytes for r in sessions.values()))
         yield _gauge("dp_checkpoint_bytes", "Bytes of the sessions' latest checkpoints kept for recovery.",
                      sum(len(r.checkpoint["blob"]) for r in sessions.values() if r.checkpoint))
         yield _counter("dp_steps", "Physics steps taken, all sessions.", sum(s["steps"] for s in stats))

@@ -15,6 +15,7 @@ import pytest
 from websockets.exceptions import InvalidStatus
 from websockets.sync.client import connect
 
+from server.engine import LOG_KEEP
 from server.limits import TokenBucket, json_too_deep
 from server.testing import ROOT
 from sim.names import GAIN_GROUPS
@@ -275,6 +276,11 @@ def test_frames_forced_by_commands_stay_within_the_clients_rate(srv, http):
                  max_queue=None) as ws:
         ws.send(json.dumps({"type": "mode", "mode": "joystick"}))
         time.sleep(1.0)
+        try:
+            while True:                                   # what arrived meanwhile is not in the window
+                ws.recv(timeout=0.02)
+        except TimeoutError:
+            pass
         frames, t0 = 0, time.monotonic()
         i = 0
         while time.monotonic() - t0 < 3.0:               # 60 commands a second, each forcing a frame out early
@@ -302,7 +308,7 @@ with httpx.Client(base_url=url, timeout=30) as c:
         for _ in range(15):
             since = 0
             while True:
-                r = c.get(f"/api/sessions/{sid}/events", params={"since": since, "limit": 5000}, headers=h)
+                r = c.get(f"/api/sessions/{sid}/events", params={"since": since, "limit": 2000}, headers=h)
                 rows = r.json()
                 if not rows:
                     break
@@ -334,8 +340,8 @@ def test_large_reads_and_preset_floods_do_not_stall_another_clients_frames():
                     acks += m["type"] == "ack"
                     assert m["type"] != "error", m
         assert acks == 6000
-        r = http.get(f"/api/sessions/{big['id']}/events", params={"limit": 5000}, headers=token(big))
-        assert len(r.json()) == 5000 and len(r.content) > 700_000
+        r = http.get(f"/api/sessions/{big['id']}/events", params={"limit": LOG_KEEP}, headers=token(big))
+        assert len(r.json()) == LOG_KEEP and r.headers["X-First-Index"] != "0"     # the bound: older ones dropped
         watcher = Watcher(f"{srv.ws_url}/ws/sessions/{mine['id']}?rate=20")
         watcher.start()
         time.sleep(2.0)

@@ -2,7 +2,6 @@
 and the DP system's gains (docs/architecture.md "Server API")."""
 from __future__ import annotations
 
-import asyncio
 from typing import Annotated, Any
 
 import orjson
@@ -11,6 +10,7 @@ from pydantic import BaseModel, Field
 
 from server.commands import CreateSession
 from server.deps import ControlledSession, EngineDep, ServicesDep, SessionDep
+from server.engine import LOG_KEEP
 from server.errors import CommandError, responses
 
 router = APIRouter(tags=["sessions"])
@@ -144,14 +144,14 @@ async def delete_session(rec: ControlledSession, engine: EngineDep) -> Deleted:
 @router.get("/api/sessions/{sid}/events", responses={200: {"headers": EVENT_HEADERS}, **responses(401, 403, 404)})
 async def get_events(rec: ControlledSession, engine: EngineDep,
                      since: Annotated[int, Query(ge=0, le=2**62, description="index of the first entry")] = 0,
-                     limit: Annotated[int, Query(ge=1, le=5000, description="entries per page")] = 1000
+                     limit: Annotated[int, Query(ge=1, le=LOG_KEEP, description="entries per page")] = 1000
                      ) -> list[Event]:
     """The event log from entry `since` on, a page at a time: enough to replay the session from its seed
     (server/replay.py). Needs the session's control token (or the instructor's). The server keeps the
     latest entries of each session in memory; X-First-Index says which is the oldest still there."""
     rows, first = engine.events(rec, since, limit)
     nxt = max(since, first) + len(rows)
-    body = await asyncio.to_thread(orjson.dumps, rows)     # a large page never holds up the frames
+    body = b"[" + b",".join(rows) + b"]"       # kept as JSON: a page is a join, never a serialisation
     return Response(body, media_type="application/json",
                     headers={"X-Total-Count": str(rec.log_count), "X-First-Index": str(first),
                              "X-Next-Since": str(nxt)})
