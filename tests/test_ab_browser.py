@@ -64,7 +64,10 @@ def test_twin_setpoint_moves_both_and_the_page_shows_the_servers_ratio(page, srv
     ratio = frozen["twin"]["ratio"]["total"]
     assert page.inner_text("#ratio-total") == f"{ratio:.3f}"
     assert ratio < 0.6                                 # the rudders save energy during the step
-    assert page.inner_text("[data-ratio=mains]") == f"{frozen['twin']['ratio']['mains']:.3f}"
+    # The paused frame refreshes the smaller figures too; it may come up to one frame period after the last
+    # running frame of the same step (a command's frame keeps to the client's rate).
+    mains = f"{frozen['twin']['ratio']['mains']:.3f}"
+    wait_until(lambda: page.inner_text("[data-ratio=mains]") == mains, what="the paused frame's figures")
     wait_until(lambda: "mWh" in page.inner_text("#e-a") and "kWh" in page.inner_text("#ef-b"), what="energy table")
     assert "λ = 70" in page.inner_text("#froude") and "2.4010·10^7" in page.inner_text("#froude")
     assert "A: pseudo-inverse" in page.inner_text("#th-a") and "rudder α 32°" in page.inner_text("#th-b")

@@ -86,7 +86,8 @@ class FakeClock:
 
 def test_realtime_loop_never_drifts_and_follows_speed_and_pause():
     clock = FakeClock()
-    host = Host(conn=_NullConn(), use_dp=False, clock=clock)
+    first = _NullConn()
+    host = Host(conn=first, use_dp=False, clock=clock)
     host.op_create(sid="a", scenario="calm", seed=1)
     rs = host.sessions["a"]
     rng = np.random.default_rng(0)
@@ -119,8 +120,9 @@ def test_realtime_loop_never_drifts_and_follows_speed_and_pause():
     clock.t += 0.02
     host._step_due(clock.t)
     assert rs.s.sim.step_count == k0 + 207             # resumed from now at speed 4: nothing skipped or repeated
-    assert host.lat_count > 0 and [e["command"]["type"] for e in rs.s.events[1:]] == \
-        ["speed", "pause", "step", "resume"]
+    host._ship()
+    logged = [*first.logged, *host.conn.logged, *rs.s.events]
+    assert host.lat_count > 0 and [e["command"]["type"] for e in logged[1:]] == ["speed", "pause", "step", "resume"]
 
 
 def test_far_behind_session_is_reanchored_not_spiralling():
@@ -136,8 +138,12 @@ def test_far_behind_session_is_reanchored_not_spiralling():
 
 
 class _NullConn:
+    def __init__(self):
+        self.logged = []          # the event-log entries the worker shipped
+
     def send(self, msg):
-        pass
+        if msg[0] == "log":
+            self.logged += [e for _, e in msg[2]]
 
 
 # ---------------------------------------------------------------------- replay
