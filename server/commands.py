@@ -24,7 +24,7 @@ from pydantic import (
 from server.errors import CommandError, validation_detail
 from server.presets import check_gain_set
 from sim.config import Current, F, Waves, Wind
-from sim.names import SENSOR_FAULT_MODES, AllocationMethod, FaultMode, FaultTarget, GainGroup, Mode
+from sim.names import FAULT_TARGETS, SENSOR_FAULT_MODES, AllocationMethod, FaultMode, FaultTarget, GainGroup, Mode
 
 MAX_RATE = 50.0   # Hz, cap on a client's frame rate (10-20 Hz for the console, up to 50 Hz for the 3D view)
 
@@ -151,9 +151,9 @@ class EnvironmentCmd(Cmd):
 
 
 # The fault modes each kind of target has (sim/simulation.py Simulation.set_fault).
-FAULT_MODES_OF = {("port", "starboard", "bow"): ("none", "trip"),
-                  ("port_rudder", "starboard_rudder"): ("none", "stuck"),
-                  ("position", "heading", "imu"): SENSOR_FAULT_MODES}
+_THRUSTERS, _RUDDERS = ("port", "starboard", "bow"), ("port_rudder", "starboard_rudder")
+FAULT_MODES_OF = {_THRUSTERS: ("none", "trip"), _RUDDERS: ("none", "stuck"),
+                  tuple(t for t in FAULT_TARGETS if t not in _THRUSTERS + _RUDDERS): SENSOR_FAULT_MODES}
 
 
 def _fault_schema(s: dict) -> None:
