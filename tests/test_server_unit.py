@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from server.commands import CommandError, parse_command
+from server.guard import origin_allowed
 from server.host import Host
 from server.hull import hull_mesh, quat_from_euler, rotate, vessel_pose
 from server.replay import ReplayMismatch, replay
-from server.routes.stream import origin_allowed
 from server.session import Session, apply_command, joystick_capacity, new_simulation
 from server.streaming import ClientStream
 
@@ -86,7 +86,8 @@ class FakeClock:
 
 def test_realtime_loop_never_drifts_and_follows_speed_and_pause():
     clock = FakeClock()
-    host = Host(conn=_NullConn(), use_dp=False, clock=clock)
+    first = _NullConn()
+    host = Host(conn=first, use_dp=False, clock=clock)
     host.op_create(sid="a", scenario="calm", seed=1)
     rs = host.sessions["a"]
     rng = np.random.default_rng(0)
@@ -119,8 +120,9 @@ def test_realtime_loop_never_drifts_and_follows_speed_and_pause():
     clock.t += 0.02
     host._step_due(clock.t)
     assert rs.s.sim.step_count == k0 + 207             # resumed from now at speed 4: nothing skipped or repeated
-    assert host.lat_count > 0 and [e["command"]["type"] for e in rs.s.events[1:]] == \
-        ["speed", "pause", "step", "resume"]
+    host._ship()
+    logged = [*first.logged, *host.conn.logged, *rs.s.events]
+    assert host.lat_count > 0 and [e["command"]["type"] for e in logged[1:]] == ["speed", "pause", "step", "resume"]
 
 
 def test_far_behind_session_is_reanchored_not_spiralling():
@@ -136,8 +138,12 @@ def test_far_behind_session_is_reanchored_not_spiralling():
 
 
 class _NullConn:
+    def __init__(self):
+        self.logged = []          # the event-log entries the worker shipped
+
     def send(self, msg):
-        pass
+        if msg[0] == "log":
+            self.logged += [e for _, e in msg[2]]
 
 
 # ---------------------------------------------------------------------- replay
@@ -168,6 +174,30 @@ def test_replay_reproduces_the_session_bit_for_bit():
     events[-2]["result"]["ok"] = True
     with pytest.raises(ReplayMismatch):
         replay(events, until_step=200)
+
+
+@pytest.mark.parametrize("twin", [None, {"a": {"allocation": "pinv"}, "b": {"allocation": "rudder"}}])
+def test_checkpoint_then_log_restores_the_session_bit_for_bit(twin):
+    # What a worker failure's restore does (server/host.py op_restore): the checkpoint, then the log since.
+    from server.replay import run_to
+    live = Session("x", "training", 5, twin=twin)
+    live.apply(parse_command("mode", {"mode": "joystick"}))
+    live.apply(parse_command("joystick", {"surge": 0.5, "sway": 0.1, "yaw": -0.2}))
+    for _ in range(150):
+        live.sim.step()
+    blob, since = live.checkpoint(), live.n_events
+    head = live.events[0]["command"]
+    for k in range(150, 300):
+        if k == 200:
+            live.apply(parse_command("setpoint", {"north": 0.2, "east": -0.1}))
+            live.apply(parse_command("environment", {"current": {"speed": 0.04}}))
+        live.sim.step()
+    back = Session.restore("x", head, blob, since)
+    run_to(back.sim, back.dp, back.dp_reason, live.events[since:], 300)
+    assert json.dumps(back.sim.snapshot()) == json.dumps(live.sim.snapshot())
+    from_seed = Session.restore("x", head, None, 1)          # no checkpoint: the whole log from the seed
+    run_to(from_seed.sim, from_seed.dp, from_seed.dp_reason, live.events[1:], 300)
+    assert json.dumps(from_seed.sim.snapshot()) == json.dumps(live.sim.snapshot())
 
 
 # ---------------------------------------------------------------------- streaming
@@ -248,13 +278,20 @@ def test_openapi_describes_every_body_and_response():
                 assert body and body["$ref"].split("/")[-1] in schemas, f"{where}: no request-body schema"
             ok = [c for code, c in op["responses"].items() if code.startswith("2")]
             assert ok and all(c.get("content") for c in ok), f"{where}: success answer not described"
-            for code in ("422", "4XX"):   # errors are {"detail": "<field>: ..."}, not FastAPI's list
-                ref = op["responses"][code]["content"]["application/json"]["schema"]["$ref"]
-                assert ref.endswith("/ErrorDetail"), f"{where}: {code} is {ref}"
+            codes = set(op["responses"])
+            assert "421" in codes and not {"4XX", "5XX", "default"} & codes, f"{where}: {sorted(codes)}"
+            if method in ("post", "delete"):     # the guard's refusals (server/guard.py) are documented
+                assert {"403", "413"} <= codes, f"{where}: {sorted(codes)}"
+            for code, c in op["responses"].items():   # errors are {"detail": "<field>: ..."}, not FastAPI's list
+                if code[0] in "45" and where != "GET /api/health":
+                    ref = c["content"]["application/json"]["schema"]["$ref"]
+                    assert ref.endswith("/ErrorDetail"), f"{where}: {code} is {ref}"
     assert posts >= 16        # sessions, 13 commands, presets, thesis run
     assert "HTTPValidationError" not in schemas
     mode = spec["paths"]["/api/sessions/{sid}/commands/mode"]["post"]
     assert mode["security"] == [{"ControlToken": []}]
+    assert {"401", "403", "404", "409", "422", "429", "503", "504"} <= set(mode["responses"])
+    assert "$defs" not in json.dumps(spec)
     assert schemas["ModeCmd"]["properties"]["mode"]["enum"][0] == "standby"
 
 
