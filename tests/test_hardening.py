@@ -300,12 +300,14 @@ def test_frames_forced_by_commands_stay_within_the_clients_rate(srv, http):
 
 # ---------------------------------------------------------------------- no request stalls the frames
 LOAD = """
-import sys, httpx, json
+import sys, time, httpx, json
 url, sid, tok, n = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4])
 h = {"X-Control-Token": tok}
+end = time.monotonic() + 3.0         # at least this long, however fast the machine, so the gap check means something
 with httpx.Client(base_url=url, timeout=30) as c:
     if n == 0:                       # read the large event log, page after page, again and again
-        for _ in range(15):
+        passes = 0
+        while passes < 15 or time.monotonic() < end:
             since = 0
             while True:
                 r = c.get(f"/api/sessions/{sid}/events", params={"since": since, "limit": 2000}, headers=h)
@@ -313,10 +315,13 @@ with httpx.Client(base_url=url, timeout=30) as c:
                 if not rows:
                     break
                 since = int(r.headers["X-Next-Since"])
+            passes += 1
     else:                            # post presets (most are refused at the count limit, after the checks)
         body = {"controller": {"omega_x": 0.5, "omega_y": 0.6, "zeta_x": 1.0}, "observer": {"zeta": 0.1}}
-        for i in range(n):
+        i = 0
+        while i < n or time.monotonic() < end:
             c.post("/api/presets", json={"name": f"load{i}", "gains": body}, headers=h)
+            i += 1
 """
 
 

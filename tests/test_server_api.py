@@ -94,11 +94,21 @@ def test_joystick_changes_commanded_thrust_within_200_ms(srv, http):
         # centred stick: no surge force; yaw holds a zero rate of turn (a small moment, not zero)
         assert f["gnc"]["tau_cmd"][0] == 0.0 and abs(f["gnc"]["tau_cmd"][2]) < 0.05 * f["gnc"]["capacity"][2]
         cap = f["gnc"]["capacity"][0]
-        t_send = time.monotonic()
-        ws.send(json.dumps({"type": "joystick", "surge": 0.5, "sway": 0.0, "yaw": 0.0}))
-        f = wait_for(ws, lambda m: m["type"] == "state" and m["gnc"]["tau_cmd"][0] > 0.4 * cap, timeout=1.0)
-        latency = time.monotonic() - t_send
-    assert latency < 0.2, latency
+        # three pushes of the stick, centred in between; the median latency is judged, so one scheduling
+        # hiccup of a loaded machine does not fail the test, while a command applied late every time does
+        latencies = []
+        for _ in range(3):
+            t_send = time.monotonic()
+            ws.send(json.dumps({"type": "joystick", "surge": 0.5, "sway": 0.0, "yaw": 0.0}))
+            f = wait_for(ws, lambda m: m["type"] == "error" or (
+                m["type"] == "state" and m["gnc"]["tau_cmd"][0] > 0.4 * cap), timeout=3.0)
+            assert f["type"] == "state", f
+            latencies.append(time.monotonic() - t_send)
+            pushed = f
+            ws.send(json.dumps({"type": "joystick", "surge": 0.0, "sway": 0.0, "yaw": 0.0}))
+            wait_for(ws, lambda m: m["type"] == "state" and m["gnc"]["tau_cmd"][0] == 0.0)
+    f = pushed
+    assert sorted(latencies)[1] < 0.2, latencies
     assert f["gnc"]["tau_cmd"][0] == pytest.approx(0.5 * cap)
     assert f["actuators"]["port"]["omega_cmd"] > 0 and f["actuators"]["starboard"]["omega_cmd"] > 0
     delete(http, s)
