@@ -20,9 +20,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from sim.allocation import METHODS, make_allocator  # noqa: E402
-from sim.allocation.base import check_tau, configuration_matrix  # noqa: E402
 from sim.config import load_vessel  # noqa: E402
+from sim.dp.allocation import METHODS, make_allocator  # noqa: E402
+from sim.dp.allocation.base import check_tau, configuration_matrix  # noqa: E402
 
 
 def tau_sequence(vessel, calls: int, seed: int = 1) -> list[np.ndarray]:

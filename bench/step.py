@@ -38,7 +38,7 @@ def ours(steps: int) -> float:
 
 def ours_with_gnc(steps: int) -> float | None:
     try:
-        from sim.modes import DPSystem
+        from sim.dp.modes import DPSystem
     except ImportError:
         return None
     sim = Simulation.from_scenario("thesis-ch6", seed=1)

@@ -4,7 +4,7 @@
 
 Prints simulated seconds per wall second for the 6-DOF plant alone and with JONSWAP wave forces
 (60 components, drift on), and the cost ratio of one 6-DOF step to one 3-DOF `VesselModel.step`
-(sim/vessel.py, the Cybership II model) measured in the same run. Minimum over repeats (shared machine).
+(sim/plant/vessel.py, the Cybership II model) measured in the same run. Minimum over repeats (shared machine).
 """
 from __future__ import annotations
 
@@ -20,10 +20,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from sim.config import load_vessel  # noqa: E402
-from sim.environment.wave_loads import WaveLoads  # noqa: E402
 from sim.hydro.data import HydroData  # noqa: E402
+from sim.plant.environment.wave_loads import WaveLoads  # noqa: E402
 from sim.plant.unified import UnifiedPlant  # noqa: E402
-from sim.vessel import VesselModel  # noqa: E402
+from sim.plant.vessel import VesselModel  # noqa: E402
 
 
 def six_dof(data, steps, dt, waves):

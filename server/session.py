@@ -24,14 +24,14 @@ log = logging.getLogger("server.session")
 
 
 def load_dp_class():
-    """sim.modes.DPSystem, or (None, reason) when the DP system is not part of this build."""
+    """sim.dp.modes.DPSystem, or (None, reason) when the DP system is not part of this build."""
     try:
-        from sim.modes import DPSystem
+        from sim.dp.modes import DPSystem
     except ImportError as err:
-        return None, f"the DP system (sim.modes) is not available in this build ({err})"
+        return None, f"the DP system (sim.dp.modes) is not available in this build ({err})"
     except Exception as err:   # a broken module must not take the server down
-        log.exception("sim.modes failed to import")
-        return None, f"the DP system (sim.modes) failed to load: {type(err).__name__}: {err}"
+        log.exception("sim.dp.modes failed to import")
+        return None, f"the DP system (sim.dp.modes) failed to load: {type(err).__name__}: {err}"
     return DPSystem, ""
 
 

@@ -54,7 +54,7 @@ def thesis_csv(runs, result) -> str:
     integral (docs/theory/allocation.md §6, ω_ref as in the JSON), position; one row per physics step."""
     import numpy as np
 
-    from sim.allocation.power import normalised_power
+    from sim.dp.allocation.power import normalised_power
     ref = np.array(list(result["setup"]["omega_ref_rev_s"].values()))
     t = runs[0].t
     names, cols = ["t_s"], [t]
@@ -75,12 +75,12 @@ def thesis_csv(runs, result) -> str:
 
 
 def twin_csv_job(args: dict, progress) -> str:
-    from sim.twin import log_csv
+    from sim.experiments.twin import log_csv
     return log_csv(args["data"], args["froude"])
 
 
 def twin_png_job(args: dict, progress) -> bytes:
-    from sim.twin import log_plot_png
+    from sim.experiments.twin import log_plot_png
     return log_plot_png(args["data"], args["froude"], args["runs"])
 
 

@@ -261,7 +261,7 @@ class InitialState(Strict):
 
 
 class ControlSettings(Strict):
-    """What the DP system starts with (sim/modes.py and sim/allocation read these)."""
+    """What the DP system starts with (sim/dp/modes.py and sim/allocation read these)."""
     mode: Mode = "standby"
     setpoint: Vec3 = (0.0, 0.0, 0.0)          # η_sp: N [m], E [m], ψ [rad]
     controller_preset: str = "default"

@@ -6,11 +6,11 @@ from __future__ import annotations
 
 from typing import Literal, get_args
 
-# Operating modes (sim/modes.py): the thesis' App. E modes plus the joystick variants.
+# Operating modes (sim/dp/modes.py): the thesis' App. E modes plus the joystick variants.
 Mode = Literal["standby", "joystick", "joystick_heading", "auto_heading", "auto_position"]
 MODES: tuple[str, ...] = get_args(Mode)
 
-# Thrust allocation methods (sim/allocation/): pseudo-inverse, constrained QP, rudder-assisted.
+# Thrust allocation methods (sim/dp/allocation/): pseudo-inverse, constrained QP, rudder-assisted.
 AllocationMethod = Literal["pinv", "qp", "rudder"]
 ALLOCATION_METHODS: tuple[str, ...] = get_args(AllocationMethod)
 
@@ -23,7 +23,7 @@ FaultTarget = Literal["position", "heading", "imu", "wind",
                       "port", "starboard", "bow", "port_rudder", "starboard_rudder"]
 FAULT_TARGETS: tuple[str, ...] = get_args(FaultTarget)
 
-# Fault modes of a sensor (sim/sensors.py), and all fault modes: a thruster trips, a rudder sticks.
+# Fault modes of a sensor (sim/plant/sensors.py), and all fault modes: a thruster trips, a rudder sticks.
 SensorFaultMode = Literal["none", "dropout", "freeze", "jump", "drift", "noisy"]
 SENSOR_FAULT_MODES: tuple[str, ...] = get_args(SensorFaultMode)
 FaultMode = Literal["none", "trip", "stuck", "dropout", "freeze", "jump", "drift", "noisy"]

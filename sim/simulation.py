@@ -16,24 +16,21 @@ from typing import Any
 
 import numpy as np
 
-from sim.actuators import NAMES, ActuatorDynamics, omega_limits
-from sim.attitude import Attitude
 from sim.config import Environment, Scenario, check_scenario, load_scenario, load_vessel, validate
-from sim.environment.current import Current
-from sim.environment.waves import Waves
-from sim.environment.wind import Wind
+from sim.frames import wrap
 from sim.interfaces import ActuatorCommand
-from sim.sensors import Sensors
-from sim.vessel import VesselModel
+from sim.plant.actuators import NAMES, ActuatorDynamics, omega_limits
+from sim.plant.attitude import Attitude
+from sim.plant.environment.current import Current
+from sim.plant.environment.waves import Waves
+from sim.plant.environment.wind import Wind
+from sim.plant.sensors import Sensors
+from sim.plant.vessel import VesselModel
 
 # Independent random streams, spawned from the seed in this fixed order.
 # Appending a stream leaves the earlier ones unchanged (SeedSequence children are per index).
 STREAMS = ("waves", "current", "wind", "position", "heading", "imu", "anemometer")
 RESYNC = 1000   # re-evaluate the wave phasors from t every RESYNC steps (bounds rounding drift)
-
-
-def wrap(a: float) -> float:
-    return math.atan2(math.sin(a), math.cos(a))
 
 
 class Simulation:

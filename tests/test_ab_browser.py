@@ -22,7 +22,7 @@ from server.testing import ServerProcess  # noqa: E402
 
 pytestmark = pytest.mark.browser
 pytest.importorskip("playwright.sync_api")
-pytest.importorskip("sim.modes")
+
 
 START = "ab.html?scenario=training&seed=2&a=pinv&b=rudder&b_alpha=32&start=1"
 

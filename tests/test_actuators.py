@@ -4,8 +4,8 @@ import math
 
 import pytest
 
-from sim.actuators import ActuatorDynamics, actuator_forces, shaft_power, thrust, unit_forces
 from sim.config import load_vessel
+from sim.plant.actuators import ActuatorDynamics, actuator_forces, shaft_power, thrust, unit_forces
 
 V = load_vessel("cybership2")
 

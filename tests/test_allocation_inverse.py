@@ -5,9 +5,17 @@ import math
 import numpy as np
 import pytest
 
-from sim.actuators import actuator_forces, unit_forces
-from sim.allocation.inverse import ActuatorModel, bow_force, closed_form, inverse_bow, inverse_main, main_forces, tau_of
 from sim.config import load_vessel
+from sim.dp.allocation.inverse import (
+    ActuatorModel,
+    bow_force,
+    closed_form,
+    inverse_bow,
+    inverse_main,
+    main_forces,
+    tau_of,
+)
+from sim.plant.actuators import actuator_forces, unit_forces
 
 V = load_vessel("cybership2")
 M = ActuatorModel.of(V)

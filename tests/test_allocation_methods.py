@@ -5,12 +5,12 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from sim.actuators import actuator_forces, delta_limit, omega_limits
-from sim.allocation import METHODS, make_allocator
-from sim.allocation.base import configuration_matrix
-from sim.allocation.inverse import ActuatorModel, inverse_main
-from sim.allocation.power import energy, normalised_power, omega_ref, power_summary
 from sim.config import load_vessel
+from sim.dp.allocation import METHODS, make_allocator
+from sim.dp.allocation.base import configuration_matrix
+from sim.dp.allocation.inverse import ActuatorModel, inverse_main
+from sim.dp.allocation.power import energy, normalised_power, omega_ref, power_summary
+from sim.plant.actuators import actuator_forces, delta_limit, omega_limits
 
 V = load_vessel("cybership2")
 B = configuration_matrix(V)
@@ -231,7 +231,7 @@ def test_configure_live_and_validated():
 def test_params_come_from_the_toml_file(tmp_path):
     f = tmp_path / "alloc.toml"
     f.write_text('r0_x = 0.002\nweighing = "tanh"\n')
-    from sim.allocation.params import load_params
+    from sim.dp.allocation.params import load_params
     p = load_params(f, alpha_max_deg=20.0)
     assert (p.r0_x, p.weighing, p.alpha_max_deg, p.gamma_r) == (0.002, "tanh", 20.0, 0.3)
     f.write_text("newton_max_iter = 0\n")

@@ -6,10 +6,10 @@ import daqp
 import numpy as np
 import pytest
 
-from sim.allocation import make_allocator
-from sim.allocation.base import configuration_matrix
-from sim.allocation.rudder import SectorAllocator
 from sim.config import load_vessel
+from sim.dp.allocation import make_allocator
+from sim.dp.allocation.base import configuration_matrix
+from sim.dp.allocation.rudder import SectorAllocator
 
 V = load_vessel("cybership2")
 B = configuration_matrix(V)

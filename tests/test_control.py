@@ -7,24 +7,19 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from sim.config import load_vessel
-from sim.control import (
+from sim.analysis.loops import (
     PI_SURGE_SWAY,
-    PRESETS,
-    Controller,
-    ControllerGains,
     closed_loop_matrix,
     discrete_loop_matrix,
     freq_response,
     h_2,
     h_inf,
-    preset,
-    rot,
     surge_loop,
-    synthesise,
     validate_gains,
 )
-from sim.observer import vessel_matrices
+from sim.config import load_vessel
+from sim.dp.control import PRESETS, Controller, ControllerGains, preset, rot, synthesise
+from sim.plant.vessel import vessel_matrices
 
 M, D = vessel_matrices(load_vessel("cybership2"))
 Z3 = np.zeros(3)

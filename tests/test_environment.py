@@ -6,8 +6,8 @@ import pytest
 
 from sim.config import Waves as WavesConfig
 from sim.config import Wind as WindConfig
-from sim.environment.waves import Waves, jonswap
-from sim.environment.wind import wind_load
+from sim.plant.environment.waves import Waves, jonswap
+from sim.plant.environment.wind import wind_load
 
 
 def rng(seed=0):

@@ -1,14 +1,14 @@
-"""Wind feedforward (sim/feedforward.py) and the squall experiment."""
+"""Wind feedforward (sim/dp/feedforward.py) and the squall experiment."""
 import math
 
 import numpy as np
 import pytest
 
 from sim.config import Wind
-from sim.environment.wind import wind_load
+from sim.dp.feedforward import WindFeedforward
 from sim.experiments.wind_feedforward import experiment
-from sim.feedforward import WindFeedforward
 from sim.interfaces import Measurements
+from sim.plant.environment.wind import wind_load
 
 
 def meas(speed, direction, valid=True):

@@ -1,12 +1,12 @@
-"""DPSystem: modes, bumpless transfer, refusals and closed-loop behaviour (sim/modes.py)."""
+"""DPSystem: modes, bumpless transfer, refusals and closed-loop behaviour (sim/dp/modes.py)."""
 import json
 import math
 
 import numpy as np
 import pytest
 
-from sim.actuators import actuator_forces
-from sim.modes import MODES, DPSystem
+from sim.dp.modes import MODES, DPSystem
+from sim.plant.actuators import actuator_forces
 from sim.simulation import Simulation
 
 QUIET = {"sensors": {"position": {"noise": 0.0}, "heading": {"noise_deg": 0.0},

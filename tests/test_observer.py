@@ -1,13 +1,12 @@
-"""Observer B and the position-only variant (docs/theory/observer.md; sim/observer.py)."""
+"""Observer B and the position-only variant (docs/theory/observer.md; sim/dp/observer.py)."""
 import math
 
 import numpy as np
 import pytest
 
 from sim.config import load_vessel
-from sim.interfaces import Measurements
-from sim.modes import DPSystem
-from sim.observer import (
+from sim.dp.modes import DPSystem
+from sim.dp.observer import (
     NX,
     Observer,
     ObserverGains,
@@ -20,6 +19,7 @@ from sim.observer import (
     vessel_matrices,
     wave_block,
 )
+from sim.interfaces import Measurements
 from sim.simulation import Simulation
 
 V = load_vessel("cybership2")

@@ -1,10 +1,10 @@
-"""Third-order reference model (docs/theory/controller.md §2; sim/reference.py)."""
+"""Third-order reference model (docs/theory/controller.md §2; sim/dp/reference.py)."""
 import math
 
 import numpy as np
 import pytest
 
-from sim.reference import ReferenceGains, ReferenceModel, rot
+from sim.dp.reference import ReferenceGains, ReferenceModel, rot
 
 H = 0.04
 

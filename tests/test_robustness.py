@@ -8,11 +8,11 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from sim.config import load_vessel
+from sim.dp.modes import DPSystem
+from sim.dp.observer import ObserverGains, build_observer, frozen_rate_matrix, position_only_gains, vessel_matrices
 from sim.experiments.operator_stress import run_script
-from sim.modes import DPSystem
-from sim.observer import ObserverGains, build_observer, frozen_rate_matrix, position_only_gains, vessel_matrices
+from sim.plant.vessel import VesselModel
 from sim.simulation import Simulation
-from sim.vessel import VesselModel
 
 RATES = np.radians([0, 20, 40, 60, 90, 120, 180])
 

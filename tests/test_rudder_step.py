@@ -5,8 +5,6 @@ import json
 import numpy as np
 import pytest
 
-pytest.importorskip("sim.modes")   # the loop's DP system
-
 from sim.experiments import rudder_step as rs  # noqa: E402
 
 
@@ -36,8 +34,8 @@ def test_static_equivalence_of_the_peak(short):
     runs, _ = short
     base = runs[0]
     k = int(np.argmax(np.abs(base.omega[:, 1])))
-    from sim.allocation import make_allocator
     from sim.config import load_vessel
+    from sim.dp.allocation import make_allocator
     cmd = make_allocator("pinv", load_vessel("cybership2")).allocate(base.tau_cmd[k])
     assert cmd.omega == pytest.approx(base.omega[k], rel=1e-9)   # ideal actuators: ω = ω_cmd
 

@@ -52,7 +52,7 @@ CHECKED = [p for p in files() if rel(p) not in ALLOWED and p != Path(__file__).r
 
 def test_the_tree_is_scanned():
     names = {rel(p) for p in CHECKED}
-    assert {"README.md", "sim/vessel.py", "server/app.py", "web/js/ab.js", "config/allocation.toml",
+    assert {"README.md", "sim/plant/vessel.py", "server/app.py", "web/js/ab.js", "config/allocation.toml",
             "bench/step.py", "docs/theory/allocation.md", "tests/test_docs.py"} <= names
     assert not any("node_modules" in n for n in names)
 

@@ -4,8 +4,8 @@ import math
 
 import pytest
 
-from sim.attitude import restoring
 from sim.config import ConfigError, load_scenario, load_vessel, scenario_names
+from sim.plant.attitude import restoring
 from sim.simulation import Simulation
 
 

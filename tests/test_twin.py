@@ -5,11 +5,10 @@ import math
 import numpy as np
 import pytest
 
-pytest.importorskip("sim.modes")
-
-from sim.modes import DPSystem  # noqa: E402
+from sim.dp.modes import DPSystem  # noqa: E402
+from sim.experiments.twin import log_csv, log_table
 from sim.simulation import Simulation  # noqa: E402
-from sim.twin import LOG_COLS, EnergyLog, TwinSimulation, froude_factors, log_csv, log_table, parse_twin  # noqa: E402
+from sim.twin import LOG_COLS, EnergyLog, TwinSimulation, froude_factors, parse_twin
 
 PINV = {"allocation": "pinv"}
 RUDDER32 = {"allocation": "rudder", "alpha_max_deg": 32.0}

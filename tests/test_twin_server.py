@@ -12,8 +12,6 @@ import numpy as np
 import pytest
 from websockets.sync.client import connect
 
-pytest.importorskip("sim.modes")
-
 from server.replay import replay  # noqa: E402
 from sim.experiments import rudder_step as rs  # noqa: E402
 

@@ -5,9 +5,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sim.environment.wave_loads import WaveLoads, encounter_frequency, spreading
-from sim.environment.waves import jonswap
 from sim.hydro.data import HydroData
+from sim.plant.environment.wave_loads import WaveLoads, encounter_frequency, spreading
+from sim.plant.environment.waves import jonswap
 from sim.plant.unified import UnifiedPlant
 
 NPZ = Path(__file__).resolve().parents[1] / "config" / "vessels"

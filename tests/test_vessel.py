@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 
 from sim.config import load_vessel
+from sim.frames import rot as rotation
+from sim.plant.vessel import VesselModel, linear_damping, mass_matrix
 from sim.simulation import Simulation
-from sim.vessel import VesselModel, linear_damping, mass_matrix, rotation
 
 V = load_vessel("cybership2")
 NO_CURRENT = (0.0, 0.0)

@@ -1,26 +1,3 @@
-"""Thrust allocation for Cybership II: pseudo-inverse, constrained QP and rudder-assisted (docs/theory/allocation.md).
-
-    alloc = make_allocator("rudder", vessel, alpha_max_deg=32.0)   # also "pinv", "qp"
-    cmd = alloc.allocate(tau)          # sim.interfaces.ActuatorCommand
-    alloc.configure(alpha_max_deg=20.0, r0_x=0.0)   # live; ValueError names field + range
-"""
-from __future__ import annotations
-
-from sim.allocation.base import Allocator
-from sim.allocation.params import AllocationParams, load_params
-from sim.config import Vessel
-from sim.names import ALLOCATION_METHODS as METHODS
-
-
-def make_allocator(method: str, vessel: Vessel, alpha_max_deg: float = 32.0, **params) -> Allocator:
-    """An allocator of `method` with defaults from config/allocation.toml, overridden by params."""
-    from sim.allocation.pinv import PinvAllocator
-    from sim.allocation.qp import QPAllocator
-    from sim.allocation.rudder import RudderAllocator
-    classes = {"pinv": PinvAllocator, "qp": QPAllocator, "rudder": RudderAllocator}
-    if method not in classes:
-        raise ValueError(f"method: unknown allocation method {method!r} (allowed: {', '.join(METHODS)})")
-    return classes[method](vessel, load_params(alpha_max_deg=alpha_max_deg, **params))
-
-
-__all__ = ["METHODS", "Allocator", "AllocationParams", "load_params", "make_allocator"]
+"""Kept so that scripts written against the flat layout still run: allocation is sim.dp.allocation."""
+from sim.dp.allocation import *  # noqa: F401,F403
+from sim.dp.allocation import make_allocator  # noqa: F401

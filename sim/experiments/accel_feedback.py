@@ -19,10 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
+from sim.analysis.loops import freq_response, h_2, h_inf, surge_loop
 from sim.config import load_vessel
-from sim.control import freq_response, h_2, h_inf, preset, surge_loop, synthesise
-from sim.modes import DPSystem
-from sim.observer import vessel_matrices
+from sim.dp.control import preset, synthesise
+from sim.dp.modes import DPSystem
+from sim.plant.vessel import vessel_matrices
 from sim.simulation import Simulation
 
 PRESETS = ("pid", "low", "high")
@@ -39,9 +40,9 @@ class IdealStates:
     controller and allocation; the reference for what the observer costs."""
 
     def __init__(self, sim: Simulation, preset_name: str):
-        from sim.allocation import make_allocator
-        from sim.control import Controller
-        from sim.modes import axis_capacity
+        from sim.dp.allocation import make_allocator
+        from sim.dp.control import Controller
+        from sim.dp.modes import axis_capacity
         M, D = vessel_matrices(sim.vessel)
         ctl = sim.scenario.control
         self.sim = sim

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.modes import MODES, DPSystem
+from sim.dp.modes import MODES, DPSystem
 from sim.simulation import Simulation
 
 FINAL_S = 120.0

@@ -25,8 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.actuators import NAMES
-from sim.allocation.power import normalised_power, omega_ref, power_summary
+from sim.dp.allocation.power import normalised_power, omega_ref, power_summary
+from sim.plant.actuators import NAMES
 from sim.simulation import Simulation
 
 SCENARIO = "thesis-ch7-sway-step"
@@ -57,7 +57,7 @@ def run(alpha_max_deg: float, seed: int = 1, duration: float = 60.0, noise: bool
         lag: bool = False, alloc: dict | None = None, progress=None) -> Run:
     """One closed-loop run; `alloc` are allocation parameters (e.g. {"r0_x": 0.0}); `progress(fraction)`,
     if given, is called every 250 steps (it only observes: the numbers do not depend on it)."""
-    from sim.modes import DPSystem
+    from sim.dp.modes import DPSystem
     over = {"control": {"alpha_max_deg": float(alpha_max_deg), "allocation": "rudder"},
             "simulation": {"duration": duration, "ideal_actuators": not lag}}
     if not noise:

@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.environment.wave_loads import WaveLoads, _interp_freq, _interp_heading
 from sim.hydro.data import HydroData
 from sim.hydro.identify import extended_grid, from_arrays, kernel_cos, kernel_sin, kramers_kronig
+from sim.plant.environment.wave_loads import WaveLoads, _interp_freq, _interp_heading
 from sim.plant.unified import UnifiedPlant
 
 ROOT = Path(__file__).resolve().parents[2]

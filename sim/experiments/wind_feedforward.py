@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.modes import DPSystem
+from sim.dp.modes import DPSystem
 from sim.simulation import Simulation
 
 GOAL = 0.7

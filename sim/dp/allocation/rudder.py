@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from sim.allocation.base import Allocator
+from sim.dp.allocation.base import Allocator
 
 _WEIGHING = {"sat": lambda s: min(s, 1.0),
              "tanh": lambda s: math.tanh(2.0 * s),

@@ -17,12 +17,6 @@ import numpy as np
 from sim.config import Vessel
 
 
-def rotation(psi: float) -> np.ndarray:
-    """R(ψ) (2.65)."""
-    c, s = math.cos(psi), math.sin(psi)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
 def mass_matrix(v: Vessel) -> np.ndarray:
     """M = M_RB + M_A (2.66)."""
     rb, am = v.rigid_body, v.added_mass
@@ -36,6 +30,11 @@ def linear_damping(v: Vessel) -> np.ndarray:
     """D_L (2.68)."""
     d = v.damping
     return np.array([[-d.x_u, 0.0, 0.0], [0.0, -d.y_v, -d.y_r], [0.0, -d.n_v, -d.n_r]])
+
+
+def vessel_matrices(v: Vessel) -> tuple[np.ndarray, np.ndarray]:
+    """(M, D_L): the linear model the observer and the controller are designed on."""
+    return mass_matrix(v), linear_damping(v)
 
 
 class VesselModel:

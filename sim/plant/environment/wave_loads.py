@@ -9,7 +9,7 @@
   is Σ a_k² T_i,k, the mean drift of each component. Difference frequencies only.
 - Short-crested seas: directions θ around the mean χ₀ with D(θ) = c_s cos^{2s}(θ − χ₀), |θ − χ₀| < π/2,
   c_s = 2^{2s−1} s!(s−1)!/(π(2s−1)!) (s = 4 by default, the paper's spreading factor).
-- Spectrum: JONSWAP (DNV form), reused from sim.environment.waves.
+- Spectrum: JONSWAP (DNV form), reused from sim.plant.environment.waves.
 Force RAOs are interpolated linearly in ω and in heading (amplitude and unit phasor separately, so the
 interpolation does not shrink the amplitude where the phase turns fast).
 """
@@ -19,8 +19,8 @@ import math
 
 import numpy as np
 
-from sim.environment.waves import jonswap
 from sim.hydro.data import HydroData
+from sim.plant.environment.waves import jonswap
 
 
 def encounter_frequency(omega, U: float, beta, g: float = 9.81):

@@ -10,9 +10,9 @@ import math
 
 import numpy as np
 
-from sim.allocation.inverse import ActuatorModel, inverse_bow, inverse_main, tau_of
-from sim.allocation.params import AllocationParams, updated
 from sim.config import Vessel
+from sim.dp.allocation.inverse import ActuatorModel, inverse_bow, inverse_main, tau_of
+from sim.dp.allocation.params import AllocationParams, updated
 from sim.interfaces import ActuatorCommand
 
 

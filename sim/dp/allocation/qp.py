@@ -23,9 +23,9 @@ import math
 import daqp
 import numpy as np
 
-from sim.allocation.base import Allocator
-from sim.allocation.inverse import main_forces
-from sim.allocation.rudder import sector_bounds
+from sim.dp.allocation.base import Allocator
+from sim.dp.allocation.inverse import main_forces
+from sim.dp.allocation.rudder import sector_bounds
 
 INF = 1e30
 EQ, INEQ = 5, 0

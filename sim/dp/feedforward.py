@@ -15,8 +15,8 @@ from __future__ import annotations
 import math
 
 from sim.config import Wind as WindConfig
-from sim.environment.wind import wind_load
 from sim.interfaces import Measurements
+from sim.plant.environment.wind import wind_load
 
 
 class WindFeedforward:

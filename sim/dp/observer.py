@@ -22,10 +22,10 @@ from pydantic import BaseModel, ConfigDict, Field
 from scipy.linalg import expm
 
 from sim.config import Vessel
+from sim.dp.innovation import OK, REJECT, RESET, ChannelGate
 from sim.frames import TWO_PI, rot, wrap
-from sim.innovation import OK, REJECT, RESET, ChannelGate
 from sim.interfaces import Measurements
-from sim.vessel import VesselModel
+from sim.plant.vessel import VesselModel, vessel_matrices  # noqa: F401 (vessel_matrices re-exported)
 
 # ------------------------------------------------------------------ state layout
 PW = slice(0, 12)        # p_w: N(0:4), E(4:8), ψ(8:12)
@@ -164,17 +164,6 @@ def position_only_gains(**kw) -> ObserverGains:
 
 
 # ------------------------------------------------------------------ the linear model
-
-def vessel_matrices(vessel: Vessel) -> tuple[np.ndarray, np.ndarray]:
-    """M (2.66) and D_L (2.68) from the typed vessel config."""
-    rb, am, dp = vessel.rigid_body, vessel.added_mass, vessel.damping
-    m = rb.mass
-    M = np.array([[m - am.x_udot, 0, 0],
-                  [0, m - am.y_vdot, m * rb.xg - am.y_rdot],
-                  [0, m * rb.xg - am.n_vdot, rb.iz - am.n_rdot]], dtype=float)
-    D = np.array([[-dp.x_u, 0, 0], [0, -dp.y_v, -dp.y_r], [0, -dp.n_v, -dp.n_r]], dtype=float)
-    return M, D
-
 
 def build_observer(M: np.ndarray, D: np.ndarray, g: ObserverGains,
                    pos_ok: bool = True, head_ok: bool = True, imu_ok: bool = True):

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim.actuators import NAMES, omega_limits
 from sim.config import Vessel
+from sim.plant.actuators import NAMES, omega_limits
 
 
 def omega_ref(vessel: Vessel) -> np.ndarray:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim.allocation.base import Allocator
+from sim.dp.allocation.base import Allocator
 
 COLS = (0, 2, 4)   # u1x, u2x, u3 in u = [u1x, u1y, u2x, u2y, u3]
 

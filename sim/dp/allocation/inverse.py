@@ -13,8 +13,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from sim.actuators import Geometry, delta_limit, omega_limits
 from sim.config import Vessel
+from sim.plant.actuators import Geometry, delta_limit, omega_limits
 
 # Lateral forces at or below this are treated as exactly zero (δ = 0). It only absorbs the
 # rounding left on a unit that the allocator put on the x-axis (~1e-17 N).

@@ -10,7 +10,7 @@ import math
 import numpy as np
 
 from sim.config import Wind as WindConfig
-from sim.environment.markov import GaussMarkov
+from sim.plant.environment.markov import GaussMarkov
 
 
 def wind_load(cfg: WindConfig, speed: float, direction: float, psi: float, u: float, v: float,

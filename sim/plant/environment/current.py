@@ -6,7 +6,7 @@ import math
 import numpy as np
 
 from sim.config import Current as CurrentConfig
-from sim.environment.markov import GaussMarkov
+from sim.plant.environment.markov import GaussMarkov
 
 
 class Current:
