@@ -26,5 +26,22 @@ FAULT_TARGETS: tuple[str, ...] = get_args(FaultTarget)
 # Fault modes of a sensor (sim/plant/sensors.py), and all fault modes: a thruster trips, a rudder sticks.
 SensorFaultMode = Literal["none", "dropout", "freeze", "jump", "drift", "noisy"]
 SENSOR_FAULT_MODES: tuple[str, ...] = get_args(SensorFaultMode)
-FaultMode = Literal["none", "trip", "stuck", "dropout", "freeze", "jump", "drift", "noisy"]
+# A thruster trips (shaft speed to zero) or fails to full thrust (runs away to +ω_max whatever it is told).
+ThrusterFaultMode = Literal["none", "trip", "full_thrust"]
+THRUSTER_FAULT_MODES: tuple[str, ...] = get_args(ThrusterFaultMode)
+RudderFaultMode = Literal["none", "stuck"]
+RUDDER_FAULT_MODES: tuple[str, ...] = get_args(RudderFaultMode)
+FaultMode = Literal["none", "trip", "full_thrust", "stuck", "dropout", "freeze", "jump", "drift", "noisy"]
 FAULT_MODES: tuple[str, ...] = get_args(FaultMode)
+
+THRUSTERS: tuple[str, ...] = ("port", "starboard", "bow")
+RUDDERS: tuple[str, ...] = ("port_rudder", "starboard_rudder")
+
+
+def fault_modes_of(target: str) -> tuple[str, ...]:
+    """The fault modes a target has (the fault catalogue: GET /api/faults, the instructor's panel)."""
+    if target in THRUSTERS:
+        return THRUSTER_FAULT_MODES
+    if target in RUDDERS:
+        return RUDDER_FAULT_MODES
+    return SENSOR_FAULT_MODES

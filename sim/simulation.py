@@ -4,12 +4,19 @@
     sim.run(20.0)
     snap = sim.snapshot()
 
-Order inside one step (dt): scripted events → GNC (every control period, on the sensors'
-latest samples) → actuator dynamics → forces (held over the step) → RK4 vessel → attitude →
-waves at the new time → sensors sample the new state.
+Order inside one step (dt): scripted events and due timeline items → GNC (every control period, on the
+sensors' latest samples) → actuator dynamics → forces (held over the step) → RK4 vessel → environment
+ramps to the new step → current, wind, waves and attitude at the new time → sensors sample the new state.
+
+Live changes are deterministic by construction: an environment ramp is a command at step k with a
+duration of n steps (the values after step k + m are the start + m/n of the way to the target), and a
+timeline item (a fault, an environment change or a message to the trainee, scheduled for a simulation
+time) fires at the start of the first step at or after that time. A replay that issues the same commands
+at the same steps reproduces both bit for bit (docs/decisions.md, "Ramps and the timeline").
 """
 from __future__ import annotations
 
+import bisect
 import math
 from pathlib import Path
 from typing import Any
@@ -19,6 +26,7 @@ import numpy as np
 from sim.config import Environment, Scenario, check_scenario, load_scenario, load_vessel, validate
 from sim.frames import wrap
 from sim.interfaces import ActuatorCommand
+from sim.names import FAULT_TARGETS, RUDDERS, THRUSTERS, fault_modes_of
 from sim.plant.actuators import NAMES, ActuatorDynamics, omega_limits
 from sim.plant.attitude import Attitude
 from sim.plant.environment.current import Current
@@ -31,6 +39,10 @@ from sim.plant.vessel import VesselModel
 # Appending a stream leaves the earlier ones unchanged (SeedSequence children are per index).
 STREAMS = ("waves", "current", "wind", "position", "heading", "imu", "anemometer")
 RESYNC = 1000   # re-evaluate the wave phasors from t every RESYNC steps (bounds rounding drift)
+MAX_RAMP_S = 3600.0     # longest environment ramp [s]
+MAX_MESSAGES = 20       # messages to the trainee kept in the snapshot
+MAX_TIMELINE = 500      # timeline items pending at once
+TIMELINE_KINDS = ("fault", "environment", "message")
 
 
 class Simulation:
@@ -70,6 +82,10 @@ class Simulation:
         self._next_event = 0
         self._omega_max = omega_limits(self.vessel)
         self._gravity_leak = scenario.sensors.imu.gravity_leak
+        self._ramps: dict[str, tuple] = {}   # part -> (start step, steps, start config, target config)
+        self.timeline: list[tuple] = []      # (step, order, item), sorted: the items not fired yet
+        self._timeline_seq = 0
+        self.messages: list[dict] = []       # {t, text}: the latest messages to the trainee
         self.waves.update(0.0)
         self.eta_wf, self.nu_wf, self.acc_wf = self.waves.wf_motion(self.x[2])
         self._sample_sensors()
@@ -117,9 +133,36 @@ class Simulation:
             raise ValueError("tau: must be finite numbers")
         self._ideal_tau = tau
 
-    def set_environment(self, changes: dict) -> Environment:
-        """Apply a partial environment change, validated against sim.config.Environment."""
+    def set_environment(self, changes: dict, ramp_s: float = 0.0) -> Environment:
+        """Apply a partial environment change, validated against sim.config.Environment; returns the target.
+
+        ramp_s = 0: a step, now. ramp_s > 0: each changed part (current, wind, waves) moves from its present
+        value to the target over round(ramp_s / dt) steps, linearly (directions the short way round);
+        a new ramp of a part that is still ramping starts from where it has got to."""
+        if not (isinstance(ramp_s, int | float) and math.isfinite(ramp_s) and 0.0 <= ramp_s <= MAX_RAMP_S):
+            raise ValueError(f"ramp_s: must be a number of seconds (allowed range [0, {MAX_RAMP_S:g}] s)")
         env = validate(Environment, _merge(self.environment.model_dump(), changes), "environment")
+        n = int(round(ramp_s / self.dt))
+        if n >= 1:
+            parts = [p for p in ("current", "wind", "waves") if p in changes]
+            if "waves" in parts and "waves" in self._ramps and env.waves != self._ramps["waves"][3]:
+                k0, m = self._ramps["waves"][:2]
+                raise ValueError(f"waves: a sea-state ramp is under way until t = {(k0 + m) * self.dt:g} s; change "
+                                 "the sea state again when it has finished")
+            for part in parts:
+                if part == "waves":
+                    if "waves" in self._ramps or env.waves == self.environment.waves:
+                        continue
+                    self.waves.start_blend(env.waves, self.t)
+                self._ramps[part] = (self.step_count, n, getattr(self.environment, part), getattr(env, part))
+            return env
+        for part in ("current", "wind", "waves"):
+            if part in changes and part != "waves":
+                self._ramps.pop(part, None)          # a step ends a ramp of that part
+        if "waves" in changes and "waves" in self._ramps:
+            until = sum(self._ramps["waves"][:2]) * self.dt
+            raise ValueError(f"waves: a sea-state ramp is under way until t = {until:g} s; change the sea state "
+                             "when it has finished")
         if env.current != self.environment.current:
             self.current.configure(env.current)
         if env.wind != self.environment.wind:
@@ -130,20 +173,85 @@ class Simulation:
         self.environment = env
         return env
 
+    @property
+    def ramps(self) -> dict:
+        """The ramps under way: {part: {"from_t", "until_t", "target": {...}}}."""
+        return {p: {"from_t": k0 * self.dt, "until_t": (k0 + n) * self.dt, "target": b.model_dump()}
+                for p, (k0, n, a, b) in self._ramps.items()}
+
+    def _advance_ramps(self) -> None:
+        k = self.step_count
+        env = self.environment
+        done = []
+        for part, (k0, n, a, b) in self._ramps.items():
+            f = min(1.0, (k - k0) / n)
+            cfg = b if f >= 1.0 else _interpolate(a, b, f)
+            if part == "current":
+                self.current.configure(cfg)
+            elif part == "wind":
+                self.wind.configure(cfg)
+            else:
+                self.waves.blend(f, cfg)
+                if f >= 1.0:
+                    self.waves.finish_blend()
+            env = env.model_copy(update={part: cfg})
+            if f >= 1.0:
+                done.append(part)
+        for part in done:
+            del self._ramps[part]
+        self.environment = env
+
+    # ------------------------------------------------------------------ the timeline
+    def schedule(self, t: float, kind: str, payload: dict) -> dict:
+        """A fault, an environment change ({changes, ramp_s}) or a message ({text}) at simulation time t
+        (now or later: it fires at the start of the first step at or after t). Checked now, so a bad item
+        is refused when it is scheduled, never when it fires. Returns the item as it will fire."""
+        if not (isinstance(t, int | float) and math.isfinite(t) and 0.0 <= t <= 1e6):
+            raise ValueError("at: must be a simulation time in seconds (allowed range [0, 1e+06] s)")
+        if kind not in TIMELINE_KINDS:
+            raise ValueError(f"kind: must be one of {', '.join(TIMELINE_KINDS)}, got {kind!r}")
+        if len(self.timeline) >= MAX_TIMELINE:
+            raise ValueError(f"timeline: {MAX_TIMELINE} items are pending already")
+        item = {"kind": kind, **_check_item(self, kind, payload)}
+        step = max(self.step_count, int(math.ceil(t / self.dt - 1e-9)))
+        self._timeline_seq += 1
+        bisect.insort(self.timeline, (step, self._timeline_seq, item), key=lambda e: (e[0], e[1]))
+        return {"at": step * self.dt, **item}
+
+    def message(self, text: str) -> dict:
+        """A message to the trainee, shown on the console now (kept in the snapshot, the latest MAX_MESSAGES)."""
+        if not isinstance(text, str) or not 1 <= len(text) <= 500:
+            raise ValueError("text: must be a text of 1 to 500 characters")
+        msg = {"t": self.t, "text": text}
+        self.messages = [*self.messages, msg][-MAX_MESSAGES:]
+        return msg
+
+    def _fire_timeline(self) -> None:
+        while self.timeline and self.timeline[0][0] <= self.step_count:
+            _, _, item = self.timeline.pop(0)
+            kind = item["kind"]
+            if kind == "fault":
+                self.set_fault(item["target"], item["mode"], item["magnitude"])
+            elif kind == "environment":
+                self.set_environment(item["changes"], item["ramp_s"])
+            else:
+                self.message(item["text"])
+
     def set_fault(self, target: str, mode: str, magnitude: float = 0.0) -> None:
-        """Sensor faults (position, heading, imu) and actuator faults (trip, stuck rudder)."""
+        """Sensor faults (position, heading, imu, wind) and actuator faults (trip, full thrust, stuck rudder)."""
         if not math.isfinite(magnitude):
             raise ValueError("fault magnitude: must be a finite number")
-        actuators = {"port": 0, "starboard": 1, "bow": 2}
-        rudders = {"port_rudder": 0, "starboard_rudder": 1}
-        if target in actuators:
-            if mode not in ("none", "trip"):
-                raise ValueError(f"fault mode for {target}: must be 'none' or 'trip', got {mode!r}")
-            self.actuators.tripped[actuators[target]] = mode == "trip"
-        elif target in rudders:
-            if mode not in ("none", "stuck"):
+        if target in THRUSTERS:
+            if mode not in fault_modes_of(target):
+                raise ValueError(f"fault mode for {target}: must be one of {', '.join(fault_modes_of(target))}, "
+                                 f"got {mode!r}")
+            i = THRUSTERS.index(target)
+            self.actuators.tripped[i] = mode == "trip"
+            self.actuators.runaway[i] = mode == "full_thrust"
+        elif target in RUDDERS:
+            if mode not in fault_modes_of(target):
                 raise ValueError(f"fault mode for {target}: must be 'none' or 'stuck', got {mode!r}")
-            self.actuators.rudder_stuck[rudders[target]] = mode == "stuck"
+            self.actuators.rudder_stuck[RUDDERS.index(target)] = mode == "stuck"
         else:
             self.sensors.by_name(target).set_fault(mode, magnitude, self.t)
 
@@ -165,6 +273,8 @@ class Simulation:
     def step(self) -> None:
         if self._next_event < len(self._events):
             self._apply_events()
+        if self.timeline and self.timeline[0][0] <= self.step_count:
+            self._fire_timeline()
         if self.gnc is not None and self.step_count % self.control_every == 0:
             cmd = self.gnc.update(self.sensors.measurements(self.t), self.control_period)
             if cmd is not None:
@@ -186,6 +296,8 @@ class Simulation:
         self.tau_env = tau_env
         self.step_count += 1
         t = self.t
+        if self._ramps:
+            self._advance_ramps()
         self.current.step()
         self.wind.step()
         if self.step_count % RESYNC == 0:
@@ -233,7 +345,8 @@ class Simulation:
                  "thrust": math.hypot(*forces[i]),
                  "power": float(self.power[i]),
                  "utilisation": float(abs(a.omega[i]) / self._omega_max[i]),
-                 "tripped": bool(self.actuators.tripped[i])}
+                 "tripped": bool(self.actuators.tripped[i]),
+                 "full_thrust": bool(self.actuators.runaway[i])}
             if i < 2:
                 d.update(delta=float(a.delta[i]), delta_cmd=float(a.delta_cmd[i]),
                          rudder_stuck=bool(self.actuators.rudder_stuck[i]))
@@ -263,10 +376,58 @@ class Simulation:
             },
             "sensors": self.sensors.snapshot(self.t),
             "mode": getattr(self.gnc, "mode", "standby") if self.gnc is not None else "standby",
+            "messages": self.messages,
+            "timeline": [{"at": k * self.dt, **item} for k, _, item in self.timeline[:10]],
         }
+        if self._ramps:
+            snap["environment"]["ramps"] = self.ramps
         if self.gnc is not None:
             snap["gnc"] = self.gnc.snapshot()
         return snap
+
+
+def _interpolate(a, b, f: float):
+    """The config a + f (b − a), field by field: numbers linearly, directions (…direction_deg) the short way
+    round, anything else (a flag, a model name) switches to b at the end."""
+    out = {}
+    for name in type(a).model_fields:
+        x, y = getattr(a, name), getattr(b, name)
+        if isinstance(x, float | int) and not isinstance(x, bool) and isinstance(y, float | int) and x != y:
+            if name.endswith("direction_deg"):
+                d = (y - x + 180.0) % 360.0 - 180.0
+                out[name] = x + f * d
+            elif isinstance(x, int) and isinstance(y, int):
+                out[name] = x if f < 1.0 else y
+            else:
+                out[name] = x + f * (y - x)
+    return a.model_copy(update=out)
+
+
+def _check_item(sim: Simulation, kind: str, p: dict) -> dict:
+    """A timeline item's payload, checked and with its defaults: what fires later cannot fail then."""
+    if kind == "fault":
+        target, mode = p.get("target"), p.get("mode")
+        if target not in FAULT_TARGETS:
+            raise ValueError(f"target: must be one of {', '.join(FAULT_TARGETS)}, got {target!r}")
+        if mode not in fault_modes_of(target):
+            modes = ", ".join(fault_modes_of(target))
+            raise ValueError(f"mode: {mode!r} is not a fault of {target} (allowed: {modes})")
+        mag = p.get("magnitude", 0.0)
+        if not (isinstance(mag, int | float) and math.isfinite(mag) and -1e3 <= mag <= 1e3):
+            raise ValueError("magnitude: must be a number (allowed range [-1000, 1000])")
+        return {"target": target, "mode": mode, "magnitude": float(mag)}
+    if kind == "environment":
+        changes, ramp = p.get("changes") or {}, p.get("ramp_s", 0.0)
+        if not isinstance(changes, dict) or not changes or set(changes) - {"current", "wind", "waves"}:
+            raise ValueError("changes: give one or more of current, wind, waves")
+        validate(Environment, _merge(sim.environment.model_dump(), changes), "environment")
+        if not (isinstance(ramp, int | float) and math.isfinite(ramp) and 0.0 <= ramp <= MAX_RAMP_S):
+            raise ValueError(f"ramp_s: must be a number of seconds (allowed range [0, {MAX_RAMP_S:g}] s)")
+        return {"changes": changes, "ramp_s": float(ramp)}
+    text = p.get("text")
+    if not isinstance(text, str) or not 1 <= len(text) <= 500:
+        raise ValueError("text: must be a text of 1 to 500 characters")
+    return {"text": text}
 
 
 def _merge(base: dict, changes: dict) -> dict:

@@ -111,8 +111,9 @@ class ActuatorState:
 class ActuatorDynamics:
     """First-order shaft-speed lag and rate-limited rudders, integrated exactly over one step (ZOH).
 
-    Commands are clamped to the shaft-speed and rudder-angle limits; faults (trip, stuck rudder)
-    are masks applied on top.
+    Commands are clamped to the shaft-speed and rudder-angle limits; faults (trip, full thrust, stuck
+    rudder) are masks applied on top: the lag still applies, so a runaway spins up with the shaft's time
+    constant.
     """
 
     def __init__(self, vessel: Vessel, dt: float, ideal: bool = False):
@@ -122,6 +123,7 @@ class ActuatorDynamics:
         self._xy = self.xy.tolist()
         self._pc = power_coefficients(vessel)
         self.omega_max = omega_limits(vessel)
+        self._wmax = self.omega_max.tolist()
         self.delta_max = delta_limit(vessel)
         tc = np.array([a.main.time_constant, a.main.time_constant, a.bow.time_constant])
         self.decay = np.where((tc > 0) & (not ideal), np.exp(-dt / np.maximum(tc, 1e-12)), 0.0)
@@ -132,6 +134,7 @@ class ActuatorDynamics:
         self._cmd = ([0.0] * 3, [0.0] * 2)
         self._w, self._d = [0.0] * 3, [0.0] * 2
         self.tripped = np.zeros(3, dtype=bool)     # fault hook: thruster trip -> ω command 0
+        self.runaway = np.zeros(3, dtype=bool)     # fault hook: fails to full thrust -> ω command +ω_max
         self.rudder_stuck = np.zeros(2, dtype=bool)  # fault hook: rudder holds its angle
 
     def command(self, omega, delta) -> None:
@@ -146,7 +149,8 @@ class ActuatorDynamics:
         w_cmd, d_cmd = self._cmd
         w, d = s.omega.tolist(), s.delta.tolist()
         for i in range(3):
-            target = 0.0 if self.tripped[i] else w_cmd[i]
+            # A trip wins over a runaway: the breaker is open, the drive that ran away gets no power.
+            target = 0.0 if self.tripped[i] else self._wmax[i] if self.runaway[i] else w_cmd[i]
             w[i] = target + (w[i] - target) * self._decay[i]
         lim = self.max_step
         for i in range(2):

@@ -7,6 +7,9 @@
   its exact time derivatives. Surge/sway/yaw RAO gains are [A] (the thesis models WF motion, not
   forces, and gives no RAO); they hold at ω_p and roll off as 2/(1+(ω/ω_p)^n), since waves much
   shorter than the hull move it little.
+- A sea-state ramp (Simulation.set_environment with ramp_s) draws the target sea's components once and
+  cross-fades the two sums, weights (1 − f)k and f k with k chosen so that 4·std(ζ) is the interpolated
+  Hs at every f (the two draws are independent): no step in the elevation, no redraw per step.
 - Slowly varying drift (2.82) summed over all pairs (docs/theory/errata.md), f = H_W |Σ a_k e^{jθ_k}|²
   with a constant H_W [A]: mean H_W Σ a_k², difference-frequency content only.
 """
@@ -51,6 +54,8 @@ class Waves:
 
     def __init__(self, cfg: WavesConfig, rng: np.random.Generator):
         self.rng = rng
+        self._next: Waves | None = None     # the target sea of a ramp under way
+        self._alpha, self._beta = 1.0, 0.0
         self.configure(cfg)
 
     def configure(self, cfg: WavesConfig) -> None:
@@ -81,13 +86,51 @@ class Waves:
 
     def update(self, t: float) -> None:
         """Evaluate all components at time t: z_k = e^{jθ_k}."""
-        if self.active:
+        nxt = self._next
+        if nxt is not None:
+            nxt._z = np.exp(1j * (nxt.omega * t + nxt.phase))
+        if self.active or nxt is not None:
             self._set(np.exp(1j * (self.omega * t + self.phase)))
+
+    # ------------------------------------------------------------------ a sea-state ramp
+    def start_blend(self, cfg: WavesConfig, t: float) -> None:
+        """Begin a ramp to `cfg` at time t: its components are drawn now (the same stream, one draw, as a
+        configure); until blend() is called the sea is this one alone."""
+        nxt = Waves.__new__(Waves)
+        nxt.rng, nxt._next, nxt._alpha, nxt._beta = self.rng, None, 1.0, 0.0
+        nxt.configure(cfg)
+        nxt._z = np.exp(1j * (nxt.omega * t + nxt.phase))
+        self._next = nxt
+        self._alpha, self._beta = 1.0, 0.0
+        self.active = self.active or nxt.active     # a ramp up from a calm sea moves the hull from its start
+
+    def blend(self, f: float, cfg: WavesConfig) -> None:
+        """The ramp's weights at fraction f: 4·std(ζ) = cfg.hs (the interpolated Hs)."""
+        if self._next is None:
+            return
+        h0, h1 = self.cfg.hs, self._next.cfg.hs
+        den = math.sqrt(((1.0 - f) * h0) ** 2 + (f * h1) ** 2)
+        k = cfg.hs / den if den > 0.0 else 0.0
+        self._alpha, self._beta = (1.0 - f) * k, f * k
+        self.direction = math.radians(cfg.direction_deg)
+
+    def finish_blend(self) -> None:
+        """The ramp is over: the target sea is the sea."""
+        nxt = self._next
+        if nxt is None:
+            return
+        self.__dict__.update(nxt.__dict__)
+        self._next, self._alpha, self._beta = None, 1.0, 0.0
 
     def advance(self, dt: float) -> None:
         """Step the phasors by dt: one complex multiply per component instead of an exp.
         Rounding drift is ~1e-16 per step; the loop re-evaluates from t periodically."""
-        if not self.active:
+        nxt = self._next
+        if nxt is not None:
+            if dt != nxt._dt:
+                nxt._dt, nxt._rot = dt, np.exp(1j * nxt.omega * dt)
+            nxt._z = nxt._z * nxt._rot
+        elif not self.active:
             return
         if dt != self._dt:
             self._dt, self._rot = dt, np.exp(1j * self.omega * dt)
@@ -95,7 +138,10 @@ class Waves:
 
     def _set(self, z: np.ndarray) -> None:
         self._z = z
-        zeta, disp, vel, acc, slope = (self._w @ z).tolist()
+        sums = self._w @ z
+        if self._next is not None:
+            sums = self._alpha * sums + self._beta * (self._next._w @ self._next._z)
+        zeta, disp, vel, acc, slope = sums.tolist()
         # Rows against e^{jθ}: ζ = Re Σa, displacement Im Σa_m (a_m: rolled-off motion amplitude),
         # its derivatives Re Σa_mω and −Im Σa_mω², slope Im Σak.
         self.elevation, self.disp, self.vel, self.acc, self.slope = (
