@@ -91,6 +91,10 @@ def main(argv: list[str] | None = None) -> int:
 
     from server.app import create_app
     settings = settings.model_copy(update={"port": sock.getsockname()[1]})   # the real port (--port 0)
+    generated = settings.instructor_token is None
+    if generated:      # an instructor station is always possible: a fresh token, printed below (only there)
+        import secrets
+        settings = settings.model_copy(update={"instructor_token": secrets.token_urlsafe(18)})
     app = create_app(settings)
     port = settings.port
     shown = "127.0.0.1" if host in ("0.0.0.0", "::", "") else host
@@ -114,6 +118,9 @@ def main(argv: list[str] | None = None) -> int:
             log.info("DP console: http://%s:%d/  (API docs http://%s:%d/docs%s; default scenario %s)%s",
                      shown, port, shown, port, view, settings.scenario, where)
             print(f"DP console: http://{shown}:{port}/", flush=True)
+            if generated:
+                print(f"Instructor: http://{shown}:{port}/instructor.html  token {settings.instructor_token} "
+                      "(set one with --instructor-token or DP_INSTRUCTOR_TOKEN)", flush=True)
 
     server.startup = startup  # type: ignore[method-assign]
     original_exit = server.handle_exit

@@ -30,6 +30,7 @@ from server.tasks import spawn
 from server.thesis import ThesisRuns
 from server.twin_jobs import Helper
 from sim.config import catalog
+from sim.exercise import exercise_catalog
 
 log = logging.getLogger("server")
 # Paths the web console's static files never answer, so a wrong method on an API route is that route's
@@ -65,6 +66,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     svc = Services(settings=settings, engine=engine, presets=PresetStore(settings.presets_file, settings.max_presets),
                    helper=helper, thesis=ThesisRuns(helper), scenarios=scenarios, invalid=cat.invalid)
     svc.metrics = metrics.registry(engine, lambda: svc.viewer)
+    good, bad = exercise_catalog()
+    for b in bad:
+        log.error("skipped invalid exercise file %s", b["error"])
+    svc.exercises = good
+    svc.exercise_list = [{"name": n, "valid": True, "title": e.title, "description": e.description,
+                          "scenario": e.scenario, "seed": e.seed, "objectives": e.objectives.model_dump(),
+                          "timeline": [i.model_dump() for i in e.timeline]} for n, e in good.items()]
+    svc.exercise_list += [{"name": b["name"], "valid": False, "file": b["file"], "error": b["error"]} for b in bad]
 
     @contextlib.asynccontextmanager
     async def lifespan(app: FastAPI):

@@ -8,7 +8,7 @@ server/session.py, shared with the replay.
 """
 from __future__ import annotations
 
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from pydantic import (
     BaseModel,
@@ -24,7 +24,8 @@ from pydantic import (
 from server.errors import CommandError, validation_detail
 from server.presets import check_gain_set
 from sim.config import Current, F, Waves, Wind
-from sim.names import FAULT_TARGETS, SENSOR_FAULT_MODES, AllocationMethod, FaultMode, FaultTarget, GainGroup, Mode
+from sim.names import FAULT_TARGETS, AllocationMethod, FaultMode, FaultTarget, GainGroup, Mode, fault_modes_of
+from sim.simulation import MAX_RAMP_S
 
 MAX_RATE = 50.0   # Hz, cap on a client's frame rate (10-20 Hz for the console, up to 50 Hz for the 3D view)
 
@@ -134,13 +135,20 @@ for _m in (CurrentChange, WindChange, WavesChange):
     _m.model_rebuild(force=True)
 
 
+def _at() -> Any:
+    return F(None, 0.0, 1e6, "s", "simulation time to do it at (the session's timeline); now when omitted")
+
+
 class EnvironmentCmd(Cmd):
-    """Change current, wind or waves (partial: only the given fields change)."""
+    """Change current, wind or waves (partial: only the given fields change), at once or ramped over
+    ramp_s seconds (computed in the simulation, step by step), now or at a simulation time `at`."""
     model_config = ConfigDict(json_schema_extra=lambda s: (_not_null(s), s.update(minProperties=1)))
     # Merged into the session's environment and checked as a whole by Simulation.set_environment.
     current: CurrentChange | None = None
     wind: WindChange | None = None
     waves: WavesChange | None = None
+    ramp_s: float = F(0.0, 0.0, MAX_RAMP_S, "s", "ramp the change over this time (0 = a step)")
+    at: float | None = _at()
 
     @field_validator("current", "wind", "waves", mode="before")
     @classmethod
@@ -150,10 +158,14 @@ class EnvironmentCmd(Cmd):
         return v
 
 
-# The fault modes each kind of target has (sim/simulation.py Simulation.set_fault).
-_THRUSTERS, _RUDDERS = ("port", "starboard", "bow"), ("port_rudder", "starboard_rudder")
-FAULT_MODES_OF = {_THRUSTERS: ("none", "trip"), _RUDDERS: ("none", "stuck"),
-                  tuple(t for t in FAULT_TARGETS if t not in _THRUSTERS + _RUDDERS): SENSOR_FAULT_MODES}
+# The fault modes each kind of target has (sim.names.fault_modes_of, Simulation.set_fault): the catalogue.
+FAULT_MODES_OF: dict[tuple[str, ...], tuple[str, ...]] = {}
+for _t in FAULT_TARGETS:
+    _key = next((k for k, v in FAULT_MODES_OF.items() if v == fault_modes_of(_t)), None)
+    if _key is None:
+        FAULT_MODES_OF[(_t,)] = fault_modes_of(_t)
+    else:
+        FAULT_MODES_OF[(*_key, _t)] = FAULT_MODES_OF.pop(_key)
 
 
 def _fault_schema(s: dict) -> None:
@@ -162,18 +174,39 @@ def _fault_schema(s: dict) -> None:
 
 
 class FaultCmd(Cmd):
-    """Inject or clear a fault: sensors drop out, freeze, jump, drift or get noisy; thrusters trip; rudders stick."""
+    """Inject or clear a fault, now or at a simulation time `at`: sensors drop out, freeze, jump, drift or get
+    noisy; thrusters trip or fail to full thrust; rudders stick."""
     model_config = ConfigDict(json_schema_extra=_fault_schema)
     target: FaultTarget
     mode: FaultMode
     magnitude: float = F(0.0, -1000.0, 1000.0, "", "jump offset / drift rate / noise factor")
+    at: float | None = _at()
 
     @model_validator(mode="after")
     def _mode_of_target(self) -> FaultCmd:
-        modes = next(ms for ts, ms in FAULT_MODES_OF.items() if self.target in ts)
+        modes = fault_modes_of(self.target)
         if self.mode not in modes:
             raise ValueError(f"mode: {self.mode!r} is not a fault of {self.target} (allowed: {', '.join(modes)})")
         return self
+
+
+class MessageCmd(Cmd):
+    """The instructor's message to the trainee, shown on the console (now, or at a simulation time `at`)."""
+    text: str = Field(..., min_length=1, max_length=500, description="the message")
+    at: float | None = _at()
+
+
+class AckCmd(Cmd):
+    """Acknowledge an alarm (by the key the console shows it under); recorded in the session's log."""
+    key: str = Field(..., min_length=1, max_length=120, pattern=r"^[\w:.\-]+$",
+                     description="the alarm's key, e.g. trip-port, pos-dev, gnc:dead_reckoning")
+    text: str = Field("", max_length=300, description="the alarm's text as the operator saw it")
+
+
+class ControlCmd(Cmd):
+    """Who steers the session: the instructor takes control (the trainee's commands are refused) or hands
+    it back. The instructor's token only."""
+    holder: Literal["instructor", "trainee"]
 
 
 class PauseCmd(Cmd):
@@ -198,12 +231,18 @@ COMMANDS: dict[str, type[Cmd]] = {
     "mode": ModeCmd, "setpoint": SetpointCmd, "gains": GainsCmd, "preset": PresetCmd,
     "allocation": AllocationCmd, "joystick": JoystickCmd, "actuators": ActuatorsCmd,
     "environment": EnvironmentCmd, "fault": FaultCmd, "pause": PauseCmd, "resume": ResumeCmd,
-    "step": StepCmd, "speed": SpeedCmd,
+    "step": StepCmd, "speed": SpeedCmd, "message": MessageCmd, "ack": AckCmd, "control": ControlCmd,
 }
 # Commands that need the DP system (sim.modes.DPSystem) attached to the simulation.
 NEEDS_DP = frozenset({"mode", "setpoint", "gains", "preset", "allocation"})
 # Commands of the real-time loop only: they never change what the simulation computes.
 REALTIME_ONLY = frozenset({"pause", "resume", "step", "speed"})
+# Commands that are only recorded (who acknowledged what, who has control): never replayed.
+LOG_ONLY = frozenset({"ack", "control"})
+NOT_SIMULATION = REALTIME_ONLY | LOG_ONLY
+# Commands only the instructor may send; and the ones a trainee may still send while the instructor has control.
+INSTRUCTOR_ONLY = frozenset({"message", "control"})
+WHILE_INSTRUCTOR_HAS_CONTROL = frozenset({"ack"})
 
 
 def parse_command(kind: str, data: Any) -> dict:
@@ -226,7 +265,13 @@ def canonical(kind: str, cmd: Cmd) -> dict:
     """{"type": kind, **fields} with defaults filled in: the form of the event log."""
     if isinstance(cmd, EnvironmentCmd) and not any(v is not None for v in (cmd.current, cmd.wind, cmd.waves)):
         raise CommandError(422, "environment: give at least one of current, wind, waves")
-    return {"type": kind, **cmd.model_dump(mode="json", exclude_none=kind == "environment")}
+    out = {"type": kind, **cmd.model_dump(mode="json", exclude_none=kind == "environment")}
+    # The log keeps the form of earlier versions when the new options are not used.
+    if "at" in out and out["at"] is None:
+        del out["at"]
+    if out.get("ramp_s", None) == 0.0:
+        del out["ramp_s"]
+    return out
 
 
 class SubscribeMsg(Cmd):
@@ -253,3 +298,7 @@ class CreateSession(Cmd):
     seed: Int = F(1, 0, 2**53 - 1, "", "seed of all random streams (a JSON number stays exact up to 2^53)")
     twin: TwinSpec | None = Field(None, description="A/B twin: two runs of this scenario and seed that differ "
                                                     "only in the allocation (server/twin.py)")
+    exercise: str | None = Field(None, max_length=200, description="start an exercise (GET /api/exercises): its "
+                                 "scenario, seed (unless given) and timeline")
+    trainee: str | None = Field(None, min_length=1, max_length=80, description="the trainee's name, for the "
+                                "instructor's page")

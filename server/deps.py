@@ -3,6 +3,7 @@
     async def route(rec: SessionDep): ...            # the session {sid}, or 404
     async def route(rec: ControlledSession): ...     # ... and the caller holds its control token (401/403)
     async def route(who: Writer): ...                # any session's token or the instructor's (presets)
+    async def route(_: Instructor): ...              # the instructor's token only (401/403)
 
 The instructor's token (--instructor-token) stands for every session's.
 """
@@ -36,6 +37,8 @@ class Services:
     thesis: ThesisRuns
     scenarios: list[dict]
     invalid: list[dict]                   # configuration files skipped at start, with their reason
+    exercises: dict = None                # name -> sim.exercise.Exercise (config/exercises, valid ones)
+    exercise_list: list = None            # GET /api/exercises: the valid ones and the invalid files
     viewer: Any = None                    # server.viewer.HullView while the 3D view runs
     metrics: Any = None                   # the prometheus-client registry of GET /metrics
 
@@ -81,6 +84,28 @@ def require_token(rec: SessionDep, svc: ServicesDep,
 
 
 ControlledSession = Annotated[SessionRecord, Depends(require_token)]
+
+
+def caller_is_instructor(svc: ServicesDep, token: Annotated[str | None, Security(token_header)]) -> bool:
+    return svc.is_instructor(token)
+
+
+# True when the request carries the instructor's token (a route that also needs ControlledSession).
+AsInstructor = Annotated[bool, Depends(caller_is_instructor)]
+
+
+def require_instructor(svc: ServicesDep, token: Annotated[str | None, Security(token_header)]) -> bool:
+    if svc.settings.instructor_token is None:
+        raise CommandError(403, f"{TOKEN_HEADER}: this server has no instructor (start it with --instructor-token "
+                                "or DP_INSTRUCTOR_TOKEN)")
+    if token is None:
+        raise CommandError(401, f"{TOKEN_HEADER}: missing: this needs the instructor's token")
+    if not svc.is_instructor(token):
+        raise CommandError(403, f"{TOKEN_HEADER}: not the instructor's token")
+    return True
+
+
+Instructor = Annotated[bool, Depends(require_instructor)]
 
 
 @dataclass

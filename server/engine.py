@@ -35,7 +35,7 @@ from typing import Any
 
 import orjson
 
-from server.commands import MAX_RATE
+from server.commands import INSTRUCTOR_ONLY, MAX_RATE, WHILE_INSTRUCTOR_HAS_CONTROL
 from server.errors import CommandError
 from server.host import BEAT_PERIOD_S, LATENESS_BUCKETS, Host, worker_main
 from server.limits import TokenBucket
@@ -65,6 +65,9 @@ class SessionRecord:
     seed: int
     worker: Worker
     twin: dict | None = None
+    exercise: str | None = None       # the exercise it was started from
+    trainee: str | None = None
+    holder: str = "trainee"           # who steers: "trainee" (the control token) or "instructor"
     created: float = field(default_factory=time.monotonic)
     last_active: float = field(default_factory=time.monotonic)
     clients: dict[int, ClientStream] = field(default_factory=dict)
@@ -181,8 +184,9 @@ class Engine:
         self.dp_reason = ""
         self.dp_presets: list[str] = []
         self.gain_schema: dict | None = None
-        self.viewer_session: str | None = None
+        self.viewer_session: str | None = None     # the session a console opened last (3D views on no session)
         self.viewer_active = False
+        self.viewer_watched: set[str | None] = set()   # the sessions the 3D views show (None: viewer_session)
         self.counters = {"frames_sent": 0, "frames_dropped": 0, "commands": {}, "command_errors": 0,
                          "sessions_created": 0, "clients_total": 0, "worker_failures": 0,
                          "sessions_recovered": 0, "sessions_lost": 0}
@@ -390,6 +394,8 @@ class Engine:
             kind = cmd.get("type")
             if kind == "session" and rec.head is None:
                 rec.head = cmd
+            if kind == "control" and entry["result"].get("ok", True):
+                rec.holder = cmd["holder"]
             if entry["result"].get("ok", True):
                 if kind == "pause":
                     rec.paused = True
@@ -454,11 +460,13 @@ class Engine:
         self._check_reachable(rec)
         return await self.request(rec.worker, op, sid=rec.id, **args)
 
-    async def create(self, scenario: str, seed: int, twin: dict | None = None) -> SessionRecord:
+    async def create(self, scenario: str, seed: int, twin: dict | None = None, exercise: dict | None = None,
+                     trainee: str | None = None) -> SessionRecord:
         """A new session on the least busy healthy worker. If that worker fails before it answers, the
         create is tried once more on a healthy one (the replacement, with one worker)."""
+        extra = {"exercise": exercise, "trainee": trainee}
         try:
-            return await self._create_on(self._pick_worker(), scenario, seed, twin)
+            return await self._create_on(self._pick_worker(), scenario, seed, twin, **extra)
         except CommandError as err:
             if err.status != 503 or self.stopping:
                 raise
@@ -468,7 +476,7 @@ class Engine:
                 raise CommandError(503, "no session worker is ready (one is being replaced after a failure); "
                                         "retry in a few seconds")
             await asyncio.sleep(0.1)
-        return await self._create_on(self._pick_worker(), scenario, seed, twin)
+        return await self._create_on(self._pick_worker(), scenario, seed, twin, **extra)
 
     def _pick_worker(self) -> Worker:
         if len(self.sessions) >= self.max_sessions:
@@ -481,11 +489,13 @@ class Engine:
                                     "a few seconds")
         return min(live, key=lambda w: len(w.sessions))
 
-    async def _create_on(self, w: Worker, scenario: str, seed: int, twin: dict | None) -> SessionRecord:
+    async def _create_on(self, w: Worker, scenario: str, seed: int, twin: dict | None, exercise: dict | None = None,
+                         trainee: str | None = None) -> SessionRecord:
         sid = secrets.token_hex(4)
         while sid in self.sessions:
             sid = secrets.token_hex(4)
         rec = SessionRecord(sid, secrets.token_urlsafe(18), scenario, seed, w, twin,
+                            exercise=exercise["name"] if exercise else None, trainee=trainee,
                             commands=TokenBucket(self.command_rate, 2 * self.command_rate))
         # Reserve the slot before awaiting, so concurrent creates respect the limit.
         self.sessions[sid] = rec
@@ -495,7 +505,7 @@ class Engine:
         deadline = time.monotonic() + self.request_timeout
         try:
             info = await self.request(w, "create", sid=sid, scenario=scenario, seed=seed, twin=twin,
-                                      deadline=deadline)
+                                      deadline=deadline, exercise=exercise, trainee=trainee)
         except BaseException:
             self.sessions.pop(sid, None)
             w.sessions.discard(sid)
@@ -555,8 +565,20 @@ class Engine:
             except Exception:
                 log.exception("idle-session reaper: pass failed")
 
-    def submit_command(self, rec: SessionRecord, cmd: dict) -> asyncio.Future:
+    def authorize(self, rec: SessionRecord, kind: str, instructor: bool) -> None:
+        """The roles: the instructor's own commands, and the trainee's refused while the instructor has control."""
+        if instructor:
+            return
+        if kind in INSTRUCTOR_ONLY:
+            raise CommandError(403, f"{kind}: only the instructor may send this (X-Control-Token: the instructor's "
+                                    "token, --instructor-token)")
+        if rec.holder == "instructor" and kind not in WHILE_INSTRUCTOR_HAS_CONTROL:
+            raise CommandError(409, f"control: the instructor has control of session {rec.id}; the trainee's "
+                                    f"commands ({kind}) are refused until the instructor hands control back")
+
+    def submit_command(self, rec: SessionRecord, cmd: dict, instructor: bool = False) -> asyncio.Future:
         self._check_reachable(rec)
+        self.authorize(rec, cmd["type"], instructor)
         if rec.in_flight >= MAX_IN_FLIGHT:
             raise CommandError(429, f"{cmd['type']}: {rec.in_flight} commands of session {rec.id} are still being "
                                     "applied; wait for their answers")
@@ -566,7 +588,9 @@ class Engine:
         rec.last_active = time.monotonic()
         kind = cmd["type"]
         self.counters["commands"][kind] = self.counters["commands"].get(kind, 0) + 1
-        fut = self.submit(rec.worker, "command", sid=rec.id, cmd=cmd)
+        if cmd["type"] == "control":
+            rec.holder = cmd["holder"]        # at once: a trainee's command right behind it is refused
+        fut = self.submit(rec.worker, "command", sid=rec.id, cmd=cmd, by="instructor" if instructor else "trainee")
         rec.in_flight += 1
         fut.add_done_callback(functools.partial(self._command_done, rec))
         return fut
@@ -580,8 +604,9 @@ class Engine:
         else:
             rec.step = max(rec.step, fut.result()["step"])
 
-    async def command(self, rec: SessionRecord, cmd: dict) -> dict:
-        return await rec.worker.channel.wait(cmd["type"], self.submit_command(rec, cmd), self.request_timeout)
+    async def command(self, rec: SessionRecord, cmd: dict, instructor: bool = False) -> dict:
+        return await rec.worker.channel.wait(cmd["type"], self.submit_command(rec, cmd, instructor),
+                                             self.request_timeout)
 
     async def summaries(self) -> dict[str, dict]:
         """The workers' figures for their sessions; a worker that does not answer in SUMMARY_TIMEOUT_S
@@ -603,7 +628,8 @@ class Engine:
                 "paused": info.get("paused"), "speed": info.get("speed"), "clients": len(rec.clients),
                 "behind_s": info.get("behind_s"), "dp": info.get("dp"), "error": info.get("error"),
                 "worker": rec.worker.index, "twin": info.get("twin", rec.twin), "recovering": rec.recovering,
-                "recoveries": rec.recoveries, "events": rec.log_count}
+                "recoveries": rec.recoveries, "events": rec.log_count, "trainee": rec.trainee,
+                "exercise": rec.exercise, "holder": rec.holder, "last_action": info.get("last_action")}
 
     # ------------------------------------------------------------------ streaming
     def attach(self, rec: SessionRecord, client: ClientStream) -> None:
@@ -629,14 +655,18 @@ class Engine:
         if rec.id in self.sessions:
             self.update_rate(rec)
 
-    def set_viewer_active(self, active: bool) -> None:
+    def set_viewer_active(self, active: bool, watched: set | None = None) -> None:
+        old = self.viewer_watched | {self.viewer_session}
         self.viewer_active = active
-        if self.viewer_session in self.sessions:
-            self.update_rate(self.sessions[self.viewer_session])
+        self.viewer_watched = set(watched) if watched is not None else ({None} if active else set())
+        for sid in old | self.viewer_watched | {self.viewer_session}:
+            if sid in self.sessions:
+                self.update_rate(self.sessions[sid])
 
     def _desired_rate(self, rec: SessionRecord) -> float:
         rate = max([c.rate for c in rec.clients.values()], default=0.0)
-        if self.viewer_active and self.viewer_session == rec.id:
+        if self.viewer_active and (rec.id in self.viewer_watched or
+                                   (None in self.viewer_watched and self.viewer_session == rec.id)):
             rate = max(rate, VIEWER_RATE)
         return min(rate, MAX_RATE)
 

@@ -30,6 +30,7 @@ from typing import Any
 
 import orjson
 
+from server.commands import LOG_ONLY
 from server.errors import CommandError
 from server.rpc import answer, event
 from server.session import Session, _jsonable, load_dp_class
@@ -103,7 +104,9 @@ class RunningSession:
         return {"id": self.s.id, "scenario": self.s.scenario, "seed": self.s.seed, "t": sim.t,
                 "step": sim.step_count, "mode": self.s.mode, "paused": self.paused, "speed": self.speed,
                 "behind_s": self.behind(now), "dp": self.s.dp is not None, "error": self.s.error,
-                "events": self.s.n_events, "twin": self.s.twin}
+                "events": self.s.n_events, "twin": self.s.twin, "trainee": self.s.trainee,
+                "holder": self.s.holder, "last_action": self.s.last_action,
+                "exercise": self.s.progress.ex.name if self.s.progress is not None else None}
 
 
 class LockedConn:
@@ -288,6 +291,8 @@ class Host:
     def _step(self, rs: RunningSession) -> bool:
         try:
             rs.s.sim.step()
+            if rs.s.progress is not None:
+                rs.s.after_step()
         except Exception as err:   # a failing session stops; the others go on
             log.exception("session %s failed at step %d", rs.s.id, rs.s.sim.step_count)
             rs.s.error = f"{type(err).__name__}: {err}"
@@ -310,7 +315,7 @@ class Host:
     def _frame(self, rs: RunningSession, now: float) -> str:
         snap = rs.s.sim.snapshot()
         snap["session"] = {"id": rs.s.id, "paused": rs.paused, "speed": rs.speed, "behind_s": rs.behind(now),
-                           "error": rs.s.error, "events": rs.s.n_events}
+                           "error": rs.s.error, "events": rs.s.n_events, **rs.s.roles()}
         return '{"type":"state",' + dumps(snap)[1:]
 
     def _publish(self, now: float, force_sid: str | None = None) -> None:
@@ -356,12 +361,12 @@ class Host:
         self.running = False
 
     def op_create(self, sid: str, scenario: str, seed: int, twin: dict | None = None,
-                  deadline: float | None = None) -> dict:
+                  deadline: float | None = None, exercise: dict | None = None, trainee: str | None = None) -> dict:
         if deadline is not None and time.monotonic() > deadline:
             raise CommandError(504, f"create: session {sid} reached the worker after the web process stopped "
                                     "waiting for it; not created")
         try:
-            session = Session(sid, scenario, seed, self.use_dp, twin)
+            session = Session(sid, scenario, seed, self.use_dp, twin, exercise, trainee)
         except ConfigError as err:
             raise CommandError(422, f"scenario: {err}") from None
         now = self.clock()
@@ -379,6 +384,9 @@ class Host:
         if error is not None:     # it had stopped on an error: up to that step, and stopped again
             until_step = min(until_step, max(e["step"] for e in events if e["command"].get("type") == "error"))
         run_to(session.sim, session.dp, session.dp_reason, events, until_step, tick=self._beat)
+        for e in events:          # what was only recorded since the checkpoint: acknowledgements, control
+            if e["command"].get("type") in LOG_ONLY and e["result"].get("ok", True):
+                session.restore_record(e["command"], e["result"].get("value") or {})
         now = self.clock()
         rs = RunningSession(session, now)
         rs.paused = paused or error is not None
@@ -422,13 +430,17 @@ class Host:
         now = self.clock()
         return {sid: rs.info(now) for sid, rs in self.sessions.items()}
 
-    def op_command(self, sid: str, cmd: dict) -> dict:
+    def op_command(self, sid: str, cmd: dict, by: str = "trainee") -> dict:
+        """One command; `by` (trainee or instructor: the web process checked the token) is recorded with an
+        acknowledgement and a handover, and a trainee's command counts as the last operator action."""
         rs = self._get(sid)
         kind = cmd["type"]
         now = self.clock()
-        if kind == "pause":
+        if kind in LOG_ONLY:
+            result: Any = rs.s.record(cmd, by)
+        elif kind == "pause":
             rs.paused = True
-            result: Any = {"paused": True}
+            result = {"paused": True}
             rs.s.log_realtime(cmd, result)
         elif kind == "resume":
             if rs.s.error:
@@ -457,6 +469,7 @@ class Host:
         else:
             result = rs.s.apply(cmd)
             rs.prompt = not rs.paused
+        rs.s.operator_action(cmd, by)
         rs.dirty = True
         if rs.paused:
             self._publish(self.clock(), force_sid=sid)

@@ -4,8 +4,10 @@
 
 The first event names the scenario and seed; every simulation command is re-applied at the step
 index it was applied at live (before that step runs). Real-time commands (pause, resume, step,
-speed) only decided when steps ran, so they are skipped. `start` and `run_to` are also how a session
-worker restores the sessions of a failed one (server/host.py op_restore), from a checkpoint or the seed.
+speed) only decided when steps ran, and the recorded ones (ack, control) changed nothing, so they are
+skipped; an exercise's timeline comes from the head entry, not from the file. `start` and `run_to` are
+also how a session worker restores the sessions of a failed one (server/host.py op_restore), from a
+checkpoint or the seed.
 """
 from __future__ import annotations
 
@@ -13,7 +15,7 @@ import argparse
 import json
 import sys
 
-from server.commands import REALTIME_ONLY
+from server.commands import NOT_SIMULATION
 from server.errors import CommandError
 from server.session import apply_command, new_simulation
 from sim.simulation import Simulation
@@ -30,8 +32,12 @@ def start(head: dict):
     if head.get("twin") is not None:      # an A/B twin session (server/twin.py)
         from server.twin import new_twin
         sim, dp, reason = new_twin(head["scenario"], head["seed"], head["twin"], head.get("dp", True))
+        if head.get("exercise") is not None:
+            from sim.exercise import Exercise
+            Exercise.model_validate(head["exercise"]).schedule_into(sim)
     else:
-        sim, dp, reason = new_simulation(head["scenario"], head["seed"], use_dp=head.get("dp", True))
+        sim, dp, reason = new_simulation(head["scenario"], head["seed"], use_dp=head.get("dp", True),
+                                         exercise=head.get("exercise"))
     if head.get("dp", True) and dp is None:
         raise ValueError(f"events: the log was made with the DP system, which is not available: {reason}")
     return sim, dp, reason
@@ -40,7 +46,7 @@ def start(head: dict):
 def run_to(sim: Simulation, dp, reason: str, events: list[dict], until_step: int, tick=None) -> Simulation:
     """Apply the logged simulation commands at their step indices while stepping to `until_step`.
     tick(): called every 100 steps (a worker's heartbeat while it restores a session)."""
-    cmds = [e for e in events if e["command"]["type"] not in REALTIME_ONLY | {"error", "session"}]
+    cmds = [e for e in events if e["command"]["type"] not in NOT_SIMULATION | {"error", "session"}]
     i = 0
     while True:
         while i < len(cmds) and cmds[i]["step"] <= sim.step_count:
@@ -68,7 +74,7 @@ def replay(events: list[dict], until_step: int | None = None) -> Simulation:
     """Re-run the logged session up to `until_step` (default: the last logged command's step)."""
     sim, dp, reason = start(events[0]["command"])
     if until_step is None:
-        until_step = max([e["step"] for e in events[1:] if e["command"]["type"] not in REALTIME_ONLY],
+        until_step = max([e["step"] for e in events[1:] if e["command"]["type"] not in NOT_SIMULATION],
                          default=0)
     return run_to(sim, dp, reason, events[1:], until_step)
 

@@ -14,7 +14,7 @@ from typing import Any
 import cloudpickle
 import numpy as np
 
-from server.commands import NEEDS_DP, REALTIME_ONLY
+from server.commands import NEEDS_DP, NOT_SIMULATION
 from server.errors import CommandError
 from server.presets import check_gain_set
 from sim.config import ConfigError
@@ -44,9 +44,14 @@ def joystick_capacity(vessel) -> tuple[float, float, float]:
     return x, y, abs(a.bow_x) * y
 
 
-def new_simulation(scenario: str, seed: int, use_dp: bool = True) -> tuple[Simulation, Any, str]:
-    """Build the simulation and attach the DP system when available: (sim, dp or None, reason)."""
+def new_simulation(scenario: str, seed: int, use_dp: bool = True,
+                   exercise: dict | None = None) -> tuple[Simulation, Any, str]:
+    """Build the simulation and attach the DP system when available: (sim, dp or None, reason). An
+    exercise (its dict, as logged in the head entry) puts its timeline on the simulation's."""
     sim = Simulation.from_scenario(scenario, seed)
+    if exercise is not None:
+        from sim.exercise import Exercise
+        Exercise.model_validate(exercise).schedule_into(sim)
     if not use_dp:
         return sim, None, "the DP system is switched off for this session"
     cls, reason = load_dp_class()
@@ -88,8 +93,8 @@ def apply_command(sim: Simulation, dp: Any, cmd: dict, dp_reason: str = "") -> A
     nothing. Real-time commands (pause, resume, step, speed) are the loop's and are not handled here.
     """
     kind = cmd["type"]
-    if kind in REALTIME_ONLY:
-        raise CommandError(500, f"{kind}: a real-time command, handled by the session loop")
+    if kind in NOT_SIMULATION:
+        raise CommandError(500, f"{kind}: a command of the session loop, not of the simulation")
     if kind in NEEDS_DP and dp is None:
         raise CommandError(503, f"{kind}: not available: {dp_reason or 'no DP system attached'}")
     try:
@@ -147,11 +152,23 @@ def _apply(sim: Simulation, dp: Any, kind: str, c: dict) -> Any:
         return {"omega": list(c["omega"]), "delta_deg": list(c["delta_deg"])}
     if kind == "environment":
         changes = {k: c[k] for k in ("current", "wind", "waves") if c.get(k) is not None}
-        env = sim.set_environment(changes)
-        return {k: getattr(env, k).model_dump() for k in changes}
+        ramp = c.get("ramp_s", 0.0)
+        if c.get("at") is not None:
+            return {"scheduled": sim.schedule(c["at"], "environment", {"changes": changes, "ramp_s": ramp})}
+        env = sim.set_environment(changes, ramp)
+        out = {k: getattr(env, k).model_dump() for k in changes}
+        if ramp:
+            out["ramp"] = {"from_t": sim.t, "until_t": sim.t + round(ramp / sim.dt) * sim.dt}
+        return out
     if kind == "fault":
+        if c.get("at") is not None:
+            return {"scheduled": sim.schedule(c["at"], "fault", {k: c[k] for k in ("target", "mode", "magnitude")})}
         sim.set_fault(c["target"], c["mode"], c["magnitude"])
         return {"target": c["target"], "mode": c["mode"], "magnitude": c["magnitude"]}
+    if kind == "message":
+        if c.get("at") is not None:
+            return {"scheduled": sim.schedule(c["at"], "message", {"text": c["text"]})}
+        return sim.message(c["text"])
     raise CommandError(400, f"type: unknown command type {kind!r}")
 
 
@@ -172,20 +189,36 @@ def _apply_gain_set(dp: Any, gains: dict, prefix: str = "gains.{group}.") -> dic
     return applied
 
 
+MAX_ACKS = 100
+
+
+def _setpoint_of(dp) -> tuple[float, float, float] | None:
+    """The DP system's setpoint (N, E, ψ) (its reference model's, sim/dp/reference.py), or None without one."""
+    sp = getattr(getattr(dp, "reference", None), "setpoint", None)
+    if sp is None:
+        return None
+    return float(sp[0]), float(sp[1]), float(sp[2])
+
+
 class Session:
     """The simulation of one session plus its log. Owned by one worker (server/host.py).
 
     `events` holds the entries logged since the worker last shipped them to the web process, which
     keeps the log (server/engine.py); `n_events` counts them all."""
 
-    def __init__(self, sid: str, scenario: str, seed: int, use_dp: bool = True, twin: dict | None = None):
+    def __init__(self, sid: str, scenario: str, seed: int, use_dp: bool = True, twin: dict | None = None,
+                 exercise: dict | None = None, trainee: str | None = None):
         self.id = sid
         self.twin = twin
         if twin is not None:          # an A/B twin: one clock, two runs (server/twin.py)
             from server.twin import new_twin
             self.sim, self.dp, self.dp_reason = new_twin(scenario, seed, twin, use_dp)
+            if exercise is not None:
+                from sim.exercise import Exercise
+                Exercise.model_validate(exercise).schedule_into(self.sim)
         else:
-            self.sim, self.dp, self.dp_reason = new_simulation(scenario, seed, use_dp)
+            self.sim, self.dp, self.dp_reason = new_simulation(scenario, seed, use_dp, exercise)
+        self._init_roles(exercise, trainee)
         self.scenario = self.sim.scenario.name
         self.seed = int(seed)
         self.events: list[dict] = []
@@ -193,7 +226,59 @@ class Session:
         self.error: str | None = None
         self.on_log = None                # the worker's hook: this session has entries to ship
         self._log(0, 0.0, {"type": "session", "scenario": scenario, "seed": self.seed, "dp": self.dp is not None,
-                           **({"twin": twin} if twin is not None else {})}, {"ok": True})
+                           **({"twin": twin} if twin is not None else {}),
+                           **({"exercise": exercise} if exercise is not None else {}),
+                           **({"trainee": trainee} if trainee is not None else {})}, {"ok": True})
+
+    def _init_roles(self, exercise: dict | None, trainee: str | None) -> None:
+        """Who has control, the alarms acknowledged, the last operator action, the exercise's progress."""
+        from sim.exercise import Progress
+        self.trainee = trainee
+        self.holder = "trainee"
+        self.acks: dict[str, dict] = {}           # alarm key -> {t, by, text}, the latest MAX_ACKS
+        self.last_action: dict | None = None      # {t, type} of the trainee's latest command
+        self.progress = Progress(exercise) if exercise is not None else None
+
+    def after_step(self) -> None:
+        if self.progress is not None and self.dp is not None:
+            sim = getattr(self.sim, "a", self.sim)       # a twin is judged on run A, which its frames show
+            dp = self.dp.both[0] if hasattr(self.dp, "both") else self.dp
+            self.progress.after_step(sim.t, sim.x, _setpoint_of(dp), self.mode)
+
+    def record(self, cmd: dict, by: str) -> dict:
+        """A command of the session loop that is only recorded (ack, control); its result."""
+        t = self.sim.t
+        if cmd["type"] == "ack":
+            entry = {"t": t, "by": by, "text": cmd.get("text", "")}
+            self.acks.pop(cmd["key"], None)
+            self.acks[cmd["key"]] = entry
+            while len(self.acks) > MAX_ACKS:
+                self.acks.pop(next(iter(self.acks)))
+            result = {"key": cmd["key"], **entry}
+        else:
+            self.holder = cmd["holder"]
+            result = {"holder": self.holder}
+        self.log_realtime(cmd, result)
+        return result
+
+    def restore_record(self, cmd: dict, result: dict) -> None:
+        """A logged ack or handover, back into this state after a restore (not logged again)."""
+        if cmd["type"] == "ack":
+            self.acks[cmd["key"]] = {k: result.get(k) for k in ("t", "by", "text")}
+        else:
+            self.holder = cmd["holder"]
+
+    def operator_action(self, cmd: dict, by: str) -> None:
+        if by == "trainee" and cmd["type"] not in ("ack", "subscribe"):
+            self.last_action = {"t": self.sim.t, "type": cmd["type"]}
+            if self.progress is not None:
+                self.progress.command(self.sim.t)
+
+    def roles(self) -> dict:
+        out = {"holder": self.holder, "trainee": self.trainee, "acks": self.acks, "last_action": self.last_action}
+        if self.progress is not None:
+            out["exercise"] = self.progress.report(self.sim.t)
+        return out
 
     @classmethod
     def restore(cls, sid: str, head: dict, checkpoint: bytes | None, n_events: int) -> Session:
@@ -209,6 +294,7 @@ class Session:
             self.sim, self.dp, self.dp_reason = start(head)
         self.scenario = self.sim.scenario.name
         self.seed = int(head["seed"])
+        self._init_roles(head.get("exercise"), head.get("trainee"))
         self.events = []
         self.n_events = n_events
         self.error = None

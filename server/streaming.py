@@ -33,6 +33,7 @@ class ClientStream:
         self.session_id = session_id
         self.rate = rate
         self.can_control = can_control
+        self.instructor = False         # connected with the instructor's token
         self.clock = clock
         self.next_due = 0.0
         self.frame: str | None = None

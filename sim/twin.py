@@ -300,10 +300,23 @@ class TwinSimulation:
         self.log.append(row)
 
     # ------------------------------------------------------------------ commands (fanned out)
-    def set_environment(self, changes: dict):
-        env = self.a.set_environment(changes)     # validated here; B gets the same, valid change
-        self.b.set_environment(changes)
+    def set_environment(self, changes: dict, ramp_s: float = 0.0):
+        env = self.a.set_environment(changes, ramp_s)     # validated here; B gets the same, valid change
+        self.b.set_environment(changes, ramp_s)
         return env
+
+    def schedule(self, t: float, kind: str, payload: dict) -> dict:
+        item = self.a.schedule(t, kind, payload)
+        self.b.schedule(t, kind, payload)
+        return item
+
+    def message(self, text: str) -> dict:
+        self.b.message(text)
+        return self.a.message(text)
+
+    @property
+    def messages(self) -> list:
+        return self.a.messages
 
     def set_fault(self, target: str, mode: str, magnitude: float = 0.0) -> None:
         self.a.set_fault(target, mode, magnitude)

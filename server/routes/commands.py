@@ -1,6 +1,7 @@
 """Commands to a session: POST /api/sessions/{sid}/commands/{type}, one route per type with its typed
 body (server/commands.py; the same body plus "type" is a websocket message). All need the session's
-control token in the X-Control-Token header."""
+control token in the X-Control-Token header, or the instructor's; message and control need the
+instructor's, and while the instructor has control only the trainee's acknowledgements pass."""
 from __future__ import annotations
 
 from typing import Annotated, Any
@@ -10,13 +11,16 @@ from pydantic import BaseModel
 
 from server.commands import (
     COMMANDS,
+    AckCmd,
     ActuatorsCmd,
     AllocationCmd,
     Cmd,
+    ControlCmd,
     EnvironmentCmd,
     FaultCmd,
     GainsCmd,
     JoystickCmd,
+    MessageCmd,
     ModeCmd,
     PauseCmd,
     PresetCmd,
@@ -26,7 +30,7 @@ from server.commands import (
     StepCmd,
     canonical,
 )
-from server.deps import ControlledSession, ServicesDep, SessionDep
+from server.deps import AsInstructor, ControlledSession, ServicesDep, SessionDep
 from server.errors import CommandError, responses
 
 router = APIRouter(prefix="/api/sessions/{sid}/commands", tags=["commands"],
@@ -47,88 +51,120 @@ class CommandReply(BaseModel):
     mode: str
 
 
-async def run(svc: ServicesDep, rec: ControlledSession, kind: str, body: Cmd) -> CommandReply:
+async def run(svc: ServicesDep, rec: ControlledSession, kind: str, body: Cmd, instructor: bool) -> CommandReply:
     cmd = svc.presets.resolve(canonical(kind, body))
-    out = await svc.engine.command(rec, cmd)
+    out = await svc.engine.command(rec, cmd, instructor)
     return CommandReply(**out)
 
 
 @router.post("/mode")
-async def mode(body: ModeCmd, rec: ControlledSession, svc: ServicesDep) -> CommandReply:
+async def mode(body: ModeCmd, rec: ControlledSession, svc: ServicesDep,
+               who: AsInstructor) -> CommandReply:
     """Request an operating mode; 409 with the reason when refused (e.g. no position fix yet)."""
-    return await run(svc, rec, "mode", body)
+    return await run(svc, rec, "mode", body, who)
 
 
 @router.post("/setpoint")
-async def setpoint(body: SetpointCmd, rec: ControlledSession, svc: ServicesDep) -> CommandReply:
+async def setpoint(body: SetpointCmd, rec: ControlledSession, svc: ServicesDep,
+               who: AsInstructor) -> CommandReply:
     """Position and heading setpoint of the automatic modes."""
-    return await run(svc, rec, "setpoint", body)
+    return await run(svc, rec, "setpoint", body, who)
 
 
 @router.post("/gains")
-async def gains(body: GainsCmd, rec: ControlledSession, svc: ServicesDep) -> CommandReply:
+async def gains(body: GainsCmd, rec: ControlledSession, svc: ServicesDep,
+               who: AsInstructor) -> CommandReply:
     """Change gains of one group (ranges: GET /api/sessions/{sid}/gains)."""
-    return await run(svc, rec, "gains", body)
+    return await run(svc, rec, "gains", body, who)
 
 
 @router.post("/preset")
-async def preset(body: PresetCmd, rec: ControlledSession, svc: ServicesDep) -> CommandReply:
+async def preset(body: PresetCmd, rec: ControlledSession, svc: ServicesDep,
+               who: AsInstructor) -> CommandReply:
     """Apply a named gain set: the DP system's or one saved with POST /api/presets."""
-    return await run(svc, rec, "preset", body)
+    return await run(svc, rec, "preset", body, who)
 
 
 @router.post("/allocation")
-async def allocation(body: AllocationCmd, rec: ControlledSession, svc: ServicesDep) -> CommandReply:
+async def allocation(body: AllocationCmd, rec: ControlledSession, svc: ServicesDep,
+               who: AsInstructor) -> CommandReply:
     """Switch the thrust allocation method (refused on an A/B twin)."""
-    return await run(svc, rec, "allocation", body)
+    return await run(svc, rec, "allocation", body, who)
 
 
 @router.post("/joystick")
-async def joystick(body: JoystickCmd, rec: ControlledSession, svc: ServicesDep) -> CommandReply:
+async def joystick(body: JoystickCmd, rec: ControlledSession, svc: ServicesDep,
+               who: AsInstructor) -> CommandReply:
     """Joystick deflection per axis, each in [-1, 1] of the axis' thrust capacity."""
-    return await run(svc, rec, "joystick", body)
+    return await run(svc, rec, "joystick", body, who)
 
 
 @router.post("/actuators")
-async def actuators(body: ActuatorsCmd, rec: ControlledSession, svc: ServicesDep) -> CommandReply:
+async def actuators(body: ActuatorsCmd, rec: ControlledSession, svc: ServicesDep,
+               who: AsInstructor) -> CommandReply:
     """Direct actuator set-points (standby): shaft speeds [rev/s] and rudder angles [deg]."""
-    return await run(svc, rec, "actuators", body)
+    return await run(svc, rec, "actuators", body, who)
 
 
 @router.post("/environment")
-async def environment(body: EnvironmentCmd, rec: ControlledSession, svc: ServicesDep) -> CommandReply:
+async def environment(body: EnvironmentCmd, rec: ControlledSession, svc: ServicesDep,
+               who: AsInstructor) -> CommandReply:
     """Change current, wind or waves; only the given fields change."""
-    return await run(svc, rec, "environment", body)
+    return await run(svc, rec, "environment", body, who)
 
 
 @router.post("/fault")
-async def fault(body: FaultCmd, rec: ControlledSession, svc: ServicesDep) -> CommandReply:
+async def fault(body: FaultCmd, rec: ControlledSession, svc: ServicesDep,
+               who: AsInstructor) -> CommandReply:
     """Inject or clear a sensor, thruster or rudder fault."""
-    return await run(svc, rec, "fault", body)
+    return await run(svc, rec, "fault", body, who)
 
 
 @router.post("/pause")
-async def pause(body: PauseBody, rec: ControlledSession, svc: ServicesDep) -> CommandReply:
+async def pause(body: PauseBody, rec: ControlledSession, svc: ServicesDep,
+               who: AsInstructor) -> CommandReply:
     """Stop the session's clock (a frame a second keeps coming)."""
-    return await run(svc, rec, "pause", body)
+    return await run(svc, rec, "pause", body, who)
 
 
 @router.post("/resume")
-async def resume(body: ResumeBody, rec: ControlledSession, svc: ServicesDep) -> CommandReply:
+async def resume(body: ResumeBody, rec: ControlledSession, svc: ServicesDep,
+               who: AsInstructor) -> CommandReply:
     """Restart the clock from now."""
-    return await run(svc, rec, "resume", body)
+    return await run(svc, rec, "resume", body, who)
 
 
 @router.post("/step")
-async def step(body: StepBody, rec: ControlledSession, svc: ServicesDep) -> CommandReply:
+async def step(body: StepBody, rec: ControlledSession, svc: ServicesDep,
+               who: AsInstructor) -> CommandReply:
     """Take n physics steps while paused (409 while running)."""
-    return await run(svc, rec, "step", body)
+    return await run(svc, rec, "step", body, who)
 
 
 @router.post("/speed")
-async def speed(body: SpeedBody, rec: ControlledSession, svc: ServicesDep) -> CommandReply:
+async def speed(body: SpeedBody, rec: ControlledSession, svc: ServicesDep,
+               who: AsInstructor) -> CommandReply:
     """Simulated seconds per wall-clock second, in [0.1, 20]."""
-    return await run(svc, rec, "speed", body)
+    return await run(svc, rec, "speed", body, who)
+
+
+@router.post("/message")
+async def message(body: MessageCmd, rec: ControlledSession, svc: ServicesDep, who: AsInstructor) -> CommandReply:
+    """The instructor's message to the trainee's console, now or at a simulation time (instructor only)."""
+    return await run(svc, rec, "message", body, who)
+
+
+@router.post("/ack")
+async def ack(body: AckCmd, rec: ControlledSession, svc: ServicesDep, who: AsInstructor) -> CommandReply:
+    """Acknowledge an alarm; recorded in the session's log with the time and who (trainee or instructor)."""
+    return await run(svc, rec, "ack", body, who)
+
+
+@router.post("/control")
+async def control(body: ControlCmd, rec: ControlledSession, svc: ServicesDep, who: AsInstructor) -> CommandReply:
+    """The instructor takes control of the session (the trainee's commands are then refused, 409) or hands
+    it back (instructor only, 403 otherwise)."""
+    return await run(svc, rec, "control", body, who)
 
 
 @router.post("/{kind}", include_in_schema=False)

@@ -36,6 +36,8 @@ class SessionCreated(BaseModel):
     seed: int
     ws: str
     twin: dict[str, Any] | None = None
+    exercise: str | None = None
+    trainee: str | None = None
 
 
 class SessionSummary(BaseModel):
@@ -56,6 +58,10 @@ class SessionSummary(BaseModel):
     recovering: bool = Field(False, description="being restored after its worker failed")
     recoveries: int = Field(0, description="times it was restored after a worker failure")
     events: int = Field(0, description="entries in its event log")
+    trainee: str | None = Field(None, description="the trainee's name given at create")
+    exercise: str | None = Field(None, description="the exercise it was started from")
+    holder: str = Field("trainee", description="who steers: trainee, or instructor after taking control")
+    last_action: dict[str, Any] | None = Field(None, description="{t, type} of the trainee's latest command")
 
 
 class Deleted(BaseModel):
@@ -98,17 +104,33 @@ async def list_scenarios(svc: ServicesDep) -> list[ScenarioInfo]:
 @router.post("/api/sessions", status_code=201, responses=responses(422, 429, 503, 504))
 async def create_session(body: Annotated[CreateSession, Body(default_factory=CreateSession)],
                          svc: ServicesDep) -> SessionCreated:
-    """Start a session (a single run or an A/B twin); its control token is in the answer, only here."""
-    name = body.scenario or svc.settings.scenario
+    """Start a session (a single run or an A/B twin, or an exercise); its control token is in the answer, only
+    here."""
+    exercise = None
+    seed = body.seed
+    if body.exercise is not None:
+        ex = svc.exercises.get(body.exercise)
+        if ex is None:
+            bad = next((e for e in svc.exercise_list if e["name"] == body.exercise and not e["valid"]), None)
+            why = f"invalid: {bad['error']}" if bad else (f"unknown exercise {body.exercise!r} (allowed: "
+                                                           f"{', '.join(svc.exercises) or 'none'})")
+            raise CommandError(422, f"exercise: {why}")
+        if body.scenario is not None and body.scenario != ex.scenario:
+            raise CommandError(422, f"scenario: exercise {ex.name} runs on scenario {ex.scenario!r}; leave scenario "
+                                    "out or give that one")
+        exercise = ex.model_dump(mode="json")
+        if "seed" not in body.model_fields_set:
+            seed = ex.seed
+    name = (exercise or {}).get("scenario") or body.scenario or svc.settings.scenario
     valid = [s["name"] for s in svc.scenarios if s["valid"] and s["kind"] == "scenario"]
     if name not in valid:
         bad = next((s for s in svc.scenarios if s["name"] == name and s["kind"] == "scenario"), None)
         why = f"invalid: {bad['error']}" if bad else f"unknown scenario {name!r} (allowed: {', '.join(valid)})"
         raise CommandError(422, f"scenario: {why}")
     twin = body.twin.model_dump() if body.twin is not None else None
-    rec = await svc.engine.create(name, body.seed, twin)
-    return SessionCreated(id=rec.id, control_token=rec.token, scenario=name, seed=body.seed,
-                          ws=f"/ws/sessions/{rec.id}", twin=twin)
+    rec = await svc.engine.create(name, seed, twin, exercise, body.trainee)
+    return SessionCreated(id=rec.id, control_token=rec.token, scenario=name, seed=seed,
+                          ws=f"/ws/sessions/{rec.id}", twin=twin, exercise=body.exercise, trainee=body.trainee)
 
 
 @router.get("/api/sessions", responses={200: {"headers": TOTAL}})

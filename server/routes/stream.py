@@ -56,6 +56,7 @@ async def ws_session(websocket: WebSocket, sid: str, svc: ServicesDep, rate: flo
         notes.append(f"token: does not match the control token of session {sid}; this connection can watch "
                      "but not steer")
     client = ClientStream(websocket, sid, rate, can_control)
+    client.instructor = svc.is_instructor(token)
     try:
         engine.attach(rec, client)
     except CommandError as err:
@@ -65,7 +66,7 @@ async def ws_session(websocket: WebSocket, sid: str, svc: ServicesDep, rate: flo
     for n in notes:
         client.send_message({"type": "error", "message": n})
     client.send_message({"type": "hello", "session": sid, "rate": rate, "control": can_control,
-                         "dp": engine.dp_available})
+                         "instructor": client.instructor, "holder": rec.holder, "dp": engine.dp_available})
     sender = spawn(client.run_sender(), name=f"ws-sender-{client.id}")
     bucket = TokenBucket(svc.settings.ws_rate, svc.settings.ws_burst)
     try:
@@ -150,7 +151,7 @@ async def handle_message(svc: Services, rec: SessionRecord, client: ClientStream
         return
     try:
         cmd = svc.presets.resolve(parse_command(kind, data))
-        fut = svc.engine.submit_command(rec, cmd)
+        fut = svc.engine.submit_command(rec, cmd, client.instructor)
     except CommandError as err:
         client.send_message({"type": "error", "command": kind, "message": err.message})
         return

@@ -68,8 +68,10 @@ class VesselLayout(BaseModel):
 class ViserInfo(BaseModel):
     port: int
     url: str
-    session: str | None = Field(description="the session the 3D view follows")
+    session: str | None = Field(description="the session a 3D view on no session follows (the one opened last)")
     clients: int
+    views: dict[str, str | None] = Field({}, description="{viser client id: the session it shows}; a console "
+                                                         "names its session with ?websocket=ws://HOST:PORT/s/<id>")
 
 
 @router.get("/api/health", responses={503: {"model": Health, "description": "a session worker is down or "
@@ -114,7 +116,7 @@ async def viser_info(request: Request, svc: ServicesDep) -> ViserInfo:
         raise CommandError(404, "3D view: not running (the server was started with --no-viser)")
     host = request.url.hostname or svc.settings.host
     return ViserInfo(port=v.port, url=f"http://{host}:{v.port}/", session=svc.engine.viewer_session,
-                     clients=v.client_count())
+                     clients=v.client_count(), views={str(k): s for k, s in v.client_sessions().items()})
 
 
 @router.get("/metrics", response_class=Response,
