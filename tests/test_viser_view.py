@@ -132,3 +132,38 @@ def test_closing_one_of_two_3d_views_leaves_the_other_moving(srv):
     assert len(after) >= 20, f"the remaining 3D view froze: {len(after)} pose updates in 1.5 s"
     http.delete(f"/api/sessions/{s['id']}", headers={"X-Control-Token": s["control_token"]})
     http.close()
+
+
+def test_two_3d_views_on_two_sessions_each_show_their_own_vessel(srv):
+    """A console names its session in the websocket path (?websocket=ws://HOST:PORT/s/<id>): each viser
+    client gets its own scene, posed by its own session."""
+    http = httpx.Client(base_url=srv.url, timeout=10.0)
+    a = http.post("/api/sessions", json={"scenario": "current", "seed": 4}).json()
+    b = http.post("/api/sessions", json={"scenario": "current", "seed": 5}).json()
+    # B runs at 4x with its setpoint 1.5 m north: its pose differs from A's by far more than the lag of a view.
+    hb = {"X-Control-Token": b["control_token"]}
+    http.post(f"/api/sessions/{b['id']}/commands/speed", json={"factor": 4.0}, headers=hb)
+    assert http.post(f"/api/sessions/{b['id']}/commands/setpoint", json={"north": 1.5, "east": 0.0},
+                     headers=hb).status_code == 200
+    port = http.get("/api/viser").json()["port"]
+    time.sleep(4.0)
+
+    def client(sid):
+        vs = connect(f"ws://127.0.0.1:{port}/s/{sid}", subprotocols=[f"viser-v{viser.__version__}"],
+                     max_size=None, open_timeout=10)
+        vs.send(msgspec.msgpack.encode(CAMERA))
+        return vs
+
+    with client(a["id"]) as va, client(b["id"]) as vb:
+        pa, pb = world_poses(va, 1.5), world_poses(vb, 1.5)
+        views = http.get("/api/viser").json()["views"]
+        sa = http.get(f"/api/sessions/{a['id']}/state").json()
+        sb = http.get(f"/api/sessions/{b['id']}/state").json()
+    assert sorted(views.values()) == sorted([a["id"], b["id"]])
+    assert len(pa) >= 20 and len(pb) >= 20
+    assert [-x for x in pa[-1][:2]] == pytest.approx(sa["eta"][:2], abs=0.05)
+    assert [-x for x in pb[-1][:2]] == pytest.approx(sb["eta"][:2], abs=0.1)
+    assert np.hypot(*(np.array(pa[-1][:2]) - np.array(pb[-1][:2]))) > 0.5     # two vessels, two poses
+    for s in (a, b):
+        http.delete(f"/api/sessions/{s['id']}", headers={"X-Control-Token": s["control_token"]})
+    http.close()
