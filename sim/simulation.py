@@ -370,7 +370,7 @@ class Simulation:
             "tau_env": [float(v) for v in self.tau_env],
             "environment": {
                 "current": {"speed": self.current.speed, "direction": self.current.direction},
-                "wind": {"speed": self.wind.speed, "direction": self.wind.direction},
+                "wind": {"speed": self.wind.speed, "direction": self.wind.direction, "gust_std": env.wind.gust_std},
                 "waves": {"hs": env.waves.hs, "tp": env.waves.tp, "direction": self.waves.direction,
                           "elevation": self.waves.elevation, "drift_force": self.waves.drift},
             },

@@ -3,6 +3,9 @@
 // acknowledged stays listed (rectified-unacknowledged) until it is. Alerts come from the DP system's
 // own list (gnc.alarms) and from checks on the snapshot here (sensor validity, faults, saturation,
 // deviation against the limits the operator set on the plot), de-duplicated by key.
+// Acknowledgement is the server's (an "ack" command, recorded in the session's log): a click sends it
+// (the 'ack' event), and the acknowledgements in the state frames (session.acks {key: {t, by}}) mark the
+// alarms acknowledged on every console that watches the session, the instructor's too.
 
 import { el, estimate, fmtTime, gnc, isNum, setpoint, DEG, wrapPi } from './util.js';
 
@@ -76,18 +79,24 @@ export class AlarmList extends EventTarget {
   update(snap, limits, extra = []) {
     const now = snap ? snap.t : 0;
     const current = snap ? [...fromGnc(gnc(snap).alarms), ...checks(snap, limits), ...extra] : extra;
+    const acks = (snap && snap.session && snap.session.acks) || {};
     const seen = new Set();
     for (const a of current) {
       if (seen.has(a.key)) continue;
       seen.add(a.key);
       const it = this.items.get(a.key);
-      if (!it) this.items.set(a.key, { ...a, t: now, active: true, acked: false });
+      // First seen with an acknowledgement on the server: it was acknowledged before this page saw it.
+      if (!it) this.items.set(a.key, { ...a, t: now, active: true, acked: !!acks[a.key], ack: acks[a.key] || null });
       else {
-        if (!it.active) { it.active = true; it.acked = false; it.t = now; }
-        if (ORDER[a.sev] < ORDER[it.sev]) it.acked = false;     // escalation needs a new acknowledge
+        if (!it.active) { it.active = true; it.acked = false; it.ack = null; it.t = now; }
+        if (ORDER[a.sev] < ORDER[it.sev]) { it.acked = false; it.ack = null; it.t = now; }  // escalation: ack again
         it.sev = a.sev;
         it.text = a.text;
       }
+    }
+    for (const [key, ack] of Object.entries(acks)) {
+      const it = this.items.get(key);
+      if (it && ack.t >= it.t - 1e-6 && (!it.acked || !it.ack)) { it.acked = true; it.ack = ack; }
     }
     for (const it of this.items.values()) {
       if (!seen.has(it.key)) {
@@ -102,8 +111,14 @@ export class AlarmList extends EventTarget {
     const it = this.items.get(key);
     if (!it) return;
     it.acked = true;
+    this.dispatchEvent(new CustomEvent('ack', { detail: { key, text: it.text } }));
     if (!it.active) this.items.delete(key);
     this.render(true);
+  }
+
+  counts() {
+    const list = [...this.items.values()].filter((a) => a.active);
+    return { active: list.length, unacked: list.filter((a) => !a.acked).length, worst: this.sorted().find((a) => a.active)?.sev || null };
   }
 
   ackAll() {
@@ -118,7 +133,7 @@ export class AlarmList extends EventTarget {
   // seconds) never replaces the row, and its Ack button stays clickable.
   render(force = false) {
     const list = this.sorted();
-    const sig = list.map((a) => `${a.key}|${a.sev}|${a.active}|${a.acked}|${a.text}`).join(';');
+    const sig = list.map((a) => `${a.key}|${a.sev}|${a.active}|${a.acked}|${a.text}|${a.ack?.by}`).join(';');
     if (!force && sig === this.sig) return;
     this.sig = sig;
     const unacked = list.filter((a) => !a.acked);
@@ -148,10 +163,11 @@ export class AlarmList extends EventTarget {
       setText(t, fmtTime(a.t));
       setText(sev, a.sev.toUpperCase());
       setText(msg, a.active ? a.text : `${a.text} (cleared)`);
-      const want = a.acked ? 'ack' : 'button';
+      const want = a.acked ? `ack${a.ack ? `|${a.ack.by}|${a.ack.t}` : ''}` : 'button';
       if (ack.dataset.kind !== want) {
         ack.dataset.kind = want;
-        ack.replaceChildren(a.acked ? el('span', { class: 'muted', text: 'ack' }) : el('button', { onclick: () => this.ack(a.key), title: 'acknowledge', text: 'Ack' }));
+        const who = a.ack ? `ack ${a.ack.by} ${fmtTime(a.ack.t)}` : 'ack';
+        ack.replaceChildren(a.acked ? el('span', { class: 'muted', text: who, title: a.ack ? `acknowledged by the ${a.ack.by} at t = ${fmtTime(a.ack.t)}` : 'acknowledged' }) : el('button', { onclick: () => this.ack(a.key), title: 'acknowledge', text: 'Ack' }));
       }
       if (this.tbody.children[i] !== tr) this.tbody.insertBefore(tr, this.tbody.children[i] || null);
     });

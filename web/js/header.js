@@ -16,6 +16,7 @@ export const PAGES = [
   { id: 'allocation', href: 'allocation.html', label: 'Allocation', alarms: true },
   { id: 'observer', href: 'observer.html', label: 'Observer', alarms: true },
   { id: 'ab', href: 'ab.html', label: 'A/B', title: AB_TITLE },
+  { id: 'instructor', href: 'instructor.html', label: 'Instructor', title: 'Instructor station: every session, environment, faults, exercises' },
 ];
 
 export function renderHeader(root) {

@@ -53,11 +53,13 @@ export class SessionLink extends EventTarget {
     return r.id;
   }
 
-  // Join an existing session; control is possible only when this browser created it (token stored).
-  async join(id) {
+  // Join an existing session; control is possible only when this browser created it or was given its
+  // token (?token=, the instructor's trainee link). watch: join read-only even so (the instructor's view).
+  async join(id, { watch = false } = {}) {
     const info = await get(`/api/sessions/${encodeURIComponent(id)}`);
     this.extra = info.twin ? { twin: info.twin } : null;
-    this._adopt(id, loadTokens()[id] || null, info.scenario, info.seed ?? 1, false);
+    this.watchOnly = watch;
+    this._adopt(id, watch ? null : (loadTokens()[id] || null), info.scenario, info.seed ?? 1, false);
     this._connect();
     return info;
   }
@@ -184,18 +186,25 @@ export class SessionLink extends EventTarget {
 }
 
 // The page's session from the URL: ?scenario=NAME[&seed=N] starts one at once (and the URL is rewritten
-// to ?session=ID so a reload joins instead of starting another); ?session=ID joins.
+// to ?session=ID so a reload joins instead of starting another); ?session=ID joins (&token=T: with that
+// control token, kept in this browser and taken out of the address bar; &watch=1: read-only).
 export async function sessionFromUrl(link) {
   const q = new URLSearchParams(location.search);
   const scenario = q.get('scenario');
   const session = q.get('session');
+  const token = q.get('token');
+  if (session && token) {
+    saveToken(session, token);
+    q.delete('token');
+    history.replaceState(null, '', `${location.pathname}?${q}`);
+  }
   if (scenario) {
     const seed = Number.parseInt(q.get('seed') || '1', 10);
     await link.start(scenario, Number.isFinite(seed) ? seed : 1);
     return true;
   }
   if (session) {
-    await link.join(session);
+    await link.join(session, { watch: q.get('watch') === '1' });
     return true;
   }
   return false;
@@ -206,6 +215,7 @@ export function rememberSession(id) {
   const q = new URLSearchParams(location.search);
   q.delete('scenario');
   q.delete('seed');
+  q.delete('token');
   q.set('session', id);
   history.replaceState(null, '', `${location.pathname}?${q}`);
 }

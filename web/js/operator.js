@@ -11,7 +11,7 @@ import { Joystick } from './joystick.js';
 import { PositionPlot } from './posplot.js';
 import { ThrusterPanel } from './thrusters.js';
 import { Trend } from './trends.js';
-import { DEG, estimate, fmt, fmtSigned, isNum, parseNumber, setpoint, tauCmd, wrapPi, wrap360 } from './util.js';
+import { DEG, el, estimate, fmt, fmtSigned, fmtTime, isNum, parseNumber, setpoint, tauCmd, wrapPi, wrap360 } from './util.js';
 
 const $ = (id) => document.getElementById(id);
 const MODE_NAMES = {
@@ -52,6 +52,10 @@ alarms.addEventListener('count', (e) => {
   b.dataset.sev = e.detail.worst || '';
 });
 $('ack-all').addEventListener('click', () => alarms.ackAll());
+// Acknowledgement is the server's: recorded in the session's log, shown on every console of the session.
+alarms.addEventListener('ack', (e) => {
+  if (link.canControl && e.detail.key !== 'link') link.send('ack', { key: e.detail.key, text: e.detail.text.slice(0, 300) });
+});
 
 function limits() {
   const w = parseNumber($('lim-warn').value);
@@ -96,6 +100,29 @@ function frame() {
   renderJoyBars(s);
   renderReadout(s, lim);
   prefillSetpoint(s);
+  renderInstructor(s);
+}
+
+// ------------------------------------------------------------------ the instructor: control, messages
+const holderBanner = document.body.appendChild(el('div', { id: 'holder-banner', class: 'banner', hidden: true,
+  role: 'status', text: 'INSTRUCTOR HAS CONTROL: your commands are refused until it is handed back' }));
+const msgBox = document.body.appendChild(el('div', { id: 'trainee-msg', class: 'banner', hidden: true, role: 'status' },
+  el('b', { class: 'who', text: 'Instructor' }), el('span', { class: 'text' }), el('span', { class: 't muted' }),
+  el('button', { class: 'close', title: 'dismiss', text: '×', onclick: () => { msgBox.hidden = true; } })));
+let shownMsg = null;
+function renderInstructor(s) {
+  const sess = s.session || {};
+  holderBanner.hidden = sess.holder !== 'instructor';
+  const msgs = s.messages || [];
+  const last = msgs[msgs.length - 1];
+  const key = last ? `${last.t}|${last.text}` : null;
+  if (key && key !== shownMsg) {
+    shownMsg = key;
+    msgBox.querySelector('.who').textContent = sess.exercise ? `Exercise ${sess.exercise.title || sess.exercise.name}` : 'Instructor';
+    msgBox.querySelector('.text').textContent = last.text;
+    msgBox.querySelector('.t').textContent = `t ${fmtTime(last.t)}`;
+    msgBox.hidden = false;
+  }
 }
 requestAnimationFrame(frame);
 link.addEventListener('status', (e) => {
@@ -103,6 +130,7 @@ link.addEventListener('status', (e) => {
 });
 link.addEventListener('session', () => {
   drawn = null;
+  shownMsg = null;
   plot.trail.length = 0;
   trends.forEach((t) => t.clear());
   spDirty = false;
@@ -297,11 +325,14 @@ function view3dWanted() {
 }
 let viserUrl = null;
 let viserBase = null;
-// viser's client reads ?darkMode and ?hideViserLogo; dark for the dusk and night palettes.
+// viser's client reads ?darkMode and ?hideViserLogo; dark for the dusk and night palettes. ?websocket= is
+// the address its websocket opens: the path /s/<session> tells the 3D view which session this console shows
+// (server/viewer.py), so each trainee sees their own vessel.
 function viserSrc(base) {
   viserBase = base;
   const dark = document.documentElement.dataset.theme !== 'day';
-  return `${base}?hideViserLogo${dark ? '&darkMode' : ''}`;
+  const ws = `${base.replace(/^http/, 'ws')}s/${encodeURIComponent(link.id || '')}`;
+  return `${base}?websocket=${ws}&hideViserLogo${dark ? '&darkMode' : ''}`;
 }
 document.addEventListener('palette', () => {
   if (!viserBase) return;
