@@ -47,6 +47,7 @@ class ClientScene:
     setpoint: object = None
     last_frame: str | None = None
     updates: int = 0
+    pose: tuple | None = None        # (N, E, ψ) of the frame shown last
 
 
 class HullView:
@@ -145,6 +146,11 @@ class HullView:
         with self._lock:
             return {cid: cs.session for cid, (cs, _) in self._scenes.items()}
 
+    def client_poses(self) -> dict[int, tuple | None]:
+        """{viser client id: the pose (N, E, ψ) its scene shows now}."""
+        with self._lock:
+            return {cid: cs.pose for cid, (cs, _) in self._scenes.items()}
+
     def _session_of(self, client) -> str | None:
         """The session in the path of the client's websocket handshake (/s/<id>), if any. viser keeps the
         connection (a websockets ServerConnection, with its request) by client id."""
@@ -239,6 +245,7 @@ class HullView:
             else:
                 cs.setpoint.visible = False
         cs.updates += 1
+        cs.pose = tuple(float(v) for v in frame["eta"][:3])
         self.updates += 1
 
     def stop(self) -> None:

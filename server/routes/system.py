@@ -72,6 +72,8 @@ class ViserInfo(BaseModel):
     clients: int
     views: dict[str, str | None] = Field({}, description="{viser client id: the session it shows}; a console "
                                                          "names its session with ?websocket=ws://HOST:PORT/s/<id>")
+    poses: dict[str, list[float] | None] = Field({}, description="{viser client id: the pose [N, E, ψ] its scene "
+                                                                 "shows now (m, m, rad)}")
 
 
 @router.get("/api/health", responses={503: {"model": Health, "description": "a session worker is down or "
@@ -116,7 +118,8 @@ async def viser_info(request: Request, svc: ServicesDep) -> ViserInfo:
         raise CommandError(404, "3D view: not running (the server was started with --no-viser)")
     host = request.url.hostname or svc.settings.host
     return ViserInfo(port=v.port, url=f"http://{host}:{v.port}/", session=svc.engine.viewer_session,
-                     clients=v.client_count(), views={str(k): s for k, s in v.client_sessions().items()})
+                     clients=v.client_count(), views={str(k): s for k, s in v.client_sessions().items()},
+                     poses={str(k): list(p) if p else None for k, p in v.client_poses().items()})
 
 
 @router.get("/metrics", response_class=Response,

@@ -25,6 +25,7 @@ window.dpLink = link;                // for tests and the browser console
 
 // ------------------------------------------------------------------ instruments
 const plot = new PositionPlot($('posplot'), { onPick: pickSetpoint });
+window.dpPlot = plot;                // for tests: what the plot drew
 const compass = new Compass($('compass'), { hdg: $('c-hdg'), set: $('c-set'), rot: $('c-rot'), err: $('c-err') });
 const thrusters = new ThrusterPanel($('thrusters'), $('thr-total'));
 const alarms = new AlarmList($('alarm-list'));

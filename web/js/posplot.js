@@ -240,6 +240,8 @@ export class PositionPlot {
     if (w && w.speed > 1e-3) this.arrow(x0, y0, Math.cos(w.direction), Math.sin(w.direction), Math.min(1, w.speed / 8) * R, c.wind, 2);
     const cur = env.current;
     if (cur && cur.speed > 1e-4) this.arrow(x0, y0, Math.cos(cur.direction), Math.sin(cur.direction), Math.min(1, cur.speed / 0.15) * R, c.current, 2);
+    // What the current arrow shows (its length in px, its direction): the browser tests read it.
+    this.currentArrow = cur && cur.speed > 1e-4 ? { len: Math.min(1, cur.speed / 0.15) * R, direction: cur.direction, speed: cur.speed } : null;
   }
 
   // An arrow from (x0, y0) along north-east direction (dn, de), `len` px long.
