@@ -639,7 +639,8 @@ class Engine:
         rec.last_active = time.monotonic()
         self.counters["clients_total"] += 1
         self.update_rate(rec)
-        self.set_viewer_session(rec.id)    # the 3D view follows the session a browser opened last
+        if not client.instructor:          # the instructor's grid watches every session: not a console
+            self.set_viewer_session(rec.id)    # a 3D view on no session follows the one a console opened last
         if rec.latest is not None:
             client.offer(rec.latest, rec.latest_wall, VIEWER_RATE, True)
 

@@ -209,3 +209,16 @@ def test_progress_follows_the_objectives():
                                                     "text": "react within 10 s of the first fault"}
     late = Progress(ex)
     assert late.report(31.0)["objectives"][2]["ok"] is False
+
+
+def test_an_exercise_session_replays_bit_for_bit_from_its_log():
+    from server.replay import replay
+    from server.session import Session
+    ex = load_exercise("wind-squall")            # a squall ramping up at t = 30 s over 10 s
+    live = Session("ex", ex.scenario, ex.seed, exercise=ex.model_dump(mode="json"), trainee="Ada")
+    live.apply({"type": "environment", "waves": {"hs": 0.02}, "ramp_s": 5.0})
+    for _ in range(1750):                        # to t = 35 s: half-way up the squall
+        live.sim.step()
+    assert live.sim.environment.wind.speed == pytest.approx(5.0)       # 2 → 8 m/s, half way
+    again = replay(live.events, until_step=live.sim.step_count)
+    assert again.snapshot() == live.sim.snapshot()

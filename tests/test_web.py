@@ -321,7 +321,7 @@ def test_every_page_shows_the_shared_header_and_its_links_carry_the_session(page
         current = page.locator("header.top nav a[aria-current=page]")
         assert current.count() == 1 and current.inner_text() == label
         assert page.locator("header.top nav a").all_inner_texts() == ["Operator", "Gains", "Allocation", "Observer",
-                                                                      "A/B"]
+                                                                      "A/B", "Instructor"]
         for sel in ("#session-label", "#clock", "#conn", "#mode-label", "[data-palette=night]", "#disconnected",
                     "#message"):
             assert page.locator(sel).count() == 1, f"{href}: {sel}"

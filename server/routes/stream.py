@@ -56,7 +56,7 @@ async def ws_session(websocket: WebSocket, sid: str, svc: ServicesDep, rate: flo
         notes.append(f"token: does not match the control token of session {sid}; this connection can watch "
                      "but not steer")
     client = ClientStream(websocket, sid, rate, can_control)
-    client.instructor = svc.is_instructor(token)
+    client.instructor = svc.is_instructor(token)    # before attach: the instructor's grid is not a console
     try:
         engine.attach(rec, client)
     except CommandError as err:

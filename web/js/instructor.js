@@ -143,7 +143,9 @@ async function poll() {
   }
   $('grid-count').textContent = `${list.length} running`;
   $('no-sessions').hidden = list.length > 0;
-  if (!selected && list.length) select(list[0].id);
+  // The header's link carries the session the console had open: select it first.
+  const wanted = new URLSearchParams(location.search).get('session');
+  if (!selected && list.length) select(ids.has(wanted) && watches.has(wanted) ? wanted : list[0].id);
 }
 
 function setConn(up) {
@@ -361,8 +363,12 @@ async function start() {
   initPalette();
   $('session-label').textContent = 'instructor';
   const dlg = $('token-dlg');
-  const q = new URLSearchParams(location.search).get('token');
-  if (q) history.replaceState(null, '', location.pathname);
+  const params = new URLSearchParams(location.search);
+  const q = params.get('token');
+  if (q) {                              // out of the address bar (and so of the history)
+    params.delete('token');
+    history.replaceState(null, '', `${location.pathname}${params.toString() ? `?${params}` : ''}`);
+  }
   const given = q || token;
   if (!given || (await signIn(given))) {
     dlg.showModal();
