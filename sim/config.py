@@ -270,6 +270,7 @@ class ControlSettings(Strict):
     allocation: AllocationMethod = "rudder"
     alpha_max_deg: float = F(32.0, 0.0, 45.0, "deg", "rudder force-direction sector α_max (7.55)")
     wind_feedforward: bool = True             # the thesis' experiments run without it
+    observer_rate_assist: bool = True         # the gyro assist beyond a dead zone; off: Ch. 4's linear observer
 
 
 class TimedEvent(Strict):

@@ -245,3 +245,28 @@ def test_imu_dropout_keeps_the_estimate_running():
     sim, dp, a = _run_with_dp("current", 40.0, events=drop)
     assert np.all(np.isfinite(a))
     assert np.linalg.norm(a[-1, 7:9] - a[-1, 1:3]) < 0.02
+
+
+def test_gyro_assist_pulls_the_rate_beyond_the_dead_zone_by_the_exact_first_order_step():
+    """The assist adds (1 − e^(−k h))·dz(ỹ₂) to r̂ after the linear update (docs/decisions.md, "Gyro assist"):
+    two observers from the same state, with and without it, differ by exactly that."""
+    h, k, dz = 0.04, 5.0, math.radians(2.0)
+    out = []
+    for assist in (0.0, k):
+        obs = Observer(V, ObserverGains(rate_assist=assist))
+        obs.update(_meas(0.0, (0.0, 0.0), 0.0), np.zeros(3), h)
+        obs.x[32] = 0.5                          # r̂ 0.5 rad/s away from a gyro that reads 0
+        obs.x[18:22] = 0.0                       # no wave-frequency yaw rate in the prediction
+        obs.update(_meas(h, (0.0, 0.0), 0.0), np.zeros(3), h)
+        out.append(float(obs.x[32]))
+    assert out[1] - out[0] == pytest.approx(-(1.0 - math.exp(-k * h)) * (0.5 - dz), rel=1e-12)
+    # inside the dead zone it does nothing
+    same = []
+    for assist in (0.0, k):
+        obs = Observer(V, ObserverGains(rate_assist=assist))
+        obs.update(_meas(0.0, (0.0, 0.0), 0.0), np.zeros(3), h)
+        obs.x[32] = 0.5 * dz
+        obs.x[18:22] = 0.0
+        obs.update(_meas(h, (0.0, 0.0), 0.0), np.zeros(3), h)
+        same.append(float(obs.x[32]))
+    assert same[0] == same[1]

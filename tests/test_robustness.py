@@ -181,6 +181,21 @@ def test_operator_stress_short_run():
     assert all(r["pass"] for r in judged), [r["replay"] for r in judged if not r["pass"]]
 
 
+@pytest.mark.parametrize("scenario,index", [("training", 60), ("current", 192)])
+def test_long_joystick_run_at_speed_in_a_current_needs_no_heading_reset(scenario, index):
+    """The two scripts of the full run that reset the heading twice (r̂ 15°/s off the gyro at speed in a
+    current) pass with the gyro assist, without a reset (docs/decisions.md, "Gyro assist")."""
+    r = run_script(scenario, 1, index)
+    assert r["resets"] == 0 and r["worst_estimate_m"] < 0.5 and r["pass"], r
+
+
+def test_a_current_whose_munk_moment_outweighs_the_yaw_capacity_is_counted_apart():
+    """training #162: 2.7 m/s of current for 7 s; its drag is within the sway capacity, its Munk moment
+    is seven times the yaw capacity, so the script is not judged."""
+    r = run_script("training", 1, 162)
+    assert r["exceeds"] and "yaw capacity" in r["exceeds"], r
+
+
 def test_rate_joystick_holds_the_commanded_rate_of_turn():
     sim, dp = _dp()
     dp.request_mode("joystick")

@@ -83,6 +83,8 @@ class DPSystem:
         og = {}
         if scenario is not None and scenario.environment.waves.hs > 0:
             og["wave_period"] = scenario.environment.waves.tp
+        if not ctl.observer_rate_assist:
+            og["rate_assist"] = 0.0
         self.observer_kind = ctl.observer
         gains = position_only_gains(**og) if ctl.observer == "position_only" else ObserverGains(**og)
         self.observer = make_observer(ctl.observer, vessel, gains)

@@ -148,6 +148,10 @@ class ObserverGains(BaseModel):
                                                        "axes, unstable at high rate of turn)")
     coriolis: bool = Field(True, description="model the Coriolis-centripetal force C(ν̂)ν̂ (2.63) at the estimated "
                                              "velocity")
+    rate_assist: float = _f(5.0, 0.0, 20.0, "1/s", "extra gyro gain on the part of the yaw-rate innovation beyond the "
+                                                  "dead zone; 0 = off (the linear observer of Ch. 4)")
+    rate_assist_deadzone_deg: float = _f(2.0, 0.1, 30.0, "deg/s", "yaw-rate innovation the linear observer is left to "
+                                                                 "handle alone")
 
     @property
     def omega(self) -> float:
@@ -473,6 +477,13 @@ class Observer:
         pairs = self._pairs
         z = Phi @ np.array(_rotate(xl, c, s, pairs)) + Gam @ u
         zl = z.tolist()
+        if g.rate_assist > 0.0 and g.use_yaw_rate and imu_ok:
+            # Beyond a dead zone the gyro pulls r̂ hard (docs/decisions.md, "Gyro assist"): at speed in a
+            # current the model's yaw moment is wrong by more than the ω_c injection can follow.
+            e = r_meas - (xl[32] + (xl[18] if g.wave_filter else 0.0))
+            dz = math.radians(g.rate_assist_deadzone_deg)
+            if abs(e) > dz:
+                zl[32] += (1.0 - math.exp(-g.rate_assist * h)) * math.copysign(abs(e) - dz, e)
         self.x = np.array(_rotate(zl, c, -s, pairs))
         # LF acceleration estimate: model + K_a a_f (docs/theory/observer.md §3.1), body frame
         ka = g.accel_weight if (g.use_accel and imu_ok) else 0.0

@@ -36,6 +36,7 @@ from sim.simulation import Simulation
 FINAL_S = 120.0
 HOLD = {"position_m": 0.3, "heading_deg": 5.0, "rate_deg_s": 1.0, "window_s": 10.0}
 EST_LIMIT_M = 0.5
+OVERLOAD_S = 2.0       # beyond the capacity this long, on any axis: no DP system holds (counted apart)
 CAPACITY_SHARE = 0.8
 
 
@@ -121,6 +122,7 @@ def run_script(scenario: str, seed: int, index: int, trace: bool = False) -> dic
     t_auto, worst_est, worst_t, alarms, log = None, 0.0, 0.0, set(), []
     final: list[tuple] = []
     env_sum, env_n, worst_env = np.zeros(3), 0, None
+    over_t, overload = 0.0, None
     i = 0
     t_end = math.inf
     while sim.t < t_end:
@@ -147,7 +149,11 @@ def run_script(scenario: str, seed: int, index: int, trace: bool = False) -> dic
             if not math.isfinite(e) or e > worst_est:
                 worst_est, worst_t = e, sim.t
         alarms.update(dp.alarms)
-        env_sum += np.abs(env_load(sim))   # body frame, like the capacity; 10 s block means
+        load = np.abs(env_load(sim))       # body frame, like the capacity; 10 s block means
+        env_sum += load
+        over_t = over_t + sim.control_period if np.any(load > dp.capacity) else 0.0
+        if over_t >= OVERLOAD_S - 1e-9 and overload is None:
+            overload = (load / dp.capacity, load, sim.t)
         env_n += 1
         if env_n * sim.control_period >= 10.0:
             share = env_sum / env_n / dp.capacity
@@ -163,7 +169,7 @@ def run_script(scenario: str, seed: int, index: int, trace: bool = False) -> dic
            "worst_estimate_m": worst_est, "worst_estimate_t": worst_t,
            "resets": int(sum(dp.observer.resets.values())) if hasattr(dp.observer, "resets") else 0,
            "alarms": sorted({re.sub(r"-?\d+(\.\d+)?", "#", a) for a in alarms})}
-    res.update(_final_verdict(final, t_auto, worst_env, dp.capacity))
+    res.update(_final_verdict(final, t_auto, worst_env, dp.capacity, overload))
     res["pass"] = (res["recovered"] and worst_est < EST_LIMIT_M and res["resets"] <= 1) and not res["exceeds"]
     res["replay"] = (f"python -m sim.experiments.operator_stress --scenarios {scenario} --seed {seed} "
                      f"--only {index}")
@@ -173,17 +179,22 @@ def run_script(scenario: str, seed: int, index: int, trace: bool = False) -> dic
 
 
 def env_load(sim: Simulation) -> np.ndarray:
-    """Environmental force the thrusters must counter to hold still: wind and wave drift plus the
-    current's drag on a vessel at rest, D_L ν_c (the plant's linear damping acts on ν_r)."""
-    c, s = math.cos(sim.x[2]), math.sin(sim.x[2])
-    vn = sim.current.velocity_n
-    nu_c = np.array([c * vn[0] + s * vn[1], -s * vn[0] + c * vn[1], 0.0])
-    return np.asarray(sim.tau_env) + sim.model.D @ nu_c
+    """Environmental force the thrusters must counter to hold still: wind and wave drift plus what the
+    current does to a vessel at rest, the plant's hydrodynamic force at ν = 0 (M ν̇ with τ = 0: D_L ν_c,
+    the quadratic drag when it is on, and the Munk moment of the added mass, which in a strong current
+    outweighs the yaw capacity long before the drag does)."""
+    at_rest = sim.model.nu_dot(sim.x[2], 0.0, 0.0, 0.0, (0.0, 0.0, 0.0), sim.current.velocity_n)
+    return np.asarray(sim.tau_env) + sim.model.M @ np.asarray(at_rest)
 
 
-def _final_verdict(final: list[tuple], t_auto, worst_env, capacity: np.ndarray) -> dict:
+def _final_verdict(final: list[tuple], t_auto, worst_env, capacity: np.ndarray, overload=None) -> dict:
     out = {"t_auto": t_auto, "final_position_m": None, "final_heading_deg": None, "final_rate_deg_s": None,
            "recover_s": None, "recovered": False, "exceeds": None}
+    if overload is not None:
+        share, load, t = overload
+        j = int(np.argmax(share))
+        out["exceeds"] = (f"environment needed {share[j]:.0%} of the {('surge', 'sway', 'yaw')[j]} capacity "
+                          f"({load[j]:.2f} of {capacity[j]:.2f}) for {OVERLOAD_S:g} s up to t = {t:.1f} s")
     if worst_env is not None and np.any(worst_env[0] > CAPACITY_SHARE):
         share, mean, t = worst_env
         j = int(np.argmax(share))
