@@ -198,8 +198,9 @@ class MessageCmd(Cmd):
 
 class AckCmd(Cmd):
     """Acknowledge an alarm (by the key the console shows it under); recorded in the session's log."""
-    key: str = Field(..., min_length=1, max_length=120, pattern=r"^[\w:.\-]+$",
-                     description="the alarm's key, e.g. trip-port, pos-dev, gnc:dead_reckoning")
+    key: str = Field(..., min_length=1, max_length=300, pattern=r"^[^\x00-\x1f\x7f]+$",
+                     description="the alarm's key as the console shows it, e.g. trip-port, pos-dev, or gnc: and the "
+                                 "DP system's alarm text")
     text: str = Field("", max_length=300, description="the alarm's text as the operator saw it")
 
 

@@ -316,7 +316,7 @@ class Engine:
         until = rec.step                  # at least every logged entry's step (_on_log)
         args = {"sid": rec.id, "head": rec.head, "checkpoint": ck,
                 "events": [orjson.loads(b) for b in rec.log[max(0, start - rec.log_first):]], "until_step": until,
-                "paused": rec.paused, "speed": rec.speed, "n_events": rec.log_count}
+                "paused": rec.paused, "speed": rec.speed, "n_events": rec.log_count, "holder": rec.holder}
         if not why:
             try:
                 await w.channel.call("restore", args, timeout=self.request_timeout)

@@ -375,7 +375,7 @@ class Host:
         return rs.info(now)
 
     def op_restore(self, sid: str, head: dict, checkpoint: dict | None, events: list, until_step: int,
-                   paused: bool, speed: float, n_events: int) -> dict:
+                   paused: bool, speed: float, n_events: int, holder: str = "trainee") -> dict:
         """A session of a failed worker: from its checkpoint (or its seed), its log since replayed to
         `until_step`, bit for bit (server/replay.py), beating meanwhile so this worker is not taken for hung."""
         from server.replay import run_to
@@ -387,6 +387,7 @@ class Host:
         for e in events:          # what was only recorded since the checkpoint: acknowledgements, control
             if e["command"].get("type") in LOG_ONLY and e["result"].get("ok", True):
                 session.restore_record(e["command"], e["result"].get("value") or {})
+        session.holder = holder   # the web process's word: it refuses the trainee's commands by it
         now = self.clock()
         rs = RunningSession(session, now)
         rs.paused = paused or error is not None

@@ -92,7 +92,8 @@ def test_an_alarm_acknowledgement_is_recorded_with_time_and_who(http):
     assert acks["pos-dev"]["by"] == "trainee" and acks["trip-bow"]["by"] == "instructor"
     entry = next(e for e in events(http, s) if e["command"]["type"] == "ack")
     assert entry["step"] == k0 + 10 and entry["result"]["value"]["key"] == "pos-dev"
-    assert cmd(http, s, "ack", {"key": "bad key!"}).status_code == 422
+    assert cmd(http, s, "ack", {"key": "gnc:Observer reset: position jump 0.4 m"}).status_code == 200
+    assert cmd(http, s, "ack", {"key": "two\nlines"}).status_code == 422
 
 
 def test_a_scheduled_fault_a_ramp_and_a_message_replay_bit_for_bit(http):
