@@ -117,7 +117,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     def openapi() -> dict:
         if app.openapi_schema is None:
             app.openapi_schema = honest_openapi(plain_openapi(), engine.gain_schema, list(cat.vessels.values()),
-                                                list(cat.scenarios))
+                                                list(cat.scenarios), list(svc.exercises))
         return app.openapi_schema
 
     app.openapi = openapi   # type: ignore[method-assign]
@@ -128,7 +128,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
 
 def honest_openapi(spec: dict, gain_schema: dict | None = None, vessels: list | None = None,
-                   scenarios: list[str] | None = None) -> dict:
+                   scenarios: list[str] | None = None, exercises: list[str] | None = None) -> dict:
     """What FastAPI cannot see: the refusals of server/guard.py (every write may meet the Origin check and
     the body limits), the DP system's gain schema (known once a worker reported it) in the bodies that
     carry gains, the vessels' actuator limits in the actuators command, the valid scenario names, and
@@ -163,6 +163,8 @@ def honest_openapi(spec: dict, gain_schema: dict | None = None, vessels: list | 
     create = schemas.get("CreateSession", {}).get("properties", {})
     if scenarios and "scenario" in create:
         create["scenario"]["anyOf"] = [{"type": "string", "enum": scenarios}, {"type": "null"}]
+    if exercises is not None and "exercise" in create:       # the valid exercises only (none: only null)
+        create["exercise"]["anyOf"] = [{"type": "string", "enum": exercises}] * bool(exercises) + [{"type": "null"}]
     act = schemas.get("ActuatorsCmd", {}).get("properties", {})
     if vessels and "omega" in act:
         main = max(v.actuators.main.omega_max for v in vessels)

@@ -142,7 +142,9 @@ def _at() -> Any:
 class EnvironmentCmd(Cmd):
     """Change current, wind or waves (partial: only the given fields change), at once or ramped over
     ramp_s seconds (computed in the simulation, step by step), now or at a simulation time `at`."""
-    model_config = ConfigDict(json_schema_extra=lambda s: (_not_null(s), s.update(minProperties=1)))
+    # At least one of the parts (ramp_s and at alone change nothing).
+    model_config = ConfigDict(json_schema_extra=lambda s: (_not_null(s), s.update(
+        anyOf=[{"required": [p]} for p in ("current", "wind", "waves")])))
     # Merged into the session's environment and checked as a whole by Simulation.set_environment.
     current: CurrentChange | None = None
     wind: WindChange | None = None
@@ -155,6 +157,13 @@ class EnvironmentCmd(Cmd):
     def _given(cls, v: Any) -> Any:
         if v is None:
             raise ValueError("must be an object of the fields to change (leave the key out to change nothing)")
+        return v
+
+    @field_validator("at", mode="before")
+    @classmethod
+    def _at_given(cls, v: Any) -> Any:
+        if v is None:
+            raise ValueError("must be a simulation time in seconds (leave the key out for now)")
         return v
 
 
@@ -300,6 +309,6 @@ class CreateSession(Cmd):
     twin: TwinSpec | None = Field(None, description="A/B twin: two runs of this scenario and seed that differ "
                                                     "only in the allocation (server/twin.py)")
     exercise: str | None = Field(None, max_length=200, description="start an exercise (GET /api/exercises): its "
-                                 "scenario, seed (unless given) and timeline")
+                                 "scenario and seed (unless given) and its timeline")
     trainee: str | None = Field(None, min_length=1, max_length=80, description="the trainee's name, for the "
                                 "instructor's page")

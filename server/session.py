@@ -18,7 +18,7 @@ from server.commands import NEEDS_DP, NOT_SIMULATION
 from server.errors import CommandError
 from server.presets import check_gain_set
 from sim.config import ConfigError
-from sim.simulation import Simulation
+from sim.simulation import RampBusy, Simulation
 
 log = logging.getLogger("server.session")
 
@@ -103,6 +103,8 @@ def apply_command(sim: Simulation, dp: Any, cmd: dict, dp_reason: str = "") -> A
         raise
     except ConfigError as err:
         raise CommandError(422, str(err)) from None
+    except RampBusy as err:         # valid, but not in this state of the session
+        raise CommandError(409, str(err)) from None
     except (ValueError, KeyError, TypeError) as err:
         msg = str(err.args[0]) if isinstance(err, KeyError) and err.args else str(err)
         raise CommandError(422, msg if msg.startswith(kind) or ":" in msg else f"{kind}: {msg}") from None

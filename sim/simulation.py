@@ -45,6 +45,10 @@ MAX_TIMELINE = 500      # timeline items pending at once
 TIMELINE_KINDS = ("fault", "environment", "message")
 
 
+class RampBusy(ValueError):
+    """A sea-state change while a sea-state ramp is under way (the server answers 409)."""
+
+
 class Simulation:
     def __init__(self, scenario: Scenario, seed: int = 0):
         check_scenario(scenario, f"scenario {scenario.name}")
@@ -147,8 +151,8 @@ class Simulation:
             parts = [p for p in ("current", "wind", "waves") if p in changes]
             if "waves" in parts and "waves" in self._ramps and env.waves != self._ramps["waves"][3]:
                 k0, m = self._ramps["waves"][:2]
-                raise ValueError(f"waves: a sea-state ramp is under way until t = {(k0 + m) * self.dt:g} s; change "
-                                 "the sea state again when it has finished")
+                raise RampBusy(f"waves: a sea-state ramp is under way until t = {(k0 + m) * self.dt:g} s; change "
+                               "the sea state again when it has finished")
             for part in parts:
                 if part == "waves":
                     if "waves" in self._ramps or env.waves == self.environment.waves:
@@ -161,8 +165,8 @@ class Simulation:
                 self._ramps.pop(part, None)          # a step ends a ramp of that part
         if "waves" in changes and "waves" in self._ramps:
             until = sum(self._ramps["waves"][:2]) * self.dt
-            raise ValueError(f"waves: a sea-state ramp is under way until t = {until:g} s; change the sea state "
-                             "when it has finished")
+            raise RampBusy(f"waves: a sea-state ramp is under way until t = {until:g} s; change the sea state "
+                           "when it has finished")
         if env.current != self.environment.current:
             self.current.configure(env.current)
         if env.wind != self.environment.wind:
@@ -201,6 +205,12 @@ class Simulation:
             del self._ramps[part]
         self.environment = env
 
+    def _finish_waves_ramp(self) -> None:
+        k0, n, a, b = self._ramps.pop("waves")
+        self.waves.blend(1.0, b)
+        self.waves.finish_blend()
+        self.environment = self.environment.model_copy(update={"waves": b})
+
     # ------------------------------------------------------------------ the timeline
     def schedule(self, t: float, kind: str, payload: dict) -> dict:
         """A fault, an environment change ({changes, ramp_s}) or a message ({text}) at simulation time t
@@ -233,6 +243,8 @@ class Simulation:
             if kind == "fault":
                 self.set_fault(item["target"], item["mode"], item["magnitude"])
             elif kind == "environment":
+                if "waves" in item["changes"] and "waves" in self._ramps:
+                    self._finish_waves_ramp()     # a timeline item cannot be refused: the running ramp ends first
                 self.set_environment(item["changes"], item["ramp_s"])
             else:
                 self.message(item["text"])

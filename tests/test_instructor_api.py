@@ -151,8 +151,8 @@ def test_a_session_from_an_exercise_runs_its_timeline(http):
     assert rows[s["id"]]["exercise"] == "drive-off" and rows[s["id"]]["trainee"] == "Grace"
     r = http.post("/api/sessions", json={"exercise": "nope"})
     assert r.status_code == 422 and r.json()["detail"].startswith("exercise: unknown exercise 'nope'")
-    r = http.post("/api/sessions", json={"exercise": "drive-off", "scenario": "calm"})
-    assert r.status_code == 422 and r.json()["detail"].startswith("scenario: exercise drive-off runs on")
+    r = http.post("/api/sessions", json={"exercise": "drive-off", "scenario": "calm"})   # on another scenario
+    assert r.status_code == 201 and r.json()["scenario"] == "calm" and r.json()["exercise"] == "drive-off"
 
 
 def test_a_malformed_exercise_is_listed_invalid_and_refused(tmp_path):

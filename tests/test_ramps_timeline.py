@@ -222,3 +222,11 @@ def test_an_exercise_session_replays_bit_for_bit_from_its_log():
     assert live.sim.environment.wind.speed == pytest.approx(5.0)       # 2 → 8 m/s, half way
     again = replay(live.events, until_step=live.sim.step_count)
     assert again.snapshot() == live.sim.snapshot()
+
+
+def test_a_scheduled_sea_state_change_during_a_sea_state_ramp_ends_that_ramp_first():
+    sim = _sim()
+    sim.set_environment({"waves": {"hs": 0.02}}, ramp_s=10.0)
+    sim.schedule(2.0, "environment", {"changes": {"waves": {"hs": 0.04}}, "ramp_s": 4.0})
+    sim.run(4.0)                                 # the second ramp started at t = 2 s from hs = 0.02
+    assert sim.environment.waves.hs == pytest.approx(0.03, abs=1e-12)

@@ -115,10 +115,9 @@ async def create_session(body: Annotated[CreateSession, Body(default_factory=Cre
             why = f"invalid: {bad['error']}" if bad else (f"unknown exercise {body.exercise!r} (allowed: "
                                                            f"{', '.join(svc.exercises) or 'none'})")
             raise CommandError(422, f"exercise: {why}")
-        if body.scenario is not None and body.scenario != ex.scenario:
-            raise CommandError(422, f"scenario: exercise {ex.name} runs on scenario {ex.scenario!r}; leave scenario "
-                                    "out or give that one")
         exercise = ex.model_dump(mode="json")
+        if body.scenario is not None:         # the exercise on another scenario: its timeline fits any
+            exercise["scenario"] = body.scenario
         if "seed" not in body.model_fields_set:
             seed = ex.seed
     name = (exercise or {}).get("scenario") or body.scenario or svc.settings.scenario
