@@ -24,7 +24,18 @@ from pydantic import (
 from server.errors import CommandError, validation_detail
 from server.presets import check_gain_set
 from sim.config import Current, F, Waves, Wind
-from sim.names import FAULT_TARGETS, SENSOR_FAULT_MODES, AllocationMethod, FaultMode, FaultTarget, GainGroup, Mode
+from sim.names import (
+    FAULT_TARGETS,
+    SENSOR_FAULT_MODES,
+    THRUSTER_FAULT_MODES,
+    AllocationMethod,
+    FaultMode,
+    FaultTarget,
+    GainGroup,
+    Mode,
+    SensorName,
+    Thruster,
+)
 
 MAX_RATE = 50.0   # Hz, cap on a client's frame rate (10-20 Hz for the console, up to 50 Hz for the 3D view)
 
@@ -152,7 +163,7 @@ class EnvironmentCmd(Cmd):
 
 # The fault modes each kind of target has (sim/simulation.py Simulation.set_fault).
 _THRUSTERS, _RUDDERS = ("port", "starboard", "bow"), ("port_rudder", "starboard_rudder")
-FAULT_MODES_OF = {_THRUSTERS: ("none", "trip"), _RUDDERS: ("none", "stuck"),
+FAULT_MODES_OF = {_THRUSTERS: THRUSTER_FAULT_MODES, _RUDDERS: ("none", "stuck"),
                   tuple(t for t in FAULT_TARGETS if t not in _THRUSTERS + _RUDDERS): SENSOR_FAULT_MODES}
 
 
@@ -162,7 +173,8 @@ def _fault_schema(s: dict) -> None:
 
 
 class FaultCmd(Cmd):
-    """Inject or clear a fault: sensors drop out, freeze, jump, drift or get noisy; thrusters trip; rudders stick."""
+    """Inject or clear a fault: sensors drop out, freeze, jump, drift or get noisy; thrusters trip, lose thrust
+    (magnitude: the share lost, in (0, 1]) or run away to full thrust (magnitude < 0: astern); rudders stick."""
     model_config = ConfigDict(json_schema_extra=_fault_schema)
     target: FaultTarget
     mode: FaultMode
@@ -174,6 +186,18 @@ class FaultCmd(Cmd):
         if self.mode not in modes:
             raise ValueError(f"mode: {self.mode!r} is not a fault of {self.target} (allowed: {', '.join(modes)})")
         return self
+
+
+class SensorCmd(Cmd):
+    """Select or deselect a position reference, gyrocompass or anemometer for DP (409 when not fitted)."""
+    name: SensorName
+    selected: bool
+
+
+class ThrusterCmd(Cmd):
+    """Enable or disable a thruster for DP: the allocation drops it (or takes it back) in the next control period."""
+    name: Thruster
+    enabled: bool
 
 
 class PauseCmd(Cmd):
@@ -197,11 +221,12 @@ class SpeedCmd(Cmd):
 COMMANDS: dict[str, type[Cmd]] = {
     "mode": ModeCmd, "setpoint": SetpointCmd, "gains": GainsCmd, "preset": PresetCmd,
     "allocation": AllocationCmd, "joystick": JoystickCmd, "actuators": ActuatorsCmd,
-    "environment": EnvironmentCmd, "fault": FaultCmd, "pause": PauseCmd, "resume": ResumeCmd,
+    "environment": EnvironmentCmd, "fault": FaultCmd, "sensor": SensorCmd, "thruster": ThrusterCmd,
+    "pause": PauseCmd, "resume": ResumeCmd,
     "step": StepCmd, "speed": SpeedCmd,
 }
 # Commands that need the DP system (sim.modes.DPSystem) attached to the simulation.
-NEEDS_DP = frozenset({"mode", "setpoint", "gains", "preset", "allocation"})
+NEEDS_DP = frozenset({"mode", "setpoint", "gains", "preset", "allocation", "sensor", "thruster"})
 # Commands of the real-time loop only: they never change what the simulation computes.
 REALTIME_ONLY = frozenset({"pause", "resume", "step", "speed"})
 

@@ -149,6 +149,13 @@ def _apply(sim: Simulation, dp: Any, kind: str, c: dict) -> Any:
         changes = {k: c[k] for k in ("current", "wind", "waves") if c.get(k) is not None}
         env = sim.set_environment(changes)
         return {k: getattr(env, k).model_dump() for k in changes}
+    if kind == "sensor":
+        try:
+            return dp.select_sensor(c["name"], c["selected"])
+        except ValueError as err:       # a valid name, not fitted on this vessel
+            raise CommandError(409, str(err)) from None
+    if kind == "thruster":
+        return dp.set_thruster(c["name"], c["enabled"])
     if kind == "fault":
         sim.set_fault(c["target"], c["mode"], c["magnitude"])
         return {"target": c["target"], "mode": c["mode"], "magnitude": c["magnitude"]}

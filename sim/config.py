@@ -212,6 +212,9 @@ class FaultSettings(Strict):
 
 
 class PositionSensor(Strict):
+    # What kind of reference it is: only a label for the operator (each one's noise, rate, latency and
+    # faults are its own fields); the thesis' laboratory uses cameras.
+    kind: Literal["camera", "dgnss", "hpr", "laser"] = "camera"
     rate: float = F(10.0, 0.1, 200.0, "Hz", "update rate (camera ≈10 Hz)")
     noise: float = F(0.01, 0.0, 10.0, "m", "white-noise std per axis")
     delay: float = F(0.0, 0.0, 2.0, "s", "transport delay")
@@ -219,6 +222,7 @@ class PositionSensor(Strict):
 
 
 class HeadingSensor(Strict):
+    """A gyrocompass (the heading reference)."""
     rate: float = F(10.0, 0.1, 200.0, "Hz", "update rate")
     noise_deg: float = F(0.2, 0.0, 10.0, "deg", "white-noise std")
     fault: FaultSettings = FaultSettings()
@@ -253,6 +257,11 @@ class SensorSettings(Strict):
     heading: HeadingSensor = HeadingSensor()
     imu: ImuSensor = ImuSensor()
     wind: WindSensor = WindSensor()
+    # Redundant sensors (docs/theory/sensors.md §6): up to three position references, three gyrocompasses and
+    # two anemometers in all. The first of each is the table above; the thesis scenarios have only that one.
+    position_extra: list[PositionSensor] = Field([], max_length=2)
+    heading_extra: list[HeadingSensor] = Field([], max_length=2)
+    wind_extra: list[WindSensor] = Field([], max_length=1)
 
 
 class InitialState(Strict):

@@ -8,6 +8,16 @@ import numpy as np
 
 
 @dataclass
+class Sample:
+    """One redundant sensor's latest sample as the DP system sees it (sim/dp/references.py)."""
+    name: str                     # sim.names.SENSOR_NAMES
+    value: tuple                  # position (N, E) [m] | heading (ψ,) [rad] | wind (speed [m/s], direction [rad])
+    valid: bool
+    new: bool                     # a new sample since the last control instant
+    age: float = 0.0              # [s] since it was taken
+
+
+@dataclass
 class Measurements:
     """What the GNC sees at a control instant (latest samples, held between updates)."""
     t: float
@@ -26,6 +36,15 @@ class Measurements:
     wind_speed: float = 0.0       # [m/s] anemometer, true wind
     wind_direction: float = 0.0   # [rad] the direction the wind blows toward
     wind_valid: bool = False
+    # Every redundant sensor (the first of each kind included), pooled by sim/dp/references.py into the fields
+    # above; empty when the loop fills only those.
+    position_refs: tuple = ()     # Sample per position reference
+    gyros: tuple = ()             # Sample per gyrocompass
+    winds: tuple = ()             # Sample per anemometer
+    # Thruster feedback (sim/dp/thrusters.py): actual shaft speeds [rev/s], rudder angles [rad], ready signals.
+    omega_fb: tuple | None = None
+    delta_fb: tuple | None = None
+    ready: tuple | None = None
 
 
 @dataclass

@@ -18,13 +18,32 @@ ALLOCATION_METHODS: tuple[str, ...] = get_args(AllocationMethod)
 GainGroup = Literal["observer", "controller", "reference", "joystick", "allocation"]
 GAIN_GROUPS: tuple[str, ...] = get_args(GainGroup)
 
-# What a fault can hit: the four sensors, the three thrusters, the two rudders.
-FaultTarget = Literal["position", "heading", "imu", "wind",
-                      "port", "starboard", "bow", "port_rudder", "starboard_rudder"]
+# The redundant sensors (sim/plant/sensors.py, sim/dp/references.py): up to three position references,
+# three gyrocompasses, two anemometers; the first of each keeps its old name. The operator selects them.
+PositionRef = Literal["position", "position2", "position3"]
+Gyro = Literal["heading", "heading2", "heading3"]
+WindSensorName = Literal["wind", "wind2"]
+POSITION_REFS: tuple[str, ...] = get_args(PositionRef)
+GYROS: tuple[str, ...] = get_args(Gyro)
+WIND_SENSORS: tuple[str, ...] = get_args(WindSensorName)
+SensorName = Literal["position", "position2", "position3", "heading", "heading2", "heading3", "wind", "wind2"]
+SENSOR_NAMES: tuple[str, ...] = get_args(SensorName)
+
+# The thrusters, in the order of ω (port, starboard, bow); the operator enables them for DP.
+Thruster = Literal["port", "starboard", "bow"]
+THRUSTERS: tuple[str, ...] = get_args(Thruster)
+
+# What a fault can hit: the sensors, the IMU, the three thrusters, the two rudders.
+FaultTarget = Literal["position", "position2", "position3", "heading", "heading2", "heading3", "imu",
+                      "wind", "wind2", "port", "starboard", "bow", "port_rudder", "starboard_rudder"]
 FAULT_TARGETS: tuple[str, ...] = get_args(FaultTarget)
 
-# Fault modes of a sensor (sim/plant/sensors.py), and all fault modes: a thruster trips, a rudder sticks.
+# Fault modes of a sensor (sim/plant/sensors.py), and all fault modes. A thruster trips (the DP system is told:
+# its ready signal drops), loses thrust or runs away to full thrust (it is not told: sim/dp/thrusters.py finds
+# them from the feedback); a rudder sticks (not told either).
 SensorFaultMode = Literal["none", "dropout", "freeze", "jump", "drift", "noisy"]
 SENSOR_FAULT_MODES: tuple[str, ...] = get_args(SensorFaultMode)
-FaultMode = Literal["none", "trip", "stuck", "dropout", "freeze", "jump", "drift", "noisy"]
+ThrusterFaultMode = Literal["none", "trip", "loss", "runaway"]
+THRUSTER_FAULT_MODES: tuple[str, ...] = get_args(ThrusterFaultMode)
+FaultMode = Literal["none", "trip", "loss", "runaway", "stuck", "dropout", "freeze", "jump", "drift", "noisy"]
 FAULT_MODES: tuple[str, ...] = get_args(FaultMode)

@@ -19,6 +19,7 @@ import numpy as np
 from sim.config import Environment, Scenario, check_scenario, load_scenario, load_vessel, validate
 from sim.frames import wrap
 from sim.interfaces import ActuatorCommand
+from sim.names import THRUSTER_FAULT_MODES
 from sim.plant.actuators import NAMES, ActuatorDynamics, omega_limits
 from sim.plant.attitude import Attitude
 from sim.plant.environment.current import Current
@@ -29,7 +30,8 @@ from sim.plant.vessel import VesselModel
 
 # Independent random streams, spawned from the seed in this fixed order.
 # Appending a stream leaves the earlier ones unchanged (SeedSequence children are per index).
-STREAMS = ("waves", "current", "wind", "position", "heading", "imu", "anemometer")
+STREAMS = ("waves", "current", "wind", "position", "heading", "imu", "anemometer",
+           "position2", "position3", "heading2", "heading3", "wind2")   # the redundant sensors
 RESYNC = 1000   # re-evaluate the wave phasors from t every RESYNC steps (bounds rounding drift)
 
 
@@ -54,8 +56,9 @@ class Simulation:
         self.current = Current(env.current, self.dt, rngs["current"])
         self.wind = Wind(env.wind, self.dt, rngs["wind"], self.vessel.hull.length)
         sensor_rngs = [rngs["position"], rngs["heading"], rngs["imu"], rngs["anemometer"]]
+        extra = {k: rngs[k] for k in ("position2", "position3", "heading2", "heading3", "wind2")}
         self.sensors = Sensors(scenario.sensors, self.dt, sensor_rngs,
-                               self.vessel.g, self.vessel.sensors.imu_xyz)
+                               self.vessel.g, self.vessel.sensors.imu_xyz, extra)
         self.step_count = 0
         self.x = tuple(float(v) for v in (*scenario.initial.eta, *scenario.initial.nu))
         self.nu_dot = (0.0, 0.0, 0.0)
@@ -131,15 +134,21 @@ class Simulation:
         return env
 
     def set_fault(self, target: str, mode: str, magnitude: float = 0.0) -> None:
-        """Sensor faults (position, heading, imu) and actuator faults (trip, stuck rudder)."""
+        """Sensor faults (sim.names.SENSOR_NAMES, imu) and actuator faults: a thruster trips (the DP system sees
+        its ready signal drop), loses thrust (magnitude: the share of thrust lost, in (0, 1]) or runs away to full
+        thrust (magnitude: its sign, ahead or astern); a rudder sticks."""
         if not math.isfinite(magnitude):
             raise ValueError("fault magnitude: must be a finite number")
         actuators = {"port": 0, "starboard": 1, "bow": 2}
         rudders = {"port_rudder": 0, "starboard_rudder": 1}
         if target in actuators:
-            if mode not in ("none", "trip"):
-                raise ValueError(f"fault mode for {target}: must be 'none' or 'trip', got {mode!r}")
-            self.actuators.tripped[actuators[target]] = mode == "trip"
+            if mode not in THRUSTER_FAULT_MODES:
+                raise ValueError(f"fault mode for {target}: must be one of {', '.join(THRUSTER_FAULT_MODES)}, "
+                                 f"got {mode!r}")
+            if mode == "loss" and not 0.0 < magnitude <= 1.0:
+                raise ValueError(f"fault magnitude: the share of thrust lost, in the allowed range (0, 1], "
+                                 f"got {magnitude:g}")
+            self.actuators.set_fault(actuators[target], mode, magnitude)
         elif target in rudders:
             if mode not in ("none", "stuck"):
                 raise ValueError(f"fault mode for {target}: must be 'none' or 'stuck', got {mode!r}")
@@ -166,7 +175,12 @@ class Simulation:
         if self._next_event < len(self._events):
             self._apply_events()
         if self.gnc is not None and self.step_count % self.control_every == 0:
-            cmd = self.gnc.update(self.sensors.measurements(self.t), self.control_period)
+            meas = self.sensors.measurements(self.t)
+            a = self.actuators
+            # thruster feedback: shaft speeds, rudder angles, ready signals (sim/dp/thrusters.py)
+            meas.omega_fb, meas.delta_fb = tuple(a._w), tuple(a._d)
+            meas.ready = (not a.tripped[0], not a.tripped[1], not a.tripped[2])
+            cmd = self.gnc.update(meas, self.control_period)
             if cmd is not None:
                 self._ideal_tau = None
                 self.last_command = cmd
@@ -203,8 +217,15 @@ class Simulation:
     def _sample_sensors(self) -> None:
         k, t, x = self.step_count, self.t, self.x
         wf = self.eta_wf
-        self.sensors.position.sample(k, t, (x[0] + wf[0], x[1] + wf[1]))
-        self.sensors.heading.sample(k, t, wrap(x[2] + wf[2]))
+        ss = self.sensors
+        pos, psi = (x[0] + wf[0], x[1] + wf[1]), wrap(x[2] + wf[2])
+        ss.position.sample(k, t, pos)
+        ss.heading.sample(k, t, psi)
+        if ss.redundant:
+            for ref in ss.positions[1:]:
+                ref.sample(k, t, pos)
+            for gyro in ss.headings[1:]:
+                gyro.sample(k, t, psi)
         u, v, r = x[3], x[4], x[5]
         nd, aw = self.nu_dot, self.acc_wf
         acc_b = (nd[0] - r * v + aw[0], nd[1] + r * u + aw[1], 0.0)   # a^b = ν̇ + r S ν (3.15, 4.75) + WF
@@ -213,7 +234,8 @@ class Simulation:
         tilt_comp = (att.lf[1], att.lf[2]) if self._gravity_leak else tilt
         gyro = (att.rates[1], att.rates[2], r + self.nu_wf[2])
         self.sensors.imu.sample(k, t, acc_b, gyro, nd[2] + aw[2], tilt, tilt_comp)
-        self.sensors.wind.sample(k, t, self.wind.speed, self.wind.direction)
+        for anemometer in ss.winds:
+            anemometer.sample(k, t, self.wind.speed, self.wind.direction)
 
     def run(self, seconds: float) -> Simulation:
         """Advance by `seconds` of simulated time, as fast as it goes."""
@@ -233,7 +255,8 @@ class Simulation:
                  "thrust": math.hypot(*forces[i]),
                  "power": float(self.power[i]),
                  "utilisation": float(abs(a.omega[i]) / self._omega_max[i]),
-                 "tripped": bool(self.actuators.tripped[i])}
+                 "tripped": bool(self.actuators.tripped[i]),
+                 "fault": self.actuators.fault_mode[i]}
             if i < 2:
                 d.update(delta=float(a.delta[i]), delta_cmd=float(a.delta_cmd[i]),
                          rudder_stuck=bool(self.actuators.rudder_stuck[i]))

@@ -176,6 +176,21 @@ class TwinDP:
         for dp in self.both:
             dp.set_direct(omega, delta)
 
+    def select_sensor(self, name: str, selected: bool) -> dict:
+        out = self.a.select_sensor(name, selected)
+        self.b.select_sensor(name, selected)
+        return out
+
+    def set_thruster(self, name: str, enabled: bool) -> dict:
+        out = self.a.set_thruster(name, enabled)
+        self.b.set_thruster(name, enabled)
+        # the common capacity (the smaller of the two allocations'), as at the start
+        cap = np.minimum(self.a.capacity, self.b.capacity)
+        for dp in self.both:
+            dp.capacity = cap.copy()
+            dp.controller.capacity = cap.copy()
+        return {**out, "capacity": cap.tolist()}
+
     def set_allocator(self, method: str, alpha_max_deg: float | None = None) -> None:
         raise ValueError("allocation: a twin session compares two allocations fixed at its start; "
                          "start a new twin to compare others")

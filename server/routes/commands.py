@@ -21,9 +21,11 @@ from server.commands import (
     PauseCmd,
     PresetCmd,
     ResumeCmd,
+    SensorCmd,
     SetpointCmd,
     SpeedCmd,
     StepCmd,
+    ThrusterCmd,
     canonical,
 )
 from server.deps import ControlledSession, ServicesDep, SessionDep
@@ -105,6 +107,18 @@ async def environment(body: EnvironmentCmd, rec: ControlledSession, svc: Service
 async def fault(body: FaultCmd, rec: ControlledSession, svc: ServicesDep) -> CommandReply:
     """Inject or clear a sensor, thruster or rudder fault."""
     return await run(svc, rec, "fault", body)
+
+
+@router.post("/sensor")
+async def sensor(body: SensorCmd, rec: ControlledSession, svc: ServicesDep) -> CommandReply:
+    """Select or deselect a position reference, gyrocompass or anemometer for DP (409 when not fitted)."""
+    return await run(svc, rec, "sensor", body)
+
+
+@router.post("/thruster")
+async def thruster(body: ThrusterCmd, rec: ControlledSession, svc: ServicesDep) -> CommandReply:
+    """Enable or disable a thruster for DP; the allocation and the capacity follow."""
+    return await run(svc, rec, "thruster", body)
 
 
 @router.post("/pause")

@@ -26,6 +26,8 @@ from sim.dp.feedforward import WindFeedforward
 from sim.dp.joystick import JoystickGains, RateOfTurn
 from sim.dp.observer import ObserverGains, make_observer, position_only_gains, rot
 from sim.dp.reference import ReferenceGains, ReferenceModel, wrap
+from sim.dp.references import References
+from sim.dp.thrusters import ThrusterMonitor
 from sim.interfaces import ActuatorCommand, Measurements
 from sim.names import GAIN_GROUPS, MODES
 from sim.plant.actuators import actuator_forces, delta_limit, omega_limits
@@ -89,6 +91,9 @@ class DPSystem:
         self.reference = ReferenceModel(ReferenceGains(enabled=ctl.reference_model))
         self.allocation_method = ctl.allocation
         self.allocator = make_allocator(ctl.allocation, vessel, ctl.alpha_max_deg)
+        # redundant sensors pooled before the observer; thrusters the allocation may use, and their feedback
+        self.references = References(scenario.sensors if scenario is not None else None)
+        self.thrusters = ThrusterMonitor(vessel, scenario.simulation.ideal_actuators if scenario is not None else False)
         self.capacity = axis_capacity(self.allocator)
         self.preset_name = ctl.controller_preset
         gains = preset(ctl.controller_preset).model_copy(update={"wind_feedforward": ctl.wind_feedforward})
@@ -196,9 +201,26 @@ class DPSystem:
         alpha = self.allocator.params.alpha_max_deg if alpha_max_deg is None else alpha_max_deg
         params = {**self.allocator.params.model_dump(), "alpha_max_deg": alpha}
         self.allocator = make_allocator(method, self.vessel, **params)
+        self.allocator.set_available(self.thrusters.available)
         self.allocation_method = method
         self._sync_capacity()
         self.gains_version += 1
+
+    def set_thruster(self, name: str, enabled: bool) -> dict:
+        """The operator enables or disables a thruster for DP: the allocation drops it (or takes it back) at once."""
+        self.thrusters.set_enabled(name, enabled)
+        self._sync_available()
+        return {"thruster": name, "enabled": bool(enabled), "capacity": self.capacity.tolist()}
+
+    def select_sensor(self, name: str, selected: bool) -> dict:
+        """The operator selects or deselects a position reference, gyrocompass or anemometer."""
+        return self.references.select(name, selected)
+
+    def _sync_available(self) -> None:
+        """Allocate to the thrusters that are enabled and ready, and follow the capacity."""
+        if self.allocator.available != self.thrusters.available:
+            self.allocator.set_available(self.thrusters.available)
+            self._sync_capacity()
 
     def _sync_capacity(self) -> None:
         """Thrust capacity per axis, shared by the joystick scaling, the integrator limit and the
@@ -273,6 +295,18 @@ class DPSystem:
     def update(self, meas: Measurements, dt: float) -> ActuatorCommand:
         self.h = dt
         self.t = meas.t
+        if meas.position_refs:      # redundant sensors: pooled and voted (the thesis' single set passes as it is)
+            est = self.estimate
+            ne = psi = vel = r = None
+            if est is not None and est.valid and np.all(np.isfinite(est.eta)) and np.all(np.isfinite(est.nu)):
+                ne = (float(est.eta[0] + est.eta_wf[0]), float(est.eta[1] + est.eta_wf[1]))
+                psi = float(est.eta[2] + est.eta_wf[2])
+                v = rot(est.eta[2]) @ est.nu
+                vel, r = (float(v[0]), float(v[1])), float(est.nu[2])
+            meas = self.references.pool(meas, ne, psi, vel, r)
+        # the drives' ready signals and feedback: a trip leaves the allocation in this control period
+        self.thrusters.update(meas.omega_fb, meas.delta_fb, meas.ready, dt)
+        self._sync_available()
         self.meas = meas
         self.controller.set_rate(dt)
         est = self.observer.update(meas, self.tau_achieved, dt)
@@ -318,6 +352,7 @@ class DPSystem:
         self.tau_achieved = np.array(cmd.tau, dtype=float)
         self.saturated = np.asarray(cmd.saturated, dtype=bool)
         self.last_command = cmd
+        self.thrusters.commanded(cmd.omega, cmd.delta)
         self._alarms(meas, est)
         return cmd
 
@@ -377,9 +412,10 @@ class DPSystem:
         self._overload_t = self._overload_t + self.h if over.any() else 0.0
         if over.any():
             j = int(np.argmax(np.abs(tau) / self.capacity))
+            axis = ("surge", "sway", "yaw")[j]
+            share = f"{abs(tau[j]) / self.capacity[j]:.1f}×" if self.capacity[j] > 1e-3 else "no thrust left on it"
             self._overload_msg = (f"DP demand beyond the thrust capacity for {self._overload_t:.0f} s "
-                                  f"({('surge', 'sway', 'yaw')[j]} {abs(tau[j]) / self.capacity[j]:.1f}×): "
-                                  "loop unstable or environment too strong")
+                                  f"({axis} {share}): loop unstable or environment too strong")
         return np.clip(tau, -lim, lim)
 
     def _nudge(self, est) -> None:
@@ -514,6 +550,8 @@ class DPSystem:
             a.append(self._overload_msg)
         if self._dropped is not None:
             a.append(self._dropped)
+        a.extend(self.references.alarms)
+        a.extend(self.thrusters.alarms)
         self.alarms = a
 
     def _estimate_alarms(self, t: float) -> list[str]:
@@ -565,4 +603,5 @@ class DPSystem:
                 "alarms": list(self.alarms), "gains_version": self.gains_version,
                 "observer": {"kind": self.observer_kind, **self.observer.stability()},
                 "controller": {"preset": self.preset_name, "validation": self.controller.report},
-                "allocation": self.allocation_method}
+                "allocation": self.allocation_method,
+                "references": self.references.snapshot(), "thrusters": self.thrusters.snapshot()}

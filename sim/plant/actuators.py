@@ -133,6 +133,19 @@ class ActuatorDynamics:
         self._w, self._d = [0.0] * 3, [0.0] * 2
         self.tripped = np.zeros(3, dtype=bool)     # fault hook: thruster trip -> ω command 0
         self.rudder_stuck = np.zeros(2, dtype=bool)  # fault hook: rudder holds its angle
+        self.fault_mode = ["none"] * 3               # per thruster: none | trip | loss | runaway
+        self._speed_share = [1.0] * 3                # loss: ω reaches this share of its command
+        self._runaway = [0.0] * 3                    # runaway: ω goes to ±ω_max whatever the command
+
+    def set_fault(self, i: int, mode: str, magnitude: float = 0.0) -> None:
+        """Thruster i: "trip" (stops; the drive reports it), "loss" (a share `magnitude` of the thrust lost: the
+        shaft reaches √(1 − magnitude) of its commanded speed, thrust ∝ ω² (E.5)), "runaway" (full speed ahead,
+        or astern for a negative magnitude), "none"."""
+        self.fault_mode[i] = mode
+        self.tripped[i] = mode == "trip"
+        self._speed_share[i] = math.sqrt(max(0.0, 1.0 - magnitude)) if mode == "loss" else 1.0
+        self._runaway[i] = (math.copysign(1.0, magnitude) if magnitude else 1.0) * float(self.omega_max[i]) \
+            if mode == "runaway" else 0.0
 
     def command(self, omega, delta) -> None:
         s = self.state
@@ -147,6 +160,10 @@ class ActuatorDynamics:
         w, d = s.omega.tolist(), s.delta.tolist()
         for i in range(3):
             target = 0.0 if self.tripped[i] else w_cmd[i]
+            if self._runaway[i]:
+                target = self._runaway[i]
+            elif self._speed_share[i] != 1.0:
+                target *= self._speed_share[i]
             w[i] = target + (w[i] - target) * self._decay[i]
         lim = self.max_step
         for i in range(2):

@@ -7,6 +7,9 @@ Faults (the signal-quality list of Sec. 1.1.1): dropout, freeze, jump, drift, no
   - heading: jump/drift magnitude in deg (deg/s)
   - imu: jump/drift magnitude in m/s² (m/s³) added to the surge accelerometer bias
   - noisy: noise std multiplied by (1 + magnitude)
+Redundant sensors (docs/theory/sensors.md §6): up to three position references (`position`, `position2`,
+`position3`), three gyrocompasses (`heading`…`heading3`) and two anemometers (`wind`, `wind2`), each with its
+own settings and seeded stream; the DP system pools them (sim/dp/references.py).
 """
 from __future__ import annotations
 
@@ -17,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.config import SensorSettings
-from sim.interfaces import Measurements
+from sim.interfaces import Measurements, Sample
 from sim.names import SENSOR_FAULT_MODES as FAULT_MODES
 
 
@@ -192,17 +195,36 @@ def _gravity(g: float, roll: float, pitch: float) -> tuple[float, float, float]:
 
 
 class Sensors:
-    def __init__(self, cfg: SensorSettings, dt: float, rngs: list[np.random.Generator], g: float, lever_arm):
+    def __init__(self, cfg: SensorSettings, dt: float, rngs: list[np.random.Generator], g: float, lever_arm,
+                 extra_rngs: dict | None = None):
+        """rngs: position, heading, imu, anemometer; extra_rngs: {"position2": rng, ...} for the redundant ones."""
         self.position = PositionReference(cfg.position, dt, rngs[0])
         self.heading = HeadingSensor(cfg.heading, dt, rngs[1])
         self.imu = Imu(cfg.imu, dt, rngs[2], g, lever_arm)
         self.wind = Anemometer(cfg.wind, dt, rngs[3])
+        extra = extra_rngs or {}
+        self.positions = [self.position] + [PositionReference(c, dt, extra[f"position{i + 2}"])
+                                            for i, c in enumerate(cfg.position_extra)]
+        self.headings = [self.heading] + [HeadingSensor(c, dt, extra[f"heading{i + 2}"])
+                                          for i, c in enumerate(cfg.heading_extra)]
+        self.winds = [self.wind] + [Anemometer(c, dt, extra[f"wind{i + 2}"]) for i, c in enumerate(cfg.wind_extra)]
+        self.position_cfg = [cfg.position, *cfg.position_extra]
+        self.heading_cfg = [cfg.heading, *cfg.heading_extra]
+        self.wind_cfg = [cfg.wind, *cfg.wind_extra]
+        self._named = {"position": self.position, "heading": self.heading, "imu": self.imu, "wind": self.wind}
+        for base, group in (("position", self.positions), ("heading", self.headings), ("wind", self.winds)):
+            for i, sensor in enumerate(group[1:], start=1):
+                self._named[_name(base, i)] = sensor
+        self.redundant = len(self.positions) > 1 or len(self.headings) > 1 or len(self.winds) > 1
 
     def by_name(self, name: str) -> _Sampled:
         try:
-            return {"position": self.position, "heading": self.heading, "imu": self.imu, "wind": self.wind}[name]
+            return self._named[name]
         except KeyError:
-            raise ValueError(f"sensor: must be one of position, heading, imu, wind, got {name!r}") from None
+            raise ValueError(f"sensor: must be one of {', '.join(self._named)}, got {name!r}") from None
+
+    def names(self) -> list[str]:
+        return list(self._named)
 
     def measurements(self, t: float) -> Measurements:
         """The GNC's view at a control instant; clears the 'new sample' flags."""
@@ -213,18 +235,41 @@ class Sensors:
                          imu_valid=i.valid, position_age=_age(t, p.t_sample), heading_age=_age(t, h.t_sample),
                          wind_speed=self.wind.value[0], wind_direction=self.wind.value[1],
                          wind_valid=self.wind.valid)
+        if self.redundant:
+            # every sensor as a Sample (names as in by_name), for the DP system's pooling and voting
+            m.position_refs = tuple(Sample(_name("position", k), (float(s.value[0]), float(s.value[1])), s.valid,
+                                           s.new and s.valid, _age(t, s.t_sample))
+                                    for k, s in enumerate(self.positions))
+            m.gyros = tuple(Sample(_name("heading", k), (s.value,), s.valid, s.new and s.valid, _age(t, s.t_sample))
+                            for k, s in enumerate(self.headings))
+            m.winds = tuple(Sample(_name("wind", k), tuple(s.value), s.valid, s.new and s.valid, _age(t, s.t_sample))
+                            for k, s in enumerate(self.winds))
+            for s in (*self.positions, *self.headings, *self.winds):
+                s.new = False
         p.new = h.new = i.new = False
         return m
 
     def snapshot(self, t: float) -> dict:
         p, h, i = self.position, self.heading, self.imu
-        return {
+        snap = {
             "position": {"value": p.value.tolist(), "valid": p.valid,
                          "age": t - p.t_sample if p.t_sample > -1e300 else None},
             "heading": {"value": h.value, "valid": h.valid},
             "imu": {"accel": i.accel.tolist(), "accel_comp": i.accel_comp.tolist(), "gyro": i.gyro.tolist(),
                     "valid": i.valid},
             "wind": {"speed": self.wind.value[0], "direction": self.wind.value[1], "valid": self.wind.valid},
-            "faults": {n: {"mode": s.fault.mode, "magnitude": s.fault.magnitude}
-                       for n, s in (("position", p), ("heading", h), ("imu", i), ("wind", self.wind))},
+            "faults": {n: {"mode": s.fault.mode, "magnitude": s.fault.magnitude} for n, s in self._named.items()},
         }
+        if self.redundant:
+            snap["redundant"] = {
+                "position": [{"name": _name("position", k), "kind": c.kind, "value": s.value.tolist(), "valid": s.valid}
+                             for k, (s, c) in enumerate(zip(self.positions, self.position_cfg))],
+                "heading": [{"name": _name("heading", k), "value": s.value, "valid": s.valid}
+                            for k, s in enumerate(self.headings)],
+                "wind": [{"name": _name("wind", k), "speed": s.value[0], "direction": s.value[1], "valid": s.valid}
+                         for k, s in enumerate(self.winds)]}
+        return snap
+
+
+def _name(base: str, k: int) -> str:
+    return base if k == 0 else f"{base}{k + 1}"

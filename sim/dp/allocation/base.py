@@ -15,6 +15,8 @@ from sim.dp.allocation.inverse import ActuatorModel, inverse_bow, inverse_main, 
 from sim.dp.allocation.params import AllocationParams, updated
 from sim.interfaces import ActuatorCommand
 
+UNIT_COLUMNS = ((0, 1), (2, 3), (4,))   # the columns of u each thruster gives: port, starboard, bow
+
 
 def configuration_matrix(vessel: Vessel) -> np.ndarray:
     """B of (7.10)-(7.12) for u = [u1x, u1y, u2x, u2y, u3]; bow fixed at α₃ = 90°."""
@@ -44,6 +46,7 @@ class Allocator:
         self.B = configuration_matrix(vessel)
         self.params = params
         self.last_forces = np.zeros(5)
+        self.available = (True, True, True)     # port, starboard, bow in the allocation (sim/dp/thrusters.py)
         self._rebuild()
 
     # -- parameters
@@ -58,6 +61,17 @@ class Allocator:
         self.params = updated(self.params, changes)
         self._rebuild()
         return self.params.model_dump()
+
+    def set_available(self, available) -> None:
+        """Take thrusters out of the allocation (tripped, or disabled by the operator) or put them back: the
+        methods allocate to the ones left (docs/theory/allocation.md §8)."""
+        available = tuple(bool(a) for a in available)
+        if len(available) != 3:
+            raise ValueError("available: one flag per thruster (port, starboard, bow)")
+        if available != self.available:
+            self.available = available
+            self._rebuild()
+            self.reset()
 
     def reset(self) -> None:
         """Forget any state carried between calls (the QP's rate-limit memory)."""
@@ -76,6 +90,9 @@ class Allocator:
 
     def allocate(self, tau) -> ActuatorCommand:
         u = self.allocate_forces(check_tau(tau))
+        if not all(self.available):            # never a force on a thruster out of the allocation
+            u = np.array(u, dtype=float)
+            u[[c for i, cols in enumerate(UNIT_COLUMNS) if not self.available[i] for c in cols]] = 0.0
         self.last_forces = u
         return self.command(u)
 

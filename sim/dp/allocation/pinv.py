@@ -18,9 +18,12 @@ class PinvAllocator(Allocator):
     method = "pinv"
 
     def _rebuild(self) -> None:
-        self.B0pinv = np.linalg.pinv(self.B[:, COLS])
+        # the columns of the thrusters in the allocation; with one out, B₀ is 3×2 and B₀⁺ its least-squares
+        # inverse (docs/theory/allocation.md §8)
+        self.cols = [c for c, ok in zip(COLS, self.available) if ok]
+        self.B0pinv = np.linalg.pinv(self.B[:, self.cols]) if self.cols else np.zeros((0, 3))
 
     def allocate_forces(self, tau: np.ndarray) -> np.ndarray:
         u = np.zeros(5)
-        u[list(COLS)] = self.B0pinv @ tau
+        u[self.cols] = self.B0pinv @ tau
         return u

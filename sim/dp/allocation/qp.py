@@ -67,11 +67,14 @@ class QPAllocator(Allocator):
         wm, wb = m.omega_max[0], m.omega_max[2]
         t_ahead, t_astern = m.k_tp * wm * wm, m.k_tn * wm * wm
         self.line_bounds = ((-t_astern, t_ahead), (0.0, 0.0))
-        self.bow_bounds = (-m.bow_tn * wb * wb, m.bow_tp * wb * wb)
+        self.bow_bounds = (-m.bow_tn * wb * wb, m.bow_tp * wb * wb) if self.available[2] else (0.0, 0.0)
         beta_lim = reachable_angle(m, m.delta_max) - 1e-9
         r0x = p.r0_x
         pieces = []                                             # per unit: list of (bounds, rows)
-        for side, (cx, cy) in zip(("port", "starboard"), UNIT_COLS):
+        for k, (side, (cx, cy)) in enumerate(zip(("port", "starboard"), UNIT_COLS)):
+            if not self.available[k]:                           # out of the allocation: u_k = 0
+                pieces.append([("line", ((0.0, 0.0), (0.0, 0.0)), [])])
+                continue
             unit = [("line", self.line_bounds, [])]
             lo, hi = sector_bounds(min(self.alpha_max, beta_lim), side, p.sector)
             if hi - lo > 1e-9 and r0x < t_ahead:

@@ -162,13 +162,61 @@ class RudderAllocator(Allocator):
         p = self.params
         r0 = (p.r0_x, 0.0)
         self.candidates = []
-        for side, cols, k_cols in self.CANDIDATES:
-            lo, hi = sector_bounds(self.alpha_max, side, p.sector)
+        self.reduced = not all(self.available)
+        for k, (side, cols, k_cols) in enumerate(self.CANDIDATES):
+            if self.reduced:
+                # a thruster out: its columns go; a tripped main unit has no rudder force either (no slipstream)
+                if not self.available[k]:
+                    continue
+                unit = (2 * k, 2 * k + 1)
+                cols = tuple(c for c in range(5) if c in unit or (c not in (1, 3) and self._up(c)))
+                k_cols = (cols.index(unit[0]), cols.index(unit[1]))
+            # a thruster out: the free rudder may give lift to either side, or three axes could not be held
+            # with the two left whenever the lateral force needed points outward
+            sector = "symmetric" if self.reduced else p.sector
+            lo, hi = sector_bounds(self.alpha_max, side, sector)
             sub = SectorAllocator(self.B[:, cols], k_cols, lo, hi, r0, p.gamma_r, p.weighing)
             self.candidates.append((cols, sub))
+        # and both rudders at δ = 0 (the pseudo-inverse on the shaft columns left, least squares): always
+        # attainable, the answer when a free unit's force would leave its sector (no null space is left to
+        # move it back with three columns)
+        self.fallback = [c for c in (0, 2, 4) if self._up(c)] if self.reduced else []
+        self.fallback_pinv = np.linalg.pinv(self.B[:, self.fallback]) if self.fallback else None
         self.choice = None                                     # "port" | "starboard" of the last call
 
+    def _up(self, col: int) -> bool:
+        return self.available[(0, 0, 1, 1, 2)[col]]
+
+    def _allocate_reduced(self, tau: np.ndarray) -> np.ndarray:
+        """With a thruster out: the candidates left whose free unit stays in its sector, and the rudders-at-zero
+        least-squares answer. One that gives τ exactly beats one that does not; then the smaller ‖u‖ wins."""
+        best = None
+        sides = [side for k, (side, _, _) in enumerate(self.CANDIDATES) if self.available[k]]
+        tol = 1e-9 * (1.0 + float(np.abs(tau).max()))
+        options = []
+        for (cols, sub), side in zip(self.candidates, sides):
+            u = sub.allocate_list(float(tau[0]), float(tau[1]), float(tau[2]))
+            kx, ky = sub.k_cols
+            if sub.contains(u[kx] - sub.r0[0], u[ky] - sub.r0[1]):
+                options.append((cols, u, side))
+        if self.fallback_pinv is not None:
+            options.append((self.fallback, (self.fallback_pinv @ tau).tolist(), "none"))
+        for cols, u, side in options:
+            miss = float(np.abs(self.B[:, list(cols)] @ np.array(u) - tau).max()) > tol
+            key = (miss, sum(v * v for v in u))
+            if best is None or key < best[0]:
+                best = (key, cols, u, side)
+        out = np.zeros(5)
+        if best is None:
+            self.choice = None
+            return out
+        _, cols, u, self.choice = best
+        out[list(cols)] = u
+        return out
+
     def allocate_forces(self, tau: np.ndarray) -> np.ndarray:
+        if self.reduced:
+            return self._allocate_reduced(tau)
         tx, ty, tn = float(tau[0]), float(tau[1]), float(tau[2])
         u1 = self.candidates[0][1].allocate_list(tx, ty, tn)   # [u1x, u1y, u2x, u3], δ2 = 0
         u2 = self.candidates[1][1].allocate_list(tx, ty, tn)   # [u1x, u2x, u2y, u3], δ1 = 0

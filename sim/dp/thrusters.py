@@ -1,0 +1,121 @@
+"""Thruster status for the DP system: which thrusters the allocation may use, and failures found from the
+feedback (docs/theory/allocation.md §8).
+
+A thruster is in the allocation when the operator has it enabled for DP and its drive reports it ready (a trip
+drops the ready signal: the DP system is told). Failures it is not told about are found by comparing each
+feedback (shaft speed, rudder angle) with what the actuator should do with the commands it was given: the
+monitor runs the actuators' nominal dynamics (first-order shaft-speed lag, rate-limited rudders:
+docs/theory/vessel-and-environment.md §2) on the commands and raises an alarm, with its likely cause, when a
+feedback stays away from that expectation for `PERSIST` seconds:
+  - shaft faster than expected and near its limit: running away to full thrust;
+  - shaft slower than expected in the same direction: thrust loss (the share of thrust, ∝ ω² (E.5));
+  - rudder not moving while it should: stuck.
+"""
+from __future__ import annotations
+
+import math
+
+from sim.names import THRUSTERS
+
+PERSIST = 1.0               # [s] a mismatch must last this long before the alarm
+OMEGA_TOL = (0.05, 0.10)    # shaft-speed tolerance: share of ω_max + share of the expected speed
+DELTA_TOL = math.radians(3.0)
+
+
+class ThrusterMonitor:
+    def __init__(self, vessel, ideal: bool = False):
+        a = vessel.actuators
+        self.omega_max = (a.main.omega_max, a.main.omega_max, a.bow.omega_max)
+        self.delta_max = math.radians(a.rudder.delta_max_deg)
+        self.tc = (0.0, 0.0, 0.0) if ideal else (a.main.time_constant, a.main.time_constant, a.bow.time_constant)
+        rate = math.radians(a.rudder.rate_max_deg)
+        self.rate = math.inf if (ideal or rate <= 0) else rate
+        self.enabled = [True, True, True]        # the operator's choice
+        self.ready = [True, True, True]          # the drives' ready signals
+        self._w = [0.0, 0.0, 0.0]                # expected shaft speeds [rev/s]
+        self._d = [0.0, 0.0]                     # expected rudder angles [rad]
+        self._cmd: tuple | None = None           # the last command: (ω, δ), clamped as the drives clamp it
+        self._bad_w = [0.0, 0.0, 0.0]            # time each feedback has been off [s]
+        self._bad_d = [0.0, 0.0]
+        self.faults: list[str | None] = [None, None, None]     # detected cause per thruster
+        self.rudder_faults: list[str | None] = [None, None]
+        self.alarms: list[str] = []
+
+    @property
+    def available(self) -> tuple[bool, bool, bool]:
+        return tuple(e and r for e, r in zip(self.enabled, self.ready))
+
+    def set_enabled(self, name: str, enabled: bool) -> None:
+        if name not in THRUSTERS:
+            raise ValueError(f"thruster: unknown thruster {name!r} (allowed: {', '.join(THRUSTERS)})")
+        self.enabled[THRUSTERS.index(name)] = bool(enabled)
+
+    def commanded(self, omega, delta) -> None:
+        """The command sent to the drives this control period (held until the next)."""
+        w = tuple(max(-m, min(m, float(x))) for x, m in zip(omega, self.omega_max))
+        d = tuple(max(-self.delta_max, min(self.delta_max, float(x))) for x in delta)
+        self._cmd = (w, d)
+
+    def update(self, omega_fb, delta_fb, ready, h: float) -> None:
+        """Advance the expectation over the period just ended (under the last command) and compare."""
+        if ready is not None:
+            self.ready = [bool(r) for r in ready]
+        if omega_fb is None or delta_fb is None:
+            return
+        if self._cmd is not None:
+            w_cmd, d_cmd = self._cmd
+            for i in range(3):
+                k = math.exp(-h / self.tc[i]) if self.tc[i] > 0 else 0.0
+                self._w[i] = w_cmd[i] + (self._w[i] - w_cmd[i]) * k
+            for i in range(2):
+                step = self.rate * h
+                self._d[i] += max(-step, min(step, d_cmd[i] - self._d[i]))
+        for i in range(3):
+            fb, exp, m = float(omega_fb[i]), self._w[i], self.omega_max[i]
+            if not self.ready[i]:            # a trip is reported: expect what it does (it stops)
+                self._w[i], self._bad_w[i], self.faults[i] = fb, 0.0, None
+                continue
+            off = abs(fb - exp) > OMEGA_TOL[0] * m + OMEGA_TOL[1] * abs(exp)
+            self._bad_w[i] = self._bad_w[i] + h if off else 0.0
+            if self._bad_w[i] >= PERSIST:
+                self.faults[i] = self._cause(i, fb, exp)
+            elif not off:
+                self.faults[i] = None
+        for i in range(2):
+            fb, exp = float(delta_fb[i]), self._d[i]
+            off = abs(fb - exp) > DELTA_TOL
+            self._bad_d[i] = self._bad_d[i] + h if off else 0.0
+            if self._bad_d[i] >= PERSIST:
+                self.rudder_faults[i] = (f"{THRUSTERS[i]} rudder not following its command: at "
+                                         f"{math.degrees(fb):.1f}° for {math.degrees(exp):.1f}° (stuck rudder)")
+            elif not off:
+                self.rudder_faults[i] = None
+        self.alarms = self._alarms()
+
+    def _cause(self, i: int, fb: float, exp: float) -> str:
+        name, m = THRUSTERS[i], self.omega_max[i]
+        if abs(fb) >= 0.9 * m and (fb * exp < 0.0 or abs(fb) > abs(exp)):
+            return (f"{name} thruster at full thrust {'ahead' if fb > 0 else 'astern'} against its command "
+                    f"({fb:.1f} rev/s for {exp:.1f}): runaway")
+        if fb * exp >= 0.0 and abs(fb) < abs(exp):
+            share = (fb / exp) ** 2 if exp else 0.0
+            return (f"{name} thruster short of its command ({fb:.1f} rev/s for {exp:.1f}): "
+                    f"thrust loss, about {100 * (1 - share):.0f} %")
+        return f"{name} thruster not following its command ({fb:.1f} rev/s for {exp:.1f})"
+
+    def _alarms(self) -> list[str]:
+        out = []
+        for i, name in enumerate(THRUSTERS):
+            if not self.ready[i]:
+                out.append(f"{name} thruster tripped: out of the allocation")
+            elif not self.enabled[i]:
+                out.append(f"{name} thruster disabled for DP by the operator")
+            if self.faults[i]:
+                out.append(self.faults[i])
+        out.extend(f for f in self.rudder_faults if f)
+        return out
+
+    def snapshot(self) -> list[dict]:
+        return [{"name": n, "enabled": self.enabled[i], "ready": self.ready[i], "available": self.available[i],
+                 "fault": self.faults[i], **({"rudder_fault": self.rudder_faults[i]} if i < 2 else {})}
+                for i, n in enumerate(THRUSTERS)]
