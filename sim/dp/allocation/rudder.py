@@ -172,7 +172,8 @@ class RudderAllocator(Allocator):
                 cols = tuple(c for c in range(5) if c in unit or (c not in (1, 3) and self._up(c)))
                 k_cols = (cols.index(unit[0]), cols.index(unit[1]))
             # a thruster out: the free rudder may give lift to either side, or three axes could not be held
-            # with the two left whenever the lateral force needed points outward
+            # with the two left whenever the lateral force needed points outward (the QP keeps its sectors: it
+            # uses both rudders at once)
             sector = "symmetric" if self.reduced else p.sector
             lo, hi = sector_bounds(self.alpha_max, side, sector)
             sub = SectorAllocator(self.B[:, cols], k_cols, lo, hi, r0, p.gamma_r, p.weighing)
