@@ -44,3 +44,28 @@ def test_squall_peak_deviation_ratio_below_07():
     r = experiment(seed=1, after=30.0)
     assert r["ratio"] < 0.7, r
     assert r["without"]["peak_after_m"] > 0.03
+
+
+def test_wind_feedforward_toggles_live_on_the_pooled_anemometers():
+    """The gains page shows it as a checkbox (a boolean of the controller's schema); switching it off zeroes
+    the feedforward at the next control period, a preset keeps the switch, and switching it on brings back
+    the load of the pooled wind (two anemometers in the redundant scenario)."""
+    from sim.dp.modes import DPSystem
+    from sim.simulation import Simulation
+    sim = Simulation.from_scenario("redundant", seed=1)
+    dp = DPSystem(sim.vessel, sim.scenario)
+    sim.gnc = dp
+    assert dp.gain_schema()["controller"]["properties"]["wind_feedforward"]["type"] == "boolean"
+    sim.run(5.0)
+    assert dp.mode == "auto_position" and np.abs(dp.tau_wind_ff).max() > 0.01
+    dp.set_gains("controller", {"wind_feedforward": False})
+    sim.run(2 * sim.control_period)
+    assert dp.tau_wind_ff.tolist() == [0.0, 0.0, 0.0]
+    dp.set_gains("controller", {"preset": "pid"})
+    assert dp.gains()["controller"]["wind_feedforward"] is False
+    dp.set_gains("controller", {"wind_feedforward": True})
+    sim.run(2 * sim.control_period)
+    ff = dp.wind_ff
+    expected = ff.force(float(dp.estimate.eta[2]), float(dp.estimate.nu[0]), float(dp.estimate.nu[1]))
+    assert dp.tau_wind_ff.tolist() == pytest.approx(list(expected), rel=1e-12)
+    assert dp.references.wind.weight[0] > 0 and dp.references.wind.weight[1] > 0

@@ -118,7 +118,7 @@ def test_gyro_voting_with_one_frozen_gyro():
     assert r.heading.weight[2] == 0.0
     assert r.heading.weight[:2] == pytest.approx([0.5, 0.5])
     assert m.heading == pytest.approx(0.5 * (g[0] + g[1]), abs=1e-12)
-    assert any("Gyro 3 (heading3) frozen" in a for a in r.alarms)
+    assert "Gyro 3 (heading3) frozen: identical samples (freeze test)" in r.alarms
 
 
 def test_two_references_that_disagree_the_one_farther_from_the_prediction_goes():
@@ -200,9 +200,9 @@ def test_dgnss_jump_rejected_by_the_median_within_2_s_and_the_vessel_holds():
     assert worst < 0.3                                   # inside the console's default alarm circle
     # the alarms, in order: the rejection (after ALARM_DELAY), and nothing else (no lost position, no gate)
     texts = [a for _, a in log]
-    assert texts and texts[0].startswith("DGNSS 2 (position2) rejected") and "from the median of 3" in texts[0]
+    assert texts == ["DGNSS 2 (position2) rejected: median test"], texts
     assert log[0][0] < 2.0
-    assert all(a.startswith("DGNSS 2 (position2) rejected") for a in texts), texts
+    assert "from the median of 3" in dp.snapshot()["references"]["position"][1]["detail"]
     sim.set_fault("position2", "none")
     sim.run(2.0)
     assert dp.references.position.status == ["ok", "ok", "ok"] and dp.alarms == []

@@ -146,6 +146,13 @@ COMMANDS = st.one_of(
     st.tuples(st.just("fault"), st.fixed_dictionaries({
         "target": st.sampled_from(["port", "starboard", "bow"]), "mode": st.sampled_from(["none", "trip"]),
         "magnitude": st.just(0.0)})),
+    st.tuples(st.just("fault"), st.fixed_dictionaries({
+        "target": st.sampled_from(["port", "starboard", "bow"]), "mode": st.sampled_from(["loss", "runaway"]),
+        "magnitude": st.floats(0.05, 1.0)})),
+    st.tuples(st.just("thruster"), st.fixed_dictionaries({
+        "name": st.sampled_from(["port", "starboard", "bow"]), "enabled": st.booleans()})),
+    st.tuples(st.just("sensor"), st.fixed_dictionaries({
+        "name": st.sampled_from(["position", "heading", "wind"]), "selected": st.booleans()})),
     st.tuples(st.just("preset"),
               st.fixed_dictionaries({"name": st.sampled_from(["pid", "low", "high", "ch7", "default"])})),
 )

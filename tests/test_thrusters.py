@@ -42,7 +42,7 @@ def test_capacity_after_a_bow_trip_is_the_hand_computed_sum():
     sim.run(2 * sim.control_period)
     assert dp.snapshot()["capacity"] == pytest.approx(cap.tolist())
     assert sim.snapshot()["gnc"]["thrusters"][2] == {"name": "bow", "enabled": True, "ready": False,
-                                                      "available": False, "fault": None}
+                                                      "available": False, "fault": None, "detail": None}
 
 
 @pytest.mark.parametrize("method", ["pinv", "qp", "rudder"])
@@ -128,14 +128,16 @@ def test_thrust_loss_found_with_its_share():
     """Thrust ∝ ω² (E.5): a shaft at √0.4 of its speed gives 40 % of the thrust, a 60 % loss."""
     m = _monitor(lambda m: ((m._w[0], m._w[1] * math.sqrt(0.4), m._w[2]), tuple(m._d)), 3.0)
     assert m.faults[0] is None and m.faults[2] is None
-    assert m.faults[1] is not None and "thrust loss, about 60 %" in m.faults[1]
+    assert m.faults[1] == "starboard thruster short of its command: thrust loss"
+    assert m.details[1].endswith("about 60 %")
 
 
 def test_runaway_and_stuck_rudder_found():
     m = _monitor(lambda m: ((m._w[0], m._w[1], 60.0), (m._d[0], 0.0)), 3.0, delta=(0.3, 0.3))
     assert "bow thruster at full thrust ahead against its command" in m.faults[2] and "runaway" in m.faults[2]
     assert m.rudder_faults[0] is None
-    assert "starboard rudder not following its command: at 0.0° for 17.2°" in m.rudder_faults[1]
+    assert m.rudder_faults[1] == "starboard rudder not following its command: stuck rudder"
+    assert m.rudder_details[1] == "at 0.0° for 17.2°"          # 0.3 rad
 
 
 def test_a_mismatch_shorter_than_persist_raises_nothing():

@@ -363,3 +363,18 @@ def test_full_yaw_spin_then_auto_position_holds(page, srv):
     assert m and float(m.group(1)) < 0.3, page.inner_text("#plot-read")
     assert abs(srv.state(sid)["nu"][2]) < 0.02
     assert re.match(r"-?[\d.]+/-?[\d.]+", page.inner_text("#rot")), page.inner_text("#rot")
+
+
+def test_deselect_a_reference_on_the_console_and_see_its_status(page, srv):
+    sid = open_session(page, srv, "redundant")
+    chip = page.locator("#sensor-body [data-sensor=position2]")
+    chip.wait_for(state="visible", timeout=10000)          # the Sensors tab opens on a redundant vessel
+    wait_until(lambda: chip.get_attribute("data-status") == "ok", what="DGNSS 2 in use")
+    assert chip.get_attribute("aria-pressed") == "true" and "%" in chip.inner_text()
+    chip.click()
+    wait_until(lambda: chip.get_attribute("data-status") == "deselected", what="DGNSS 2 deselected")
+    assert chip.get_attribute("aria-pressed") == "false" and "deselected" in chip.inner_text()
+    ref = gnc(srv, sid)["references"]["position"][1]
+    assert ref["name"] == "position2" and ref["selected"] is False and ref["weight"] == 0.0
+    chip.click()
+    wait_until(lambda: chip.get_attribute("data-status") == "ok", what="DGNSS 2 back in use")

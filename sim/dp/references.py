@@ -39,6 +39,7 @@ MEDIAN_MIN = (0.05, math.radians(1.0), 1.0)   # ... and never for less: m, rad, 
 NOISE_FLOOR = (1e-3, math.radians(0.05), 0.05)   # σ assumed for a sensor configured without noise
 ALARM_DELAY = 0.5         # [s] a sensor left out this long raises its alarm (a single stray sample does not)
 
+CAUSE = {"frozen": "identical samples (freeze test)", "noisy": "variance beyond its nominal (variance test)"}
 KIND_LABEL = {"camera": "Camera", "dgnss": "DGNSS", "hpr": "HPR", "laser": "Laser"}
 
 
@@ -126,6 +127,7 @@ class Channel:
         self.status = ["ok"] * len(self.names)
         self.weight = [0.0] * len(self.names)
         self.detail = [""] * len(self.names)
+        self.cause = [""] * len(self.names)
         self.pooled: tuple | None = None
         self.since: list[float | None] = [None] * len(self.names)   # when each one's present status began
         self.t = 0.0
@@ -160,6 +162,7 @@ class Channel:
                 dev = self._dist(x, mid)
                 if dev > self.limit(i, left):
                     self.status[i] = "rejected"
+                    self.cause[i] = "median test"
                     self.detail[i] = f"{dev * self._k():.2f} {self._unit()} from the median of {len(left)}"
                 else:
                     keep.append(i)
@@ -172,6 +175,7 @@ class Channel:
                 p = self._vector(predicted)
                 bad = a if self._dist(xa, p) > self._dist(xb, p) else b
                 self.status[bad] = "rejected"
+                self.cause[bad] = "disagrees with the other one, farther from the estimate"
                 self.detail[bad] = f"{gap * self._k():.2f} {self._unit()} from the other one, farther from the " \
                                    "estimate"
                 left = [b if bad == a else a]
@@ -339,7 +343,9 @@ class References:
                 if not ch.alarming(i):
                     continue
                 if status in ("frozen", "noisy", "rejected"):
-                    out.append(f"{label} ({name}) {status}" + (f": {detail}" if detail else ""))
+                    # a steady text (the list keys on it); the numbers are in the snapshot's detail
+                    why = ch.cause[i] if status == "rejected" else CAUSE[status]
+                    out.append(f"{label} ({name}) {status}: {why}")
                 elif status == "lost" and len(ch.names) > 1:
                     out.append(f"{label} ({name}) lost")
             if len(ch.names) > 1 and sum(w > 0 for w in ch.weight) == 1 and any(ch.weight):

@@ -37,8 +37,10 @@ class ThrusterMonitor:
         self._cmd: tuple | None = None           # the last command: (ω, δ), clamped as the drives clamp it
         self._bad_w = [0.0, 0.0, 0.0]            # time each feedback has been off [s]
         self._bad_d = [0.0, 0.0]
-        self.faults: list[str | None] = [None, None, None]     # detected cause per thruster
+        self.faults: list[str | None] = [None, None, None]     # detected cause per thruster (the alarm)
+        self.details: list[str | None] = [None, None, None]    # its numbers
         self.rudder_faults: list[str | None] = [None, None]
+        self.rudder_details: list[str | None] = [None, None]
         self.alarms: list[str] = []
 
     @property
@@ -73,35 +75,36 @@ class ThrusterMonitor:
         for i in range(3):
             fb, exp, m = float(omega_fb[i]), self._w[i], self.omega_max[i]
             if not self.ready[i]:            # a trip is reported: expect what it does (it stops)
-                self._w[i], self._bad_w[i], self.faults[i] = fb, 0.0, None
+                self._w[i], self._bad_w[i], self.faults[i], self.details[i] = fb, 0.0, None, None
                 continue
             off = abs(fb - exp) > OMEGA_TOL[0] * m + OMEGA_TOL[1] * abs(exp)
             self._bad_w[i] = self._bad_w[i] + h if off else 0.0
             if self._bad_w[i] >= PERSIST:
-                self.faults[i] = self._cause(i, fb, exp)
+                self.faults[i], self.details[i] = self._cause(i, fb, exp)
             elif not off:
-                self.faults[i] = None
+                self.faults[i] = self.details[i] = None
         for i in range(2):
             fb, exp = float(delta_fb[i]), self._d[i]
             off = abs(fb - exp) > DELTA_TOL
             self._bad_d[i] = self._bad_d[i] + h if off else 0.0
             if self._bad_d[i] >= PERSIST:
-                self.rudder_faults[i] = (f"{THRUSTERS[i]} rudder not following its command: at "
-                                         f"{math.degrees(fb):.1f}° for {math.degrees(exp):.1f}° (stuck rudder)")
+                self.rudder_faults[i] = f"{THRUSTERS[i]} rudder not following its command: stuck rudder"
+                self.rudder_details[i] = f"at {math.degrees(fb):.1f}° for {math.degrees(exp):.1f}°"
             elif not off:
-                self.rudder_faults[i] = None
+                self.rudder_faults[i] = self.rudder_details[i] = None
         self.alarms = self._alarms()
 
-    def _cause(self, i: int, fb: float, exp: float) -> str:
+    def _cause(self, i: int, fb: float, exp: float) -> tuple[str, str]:
+        """(the alarm, a steady text; the detail with the numbers)."""
         name, m = THRUSTERS[i], self.omega_max[i]
+        numbers = f"{fb:.1f} rev/s for {exp:.1f}"
         if abs(fb) >= 0.9 * m and (fb * exp < 0.0 or abs(fb) > abs(exp)):
-            return (f"{name} thruster at full thrust {'ahead' if fb > 0 else 'astern'} against its command "
-                    f"({fb:.1f} rev/s for {exp:.1f}): runaway")
+            return (f"{name} thruster at full thrust {'ahead' if fb > 0 else 'astern'} against its command: runaway",
+                    numbers)
         if fb * exp >= 0.0 and abs(fb) < abs(exp):
             share = (fb / exp) ** 2 if exp else 0.0
-            return (f"{name} thruster short of its command ({fb:.1f} rev/s for {exp:.1f}): "
-                    f"thrust loss, about {100 * (1 - share):.0f} %")
-        return f"{name} thruster not following its command ({fb:.1f} rev/s for {exp:.1f})"
+            return f"{name} thruster short of its command: thrust loss", f"{numbers}, about {100 * (1 - share):.0f} %"
+        return f"{name} thruster not following its command", numbers
 
     def _alarms(self) -> list[str]:
         out = []
@@ -117,5 +120,6 @@ class ThrusterMonitor:
 
     def snapshot(self) -> list[dict]:
         return [{"name": n, "enabled": self.enabled[i], "ready": self.ready[i], "available": self.available[i],
-                 "fault": self.faults[i], **({"rudder_fault": self.rudder_faults[i]} if i < 2 else {})}
+                 "fault": self.faults[i], "detail": self.details[i],
+                 **({"rudder_fault": self.rudder_faults[i], "rudder_detail": self.rudder_details[i]} if i < 2 else {})}
                 for i, n in enumerate(THRUSTERS)]

@@ -9,6 +9,7 @@ import { AlarmList } from './alarms.js';
 import { Compass } from './compass.js';
 import { Joystick } from './joystick.js';
 import { PositionPlot } from './posplot.js';
+import { SensorPanel, tabs } from './sensors.js';
 import { ThrusterPanel } from './thrusters.js';
 import { Trend } from './trends.js';
 import { DEG, estimate, fmt, fmtSigned, isNum, parseNumber, setpoint, tauCmd, wrapPi, wrap360 } from './util.js';
@@ -28,6 +29,11 @@ const plot = new PositionPlot($('posplot'), { onPick: pickSetpoint });
 const compass = new Compass($('compass'), { hdg: $('c-hdg'), set: $('c-set'), rot: $('c-rot'), err: $('c-err') });
 const thrusters = new ThrusterPanel($('thrusters'), $('thr-total'));
 const alarms = new AlarmList($('alarm-list'));
+const sensors = new SensorPanel($('sensor-grid'), { link, errEl: $('sensor-err'), badge: $('sensor-badge') });
+const showTab = tabs([$('tab-init'), $('tab-sensors')]);
+let tabChosen = false;       // the Sensors tab opens by itself on a vessel with redundant sensors, once a session
+$('tab-init').addEventListener('click', () => { tabChosen = true; });
+$('tab-sensors').addEventListener('click', () => { tabChosen = true; });
 const win = () => Number($('trend-window').value);
 const trends = [
   new Trend($('trend-err'), {
@@ -91,6 +97,12 @@ function frame() {
   plot.draw(s, { mode: s.mode, ...lim });
   compass.update(s);
   thrusters.update(s);
+  sensors.update(s);
+  if (!tabChosen && s.gnc?.references) {
+    const refs = s.gnc.references;
+    if (['position', 'heading', 'wind'].some((k) => (refs[k] || []).length > 1)) showTab($('tab-sensors'));
+    tabChosen = true;
+  }
   alarms.update(s, lim, link.connected ? [] : [{ key: 'link', sev: 'warning', text: 'Connection to the server lost' }]);
   renderModes(s.mode);
   renderJoyBars(s);
@@ -106,6 +118,7 @@ link.addEventListener('session', () => {
   plot.trail.length = 0;
   trends.forEach((t) => t.clear());
   spDirty = false;
+  tabChosen = false;
   setupView3d();
 });
 

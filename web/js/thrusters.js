@@ -144,7 +144,10 @@ export class ThrusterPanel {
       p.P.textContent = fmt(a.power, 2, 'W');
       p.U.textContent = fmt(100 * u, 0, '%');
       p.U.className = utilClass(u);
-      const flag = a.tripped ? 'TRIP' : a.rudder_stuck ? 'RUDDER STUCK' : '';
+      // the plant's own flags, then what the DP system knows (gnc.thrusters: disabled, a fault found)
+      const dp = (snap.gnc?.thrusters || []).find((t) => t.name === key);
+      const flag = a.tripped ? 'TRIP' : a.rudder_stuck ? 'RUDDER STUCK' : dp?.fault || dp?.rudder_fault ? 'FAULT'
+        : dp && !dp.enabled ? 'DP OFF' : '';
       p.flag.hidden = !flag;
       p.flag.textContent = flag;
     }
