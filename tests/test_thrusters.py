@@ -1,5 +1,5 @@
 """Thrusters in and out of the allocation (tripped, or disabled by the operator), the capacity that follows,
-and the failures found from the feedback (sim/dp/thrusters.py, docs/theory/allocation.md §8)."""
+and the failures found from the feedback (sim/dp/thrusters.py, docs/theory/allocation.md §9)."""
 import math
 
 import numpy as np

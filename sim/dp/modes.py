@@ -298,11 +298,14 @@ class DPSystem:
         if meas.position_refs:      # redundant sensors: pooled and voted (the thesis' single set passes as it is)
             est = self.estimate
             ne = psi = vel = r = None
-            if est is not None and est.valid and np.all(np.isfinite(est.eta)) and np.all(np.isfinite(est.nu)):
-                ne = (float(est.eta[0] + est.eta_wf[0]), float(est.eta[1] + est.eta_wf[1]))
-                psi = float(est.eta[2] + est.eta_wf[2])
-                v = rot(est.eta[2]) @ est.nu
-                vel, r = (float(v[0]), float(v[1])), float(est.nu[2])
+            if est is not None and est.valid:
+                (n, e, p), (u, v, r), wf = est.eta.tolist(), est.nu.tolist(), est.eta_wf.tolist()
+                if all(map(math.isfinite, (n, e, p, u, v, r))):      # floats: this runs every period
+                    ne, psi = (n + wf[0], e + wf[1]), p + wf[2]
+                    c, s = math.cos(p), math.sin(p)
+                    vel = (c * u - s * v, s * u + c * v)
+                else:
+                    r = None
             meas = self.references.pool(meas, ne, psi, vel, r)
         # the drives' ready signals and feedback: a trip leaves the allocation in this control period
         self.thrusters.update(meas.omega_fb, meas.delta_fb, meas.ready, dt)

@@ -141,10 +141,10 @@ class Channel:
     def variance(self, i: int) -> float:
         return max(self.sigma[i] ** 2, self.var[i].variance if self.var[i].samples >= VARIANCE_WARMUP else 0.0)
 
-    def limit(self, i: int, others) -> float:
+    def limit(self, i: int, others, var) -> float:
         """Rejection limit of sensor i against a value made of `others`: K σ of the difference (the median's
-        variance taken as the smallest of the others')."""
-        v = self.variance(i) + min((self.variance(j) for j in others if j != i), default=self.variance(i))
+        variance taken as the smallest of the others'); var: each sensor's variance this period."""
+        v = var[i] + min((var[j] for j in others if j != i), default=var[i])
         return max(self.median_min, MEDIAN_SIGMAS * math.sqrt(v))
 
     def update(self, samples, predicted: tuple | None, t: float = 0.0, vel: tuple | None = None) -> list[int]:
@@ -152,6 +152,7 @@ class Channel:
         (N, E velocity or yaw rate) that brings each sample to the control instant before the comparison
         (a late reference is not an outlier)."""
         left = self._tests(samples)
+        var = [self.variance(i) for i in range(len(self.names))]
         values = [self._vector(samples[i].value) for i in left]
         if vel is not None and self.kind != "wind":
             values = [tuple(x + samples[i].age * v for x, v in zip(val, vel)) for i, val in zip(left, values)]
@@ -160,7 +161,7 @@ class Channel:
             keep = []
             for i, x in zip(left, values):
                 dev = self._dist(x, mid)
-                if dev > self.limit(i, left):
+                if dev > self.limit(i, left, var):
                     self.status[i] = "rejected"
                     self.cause[i] = "median test"
                     self.detail[i] = f"{dev * self._k():.2f} {self._unit()} from the median of {len(left)}"
@@ -171,7 +172,7 @@ class Channel:
             a, b = left
             xa, xb = values
             gap = self._dist(xa, xb)
-            if gap > self.limit(a, left) + self.limit(b, left):
+            if gap > self.limit(a, left, var) + self.limit(b, left, var):
                 p = self._vector(predicted)
                 bad = a if self._dist(xa, p) > self._dist(xb, p) else b
                 self.status[bad] = "rejected"
@@ -179,7 +180,7 @@ class Channel:
                 self.detail[bad] = f"{gap * self._k():.2f} {self._unit()} from the other one, farther from the " \
                                    "estimate"
                 left = [b if bad == a else a]
-        w = inverse_variance_weights([self.variance(i) for i in left]) if left else []
+        w = inverse_variance_weights([var[i] for i in left]) if left else []
         self.weight = [0.0] * len(self.names)
         for i, wi in zip(left, w):
             self.weight[i] = wi

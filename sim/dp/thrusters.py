@@ -1,5 +1,5 @@
 """Thruster status for the DP system: which thrusters the allocation may use, and failures found from the
-feedback (docs/theory/allocation.md §8).
+feedback (docs/theory/allocation.md §9).
 
 A thruster is in the allocation when the operator has it enabled for DP and its drive reports it ready (a trip
 drops the ready signal: the DP system is told). Failures it is not told about are found by comparing each

@@ -237,7 +237,7 @@ class Sensors:
                          wind_valid=self.wind.valid)
         if self.redundant:
             # every sensor as a Sample (names as in by_name), for the DP system's pooling and voting
-            m.position_refs = tuple(Sample(_name("position", k), (float(s.value[0]), float(s.value[1])), s.valid,
+            m.position_refs = tuple(Sample(_name("position", k), tuple(s.value.tolist()), s.valid,
                                            s.new and s.valid, _age(t, s.t_sample))
                                     for k, s in enumerate(self.positions))
             m.gyros = tuple(Sample(_name("heading", k), (s.value,), s.valid, s.new and s.valid, _age(t, s.t_sample))

@@ -64,7 +64,7 @@ class Allocator:
 
     def set_available(self, available) -> None:
         """Take thrusters out of the allocation (tripped, or disabled by the operator) or put them back: the
-        methods allocate to the ones left (docs/theory/allocation.md §8)."""
+        methods allocate to the ones left (docs/theory/allocation.md §9)."""
         available = tuple(bool(a) for a in available)
         if len(available) != 3:
             raise ValueError("available: one flag per thruster (port, starboard, bow)")

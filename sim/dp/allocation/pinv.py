@@ -19,7 +19,7 @@ class PinvAllocator(Allocator):
 
     def _rebuild(self) -> None:
         # the columns of the thrusters in the allocation; with one out, B₀ is 3×2 and B₀⁺ its least-squares
-        # inverse (docs/theory/allocation.md §8)
+        # inverse (docs/theory/allocation.md §9)
         self.cols = [c for c, ok in zip(COLS, self.available) if ok]
         self.B0pinv = np.linalg.pinv(self.B[:, self.cols]) if self.cols else np.zeros((0, 3))
 
