@@ -340,7 +340,7 @@ class References:
     def _alarms(self) -> list[str]:
         out = []
         for kind, ch in self.channels.items():
-            for i, (name, label, status, detail) in enumerate(zip(ch.names, ch.labels, ch.status, ch.detail)):
+            for i, (name, label, status) in enumerate(zip(ch.names, ch.labels, ch.status)):
                 if not ch.alarming(i):
                     continue
                 if status in ("frozen", "noisy", "rejected"):
