@@ -18,6 +18,7 @@ from server.commands import NEEDS_DP, REALTIME_ONLY
 from server.errors import CommandError
 from server.presets import check_gain_set
 from sim.config import ConfigError
+from sim.plant.sensors import NotFitted
 from sim.simulation import Simulation
 
 log = logging.getLogger("server.session")
@@ -157,7 +158,10 @@ def _apply(sim: Simulation, dp: Any, kind: str, c: dict) -> Any:
     if kind == "thruster":
         return dp.set_thruster(c["name"], c["enabled"])
     if kind == "fault":
-        sim.set_fault(c["target"], c["mode"], c["magnitude"])
+        try:
+            sim.set_fault(c["target"], c["mode"], c["magnitude"])
+        except NotFitted as err:         # a valid target this vessel does not have
+            raise CommandError(409, str(err)) from None
         return {"target": c["target"], "mode": c["mode"], "magnitude": c["magnitude"]}
     raise CommandError(400, f"type: unknown command type {kind!r}")
 

@@ -219,3 +219,13 @@ def test_wind_feedforward_uses_the_pooled_anemometers():
     assert dp.references.wind.weight == [0.0, 1.0]
     assert (dp.meas.wind_speed, dp.meas.wind_direction) == w2.value
     assert dp.snapshot()["references"]["wind"][0]["status"] == "deselected"
+
+
+def test_one_of_each_deselected_is_lost_and_shown():
+    r = R.References(load_scenario("calm").sensors)
+    m = meas()
+    assert r.pool(m) is m and r.snapshot()["position"][0]["weight"] == 1.0
+    r.select("position", False)
+    out = r.pool(m)
+    assert not out.position_valid and not out.position_new and out.heading_valid
+    assert r.snapshot()["position"][0]["status"] == "deselected"

@@ -53,6 +53,9 @@ def test_commands_are_logged_refused_when_not_fitted_and_replay_bit_for_bit():
     with pytest.raises(CommandError) as e:
         thesis.apply(parse_command("sensor", {"name": "position3", "selected": False}))
     assert e.value.status == 409 and "not fitted" in e.value.message
+    with pytest.raises(CommandError) as e:
+        thesis.apply(parse_command("fault", {"target": "wind2", "mode": "jump", "magnitude": 1.0}))
+    assert e.value.status == 409 and e.value.message.startswith("sensor: 'wind2' is not fitted")
 
 
 def test_twin_forwards_them_to_both_runs():

@@ -286,7 +286,7 @@ class References:
         (the estimate's position and heading, wave motion included) settle a disagreement of two; the rates
         bring late samples to the control instant for the comparisons."""
         if not meas.position_refs:
-            return meas                      # the thesis' set: one of each, nothing to pool
+            return self._single(meas)        # the thesis' set: one of each, nothing to pool
         out = {}
         p = self.position
         left = p.update(meas.position_refs, predicted_ne, meas.t, vel_ne)
@@ -336,6 +336,23 @@ class References:
             out.update(wind_valid=False)
         self.alarms = self._alarms()
         return dataclasses.replace(meas, **out)
+
+    def _single(self, meas: Measurements) -> Measurements:
+        """One sensor of each kind: the measurements as they are (bit for bit), unless the operator has
+        deselected one; status and weight for the console."""
+        out = {}
+        for ch, valid, field in ((self.position, meas.position_valid, "position"),
+                                 (self.heading, meas.heading_valid, "heading"), (self.wind, meas.wind_valid, "wind")):
+            if not ch.names:
+                continue
+            ok = ch.selected[0] and valid
+            ch.status[0] = "ok" if ok else "deselected" if not ch.selected[0] else "lost"
+            ch.weight[0] = 1.0 if ok else 0.0
+            if not ch.selected[0]:
+                out[f"{field}_valid"] = False
+                if field != "wind":
+                    out[f"{field}_new"] = False
+        return dataclasses.replace(meas, **out) if out else meas
 
     def _alarms(self) -> list[str]:
         out = []

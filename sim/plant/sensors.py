@@ -22,6 +22,11 @@ import numpy as np
 from sim.config import SensorSettings
 from sim.interfaces import Measurements, Sample
 from sim.names import SENSOR_FAULT_MODES as FAULT_MODES
+from sim.names import SENSOR_NAMES
+
+
+class NotFitted(ValueError):
+    """A sensor of a valid name that this vessel does not have."""
 
 
 @dataclass
@@ -221,6 +226,9 @@ class Sensors:
         try:
             return self._named[name]
         except KeyError:
+            if name in SENSOR_NAMES:       # a valid name, not on this vessel (the server answers 409)
+                raise NotFitted(f"sensor: {name!r} is not fitted on this vessel (fitted: {', '.join(self._named)})") \
+                    from None
             raise ValueError(f"sensor: must be one of {', '.join(self._named)}, got {name!r}") from None
 
     def names(self) -> list[str]:
