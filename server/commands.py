@@ -165,11 +165,15 @@ class EnvironmentCmd(Cmd):
 _THRUSTERS, _RUDDERS = ("port", "starboard", "bow"), ("port_rudder", "starboard_rudder")
 FAULT_MODES_OF = {_THRUSTERS: THRUSTER_FAULT_MODES, _RUDDERS: ("none", "stuck"),
                   tuple(t for t in FAULT_TARGETS if t not in _THRUSTERS + _RUDDERS): SENSOR_FAULT_MODES}
+LOSS_RANGE = (0.0, 1.0)     # a thrust loss takes a share in (0, 1] of the thrust
 
 
 def _fault_schema(s: dict) -> None:
-    s["oneOf"] = [{"properties": {"target": {"enum": list(ts)}, "mode": {"enum": list(ms)}}}
-                  for ts, ms in FAULT_MODES_OF.items()]
+    s["oneOf"] = [{"properties": {"target": {"enum": list(ts)},
+                                  "mode": {"enum": [m for m in ms if m != "loss"]}}} for ts, ms in FAULT_MODES_OF.items()]
+    s["oneOf"].append({"properties": {"target": {"enum": list(_THRUSTERS)}, "mode": {"const": "loss"},
+                                      "magnitude": {"exclusiveMinimum": LOSS_RANGE[0], "maximum": LOSS_RANGE[1]}},
+                       "required": ["magnitude"]})
 
 
 class FaultCmd(Cmd):
@@ -185,6 +189,10 @@ class FaultCmd(Cmd):
         modes = next(ms for ts, ms in FAULT_MODES_OF.items() if self.target in ts)
         if self.mode not in modes:
             raise ValueError(f"mode: {self.mode!r} is not a fault of {self.target} (allowed: {', '.join(modes)})")
+        lo, hi = LOSS_RANGE
+        if self.mode == "loss" and not lo < self.magnitude <= hi:
+            raise ValueError(f"magnitude: {self.magnitude:g} is outside the allowed range ({lo:g}, {hi:g}] "
+                             "(the share of thrust lost)")
         return self
 
 

@@ -24,6 +24,8 @@ def test_sensor_and_thruster_commands_are_validated():
         assert e.value.status == 422 and e.value.message.startswith(field), e.value.message
     # the thruster faults the DP system is not told about: magnitude of a loss in (0, 1]
     assert parse_command("fault", {"target": "bow", "mode": "runaway", "magnitude": -1})["mode"] == "runaway"
+    with pytest.raises(CommandError, match=r"magnitude: 999 is outside the allowed range \(0, 1\]"):
+        parse_command("fault", {"target": "bow", "mode": "loss", "magnitude": 999})
     with pytest.raises(CommandError, match="is not a fault of port_rudder"):
         parse_command("fault", {"target": "port_rudder", "mode": "loss", "magnitude": 0.5})
 
