@@ -169,8 +169,8 @@ LOSS_RANGE = (0.0, 1.0)     # a thrust loss takes a share in (0, 1] of the thrus
 
 
 def _fault_schema(s: dict) -> None:
-    s["oneOf"] = [{"properties": {"target": {"enum": list(ts)},
-                                  "mode": {"enum": [m for m in ms if m != "loss"]}}} for ts, ms in FAULT_MODES_OF.items()]
+    s["oneOf"] = [{"properties": {"target": {"enum": list(ts)}, "mode": {"enum": [m for m in ms if m != "loss"]}}}
+                  for ts, ms in FAULT_MODES_OF.items()]
     s["oneOf"].append({"properties": {"target": {"enum": list(_THRUSTERS)}, "mode": {"const": "loss"},
                                       "magnitude": {"exclusiveMinimum": LOSS_RANGE[0], "maximum": LOSS_RANGE[1]}},
                        "required": ["magnitude"]})
