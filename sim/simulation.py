@@ -57,15 +57,15 @@ class Simulation:
         self.sensors = Sensors(scenario.sensors, self.dt, sensor_rngs,
                                self.vessel.g, self.vessel.sensors.imu_xyz)
         self.step_count = 0
-        self.x = tuple(float(v) for v in (*scenario.initial.eta, *scenario.initial.nu))
-        self.nu_dot = (0.0, 0.0, 0.0)
-        self.tau_thr = (0.0, 0.0, 0.0)
-        self.tau_env = (0.0, 0.0, 0.0)
+        self.x = np.array([*scenario.initial.eta, *scenario.initial.nu], dtype=float)   # (N, E, ψ, u, v, r)
+        self.nu_dot = np.zeros(3)
+        self.tau_thr = np.zeros(3)
+        self.tau_env = np.zeros(3)
         self._ideal_tau: np.ndarray | None = None
         self.last_command: ActuatorCommand | None = None
         self.gnc: Any = None
-        self.energy = [0.0, 0.0, 0.0]   # J per actuator since the start
-        self.power = (0.0, 0.0, 0.0)    # W per actuator
+        self.energy = np.zeros(3)   # J per actuator since the start
+        self.power = np.zeros(3)    # W per actuator
         self._events = sorted(scenario.events, key=lambda e: e.t)
         self._next_event = 0
         self._omega_max = omega_limits(self.vessel)
@@ -91,11 +91,11 @@ class Simulation:
 
     @property
     def eta(self) -> np.ndarray:
-        return np.array(self.x[:3])
+        return self.x[:3].copy()
 
     @property
     def nu(self) -> np.ndarray:
-        return np.array(self.x[3:])
+        return self.x[3:].copy()
 
     # ------------------------------------------------------------------ commands
     def set_actuators(self, omega, delta) -> None:
@@ -172,16 +172,14 @@ class Simulation:
                 self.last_command = cmd
                 self.actuators.command(cmd.omega, cmd.delta)
         self.actuators.step()
-        tau_thr = self.actuators.tau() if self._ideal_tau is None else tuple(self._ideal_tau.tolist())
+        tau_thr = self.actuators.tau() if self._ideal_tau is None else self._ideal_tau
         x = self.x
         psi = x[2]
         c, s = math.cos(psi), math.sin(psi)
         fx, fy = self.waves.drift_force_n()
         wx, wy, wn = self.wind.load(psi, x[3], x[4])
-        tau_env = (c * fx + s * fy + wx, -s * fx + c * fy + wy, wn)
-        tau = (tau_thr[0] + tau_env[0], tau_thr[1] + tau_env[1], tau_thr[2] + tau_env[2])
-        self.x, _ = self.model.step(x, tau, self.current.velocity_n, self.dt)
-        self.nu_dot = self.model.nu_dot(self.x[2], self.x[3], self.x[4], self.x[5], tau, self.current.velocity_n)
+        tau_env = np.array([c * fx + s * fy + wx, -s * fx + c * fy + wy, wn])   # Rᵀ(ψ) drift + wind
+        self.x, _, self.nu_dot = self.model.advance(x, tau_thr + tau_env, self.current.velocity_n, self.dt)
         self.tau_thr = tau_thr
         self.tau_env = tau_env
         self.step_count += 1
@@ -194,9 +192,8 @@ class Simulation:
             self.waves.advance(self.dt)
         self.eta_wf, self.nu_wf, self.acc_wf = self.waves.wf_motion(self.x[2])
         self.attitude.step(self.tau_thr, self.waves.elevation, self.waves.slope, self.waves.direction - self.x[2])
-        p = self.actuators.power() if self._ideal_tau is None else (0.0, 0.0, 0.0)
-        h, e, q = 0.5 * self.dt, self.energy, self.power
-        self.energy = [e[0] + h * (q[0] + p[0]), e[1] + h * (q[1] + p[1]), e[2] + h * (q[2] + p[2])]  # trapezoid
+        p = self.actuators.power() if self._ideal_tau is None else np.zeros(3)
+        self.energy = self.energy + (0.5 * self.dt) * (self.power + p)   # trapezoid
         self.power = p
         self._sample_sensors()
 
@@ -223,38 +220,41 @@ class Simulation:
 
     # ------------------------------------------------------------------ output
     def snapshot(self) -> dict:
-        """The full state as a plain JSON-serialisable dict."""
+        """The full state as a plain JSON-serialisable dict (Python floats, as json and orjson expect)."""
         a = self.actuators.state
         forces = self.actuators.forces()
+        thrust = np.hypot(forces[:, 0], forces[:, 1]).tolist()
+        forces = forces.tolist()
+        omega, omega_cmd, delta, delta_cmd = a.omega.tolist(), a.omega_cmd.tolist(), a.delta.tolist(), a.delta_cmd.tolist()
+        power = self.power.tolist()
+        util = (np.abs(a.omega) / self._omega_max).tolist()
+        tripped, stuck = self.actuators.tripped.tolist(), self.actuators.rudder_stuck.tolist()
         actuators = {}
         for i, name in enumerate(NAMES):
-            d = {"omega": float(a.omega[i]), "omega_cmd": float(a.omega_cmd[i]),
-                 "force": list(forces[i]),
-                 "thrust": math.hypot(*forces[i]),
-                 "power": float(self.power[i]),
-                 "utilisation": float(abs(a.omega[i]) / self._omega_max[i]),
-                 "tripped": bool(self.actuators.tripped[i])}
+            d = {"omega": omega[i], "omega_cmd": omega_cmd[i], "force": forces[i], "thrust": thrust[i],
+                 "power": power[i], "utilisation": util[i], "tripped": tripped[i]}
             if i < 2:
-                d.update(delta=float(a.delta[i]), delta_cmd=float(a.delta_cmd[i]),
-                         rudder_stuck=bool(self.actuators.rudder_stuck[i]))
+                d.update(delta=delta[i], delta_cmd=delta_cmd[i], rudder_stuck=stuck[i])
             actuators[name] = d
         env = self.environment
+        att = self.attitude
+        energy = self.energy.tolist()
+        x = self.x.tolist()
         snap = {
             "t": self.t,
             "step": self.step_count,
             "scenario": self.scenario.name,
             "seed": self.seed,
-            "eta": list(self.x[:3]),
-            "nu": list(self.x[3:]),
-            "nu_dot": list(self.nu_dot),
-            "attitude": {"heave": self.attitude.heave, "roll": self.attitude.roll, "pitch": self.attitude.pitch},
+            "eta": x[:3],
+            "nu": x[3:],
+            "nu_dot": self.nu_dot.tolist(),
+            "attitude": {"heave": float(att.heave), "roll": float(att.roll), "pitch": float(att.pitch)},
             "eta_wf": [float(v) for v in self.eta_wf],
             "actuators": actuators,
-            "power_total": float(sum(self.power)),
-            "energy": {"port": self.energy[0], "starboard": self.energy[1],
-                       "bow": self.energy[2], "total": float(sum(self.energy))},
-            "tau_thr": [float(v) for v in self.tau_thr],
-            "tau_env": [float(v) for v in self.tau_env],
+            "power_total": float(sum(power)),
+            "energy": {"port": energy[0], "starboard": energy[1], "bow": energy[2], "total": float(sum(energy))},
+            "tau_thr": self.tau_thr.tolist(),
+            "tau_env": self.tau_env.tolist(),
             "environment": {
                 "current": {"speed": self.current.speed, "direction": self.current.direction},
                 "wind": {"speed": self.wind.speed, "direction": self.wind.direction},

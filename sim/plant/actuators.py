@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sim.config import Vessel
+from sim.kernels import actuators as ka
 
 NAMES = ("port", "starboard", "bow")
 
@@ -49,28 +50,25 @@ class Geometry:
         return cls(np.array([a.port_xy, a.starboard_xy, (a.bow_x, 0.0)], dtype=float))
 
 
+def forward_coefficients(vessel: Vessel) -> np.ndarray:
+    """The forward map's coefficients in the order of sim/kernels/actuators.py."""
+    a = vessel.actuators
+    m, r = a.main, a.rudder
+    return np.array([m.k_tp, m.k_tn, r.k_lw, r.k_ld1, r.k_ld2, r.k_dw, r.k_dd1, r.k_dd2, a.bow.k_tp, a.bow.k_tn])
+
+
 def unit_forces(vessel: Vessel, omega, delta) -> np.ndarray:
     """Body force (F_x, F_y) of each actuator, shape (3, 2) (E.8), (D.52)."""
-    return np.array(_unit_forces(vessel.actuators, *map(float, omega), *map(float, delta)))
-
-
-def _unit_forces(a, w1: float, w2: float, w3: float, d1: float, d2: float) -> tuple:
-    # Scalar arithmetic: this runs every physics step and is ~10× faster than numpy for 3 actuators.
-    m, r = a.main, a.rudder
-    t1, t2 = thrust(w1, m.k_tp, m.k_tn), thrust(w2, m.k_tp, m.k_tn)
-    l1, dr1 = rudder_lift_drag(t1, w1, d1, r)
-    l2, dr2 = rudder_lift_drag(t2, w2, d2, r)
-    return ((t1 - dr1, l1), (t2 - dr2, l2), (0.0, thrust(w3, a.bow.k_tp, a.bow.k_tn)))
+    return ka.unit_forces(_vec(omega), _vec(delta), forward_coefficients(vessel))
 
 
 def forces_to_tau(xy, f) -> np.ndarray:
     """τ = Σ [F_x, F_y, l_x F_y − l_y F_x] (7.5)."""
-    return np.array(_forces_to_tau(xy, f))
+    return ka.forces_to_tau(_vec(xy), _vec(f))
 
 
-def _forces_to_tau(xy, f) -> tuple[float, float, float]:
-    return (f[0][0] + f[1][0] + f[2][0], f[0][1] + f[1][1] + f[2][1],
-            sum(xy[i][0] * f[i][1] - xy[i][1] * f[i][0] for i in range(3)))
+def _vec(v) -> np.ndarray:
+    return np.ascontiguousarray(v, dtype=np.float64)
 
 
 def actuator_forces(vessel: Vessel, omega, delta) -> np.ndarray:
@@ -112,25 +110,22 @@ class ActuatorDynamics:
     """First-order shaft-speed lag and rate-limited rudders, integrated exactly over one step (ZOH).
 
     Commands are clamped to the shaft-speed and rudder-angle limits; faults (trip, stuck rudder)
-    are masks applied on top.
+    are masks applied on top. The arithmetic is sim/kernels/actuators.py.
     """
 
     def __init__(self, vessel: Vessel, dt: float, ideal: bool = False):
         a = vessel.actuators
         self.vessel = vessel
         self.xy = Geometry.of(vessel).xy
-        self._xy = self.xy.tolist()
-        self._pc = power_coefficients(vessel)
+        self.coeffs = forward_coefficients(vessel)
+        self.pc = np.array(power_coefficients(vessel))
         self.omega_max = omega_limits(vessel)
         self.delta_max = delta_limit(vessel)
         tc = np.array([a.main.time_constant, a.main.time_constant, a.bow.time_constant])
         self.decay = np.where((tc > 0) & (not ideal), np.exp(-dt / np.maximum(tc, 1e-12)), 0.0)
         rate = math.radians(a.rudder.rate_max_deg)
         self.max_step = rate * dt if (rate > 0 and not ideal) else math.inf
-        self._decay = self.decay.tolist()
         self.state = ActuatorState()
-        self._cmd = ([0.0] * 3, [0.0] * 2)
-        self._w, self._d = [0.0] * 3, [0.0] * 2
         self.tripped = np.zeros(3, dtype=bool)     # fault hook: thruster trip -> ω command 0
         self.rudder_stuck = np.zeros(2, dtype=bool)  # fault hook: rudder holds its angle
 
@@ -138,30 +133,18 @@ class ActuatorDynamics:
         s = self.state
         s.omega_cmd = np.clip(np.asarray(omega, dtype=float), -self.omega_max, self.omega_max)
         s.delta_cmd = np.clip(np.asarray(delta, dtype=float), -self.delta_max, self.delta_max)
-        self._cmd = (s.omega_cmd.tolist(), s.delta_cmd.tolist())
 
     def step(self) -> None:
-        # Scalar loop: runs every physics step, several times faster than numpy on 3 elements.
         s = self.state
-        w_cmd, d_cmd = self._cmd
-        w, d = s.omega.tolist(), s.delta.tolist()
-        for i in range(3):
-            target = 0.0 if self.tripped[i] else w_cmd[i]
-            w[i] = target + (w[i] - target) * self._decay[i]
-        lim = self.max_step
-        for i in range(2):
-            if not self.rudder_stuck[i]:
-                d[i] += min(max(d_cmd[i] - d[i], -lim), lim)
-        self._w, self._d = w, d
-        s.omega, s.delta = np.array(w), np.array(d)   # arrays for readers; the loop uses the lists
+        s.omega, s.delta = ka.dynamics_step(s.omega, s.delta, s.omega_cmd, s.delta_cmd, self.tripped,
+                                            self.rudder_stuck, self.decay, self.max_step)
 
-    def forces(self) -> tuple:
-        """(F_x, F_y) per actuator as plain floats, for the actual (ω, δ)."""
-        return _unit_forces(self.vessel.actuators, *self._w, *self._d)
+    def forces(self) -> np.ndarray:
+        """(F_x, F_y) per actuator, shape (3, 2), for the actual (ω, δ)."""
+        return ka.unit_forces(self.state.omega, self.state.delta, self.coeffs)
 
-    def tau(self) -> tuple[float, float, float]:
-        return _forces_to_tau(self._xy, _unit_forces(self.vessel.actuators, *self._w, *self._d))
+    def tau(self) -> np.ndarray:
+        return ka.generalised_force(self.state.omega, self.state.delta, self.coeffs, self.xy)
 
-    def power(self) -> tuple[float, float, float]:
-        c, w = self._pc, self._w
-        return c[0] * abs(w[0]) ** 3, c[1] * abs(w[1]) ** 3, c[2] * abs(w[2]) ** 3
+    def power(self) -> np.ndarray:
+        return ka.shaft_power(self.state.omega, self.pc)

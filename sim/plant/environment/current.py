@@ -25,7 +25,7 @@ class Current:
     def _update(self) -> None:
         self.speed = max(0.0, self.cfg.speed + self._speed.value)
         self.direction = math.radians(self.cfg.direction_deg) + self._dir.value
-        self.velocity_n = (self.speed * math.cos(self.direction), self.speed * math.sin(self.direction))
+        self.velocity_n = np.array([self.speed * math.cos(self.direction), self.speed * math.sin(self.direction)])
 
     def step(self) -> None:
         self._speed.step()

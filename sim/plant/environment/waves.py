@@ -17,6 +17,7 @@ import math
 import numpy as np
 
 from sim.config import Waves as WavesConfig
+from sim.kernels import waves as kw
 
 
 def jonswap(omega: np.ndarray, hs: float, tp: float, gamma: float) -> np.ndarray:
@@ -67,8 +68,8 @@ class Waves:
         # Motion rows use the rolled-off amplitudes; elevation and slope the wave itself.
         a_m = self.amp * shape
         a = self.amp
-        # One real (5 × N) by complex (N) product per step gives every wave quantity.
-        self._w = np.vstack([a, a_m, a_m * w, a_m * w ** 2, a * k]).astype(complex)  # complex: no cast per step
+        # One pass over the components per step gives every wave quantity (sim/kernels/waves.py).
+        self._w = np.vstack([a, a_m, a_m * w, a_m * w ** 2, a * k])
         self.active = cfg.hs > 0.0
         self._z = np.ones(len(self.omega), dtype=complex)
         self._dt, self._rot = None, None
@@ -82,7 +83,7 @@ class Waves:
     def update(self, t: float) -> None:
         """Evaluate all components at time t: z_k = e^{jθ_k}."""
         if self.active:
-            self._set(np.exp(1j * (self.omega * t + self.phase)))
+            self._set(kw.evaluate(self._w, self._z, self.omega, self.phase, float(t)))
 
     def advance(self, dt: float) -> None:
         """Step the phasors by dt: one complex multiply per component instead of an exp.
@@ -91,17 +92,13 @@ class Waves:
             return
         if dt != self._dt:
             self._dt, self._rot = dt, np.exp(1j * self.omega * dt)
-        self._set(self._z * self._rot)
+        self._set(kw.advance(self._w, self._z, self._rot))
 
-    def _set(self, z: np.ndarray) -> None:
-        self._z = z
-        zeta, disp, vel, acc, slope = (self._w @ z).tolist()
-        # Rows against e^{jθ}: ζ = Re Σa, displacement Im Σa_m (a_m: rolled-off motion amplitude),
-        # its derivatives Re Σa_mω and −Im Σa_mω², slope Im Σak.
-        self.elevation, self.disp, self.vel, self.acc, self.slope = (
-            zeta.real, disp.imag, vel.real, -acc.imag, slope.imag)
-        # Drift: |Σ a_k e^{jθ_k}|², the squared envelope of the elevation.
-        self.drift = self.cfg.drift_coefficient * (zeta.real ** 2 + zeta.imag ** 2) if self.cfg.drift else 0.0
+    def _set(self, q: np.ndarray) -> None:
+        # q = [ζ, WF displacement, its rate and acceleration, slope, |Σ a_k e^{jθ_k}|²]
+        self.elevation, self.disp, self.vel, self.acc, self.slope = (float(v) for v in q[:5])
+        # Drift: H_W times the squared envelope of the elevation (2.82).
+        self.drift = self.cfg.drift_coefficient * float(q[5]) if self.cfg.drift else 0.0
 
     def wf_motion(self, psi: float) -> tuple[tuple, tuple, tuple]:
         """WF position (Earth: N, E, ψ), velocity and acceleration (body: u, v, r) at heading ψ."""
