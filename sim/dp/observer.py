@@ -25,6 +25,7 @@ from sim.config import Vessel
 from sim.dp.innovation import OK, REJECT, RESET, ChannelGate
 from sim.frames import TWO_PI, rot, wrap
 from sim.interfaces import Measurements
+from sim.kernels import observer as ko
 from sim.plant.vessel import VesselModel, vessel_matrices  # noqa: F401 (vessel_matrices re-exported)
 
 # ------------------------------------------------------------------ state layout
@@ -320,9 +321,8 @@ class Observer:
         self.M, self.D = vessel_matrices(vessel)
         self._plant = VesselModel(vessel)
         self.Minv = np.linalg.inv(self.M)
-        self._D, self._Minv = self.D.tolist(), self.Minv.tolist()     # plain floats for update()
         self.gains = gains or ObserverGains()
-        self._pairs = ne_pairs(self.gains.accel_filter_earth)
+        self._pairs = np.array(ne_pairs(self.gains.accel_filter_earth), dtype=np.int64)
         self.x = np.zeros(NX)
         self.initialised = False
         self.dr_time = 0.0
@@ -357,7 +357,7 @@ class Observer:
                 else:                         # Earth -> body: Rᵀ(ψ)
                     self.x[a], self.x[b] = c * xa + sn * xb, -sn * xa + c * xb
         self.gains = g
-        self._pairs = ne_pairs(g.accel_filter_earth)
+        self._pairs = np.array(ne_pairs(g.accel_filter_earth), dtype=np.int64)
         self.gate_pos.limit, self.gate_pos.reset_time = g.gate_position, g.reset_time
         self.gate_head.limit, self.gate_head.reset_time = math.radians(g.gate_heading_deg), g.reset_time
         self._cache.clear()
@@ -391,7 +391,7 @@ class Observer:
         if key not in self._cache:
             A, Bu, C, Dy = build_observer(self.M, self.D, self.gains, pos_ok, head_ok, imu_ok)
             Phi, Gam = discretise(A, Bu, h)
-            self._cache[key] = (Phi, Gam, C, Dy)
+            self._cache[key] = (np.ascontiguousarray(Phi), np.ascontiguousarray(Gam), C, Dy)
         return self._cache[key]
 
     # -------------------------------------------------------------- stepping
@@ -416,38 +416,32 @@ class Observer:
                 self.reset(meas)
             else:
                 return self.estimate(valid=False)
-        xl = self.x.tolist()       # plain floats: numpy costs ~1 µs per call on 3-vectors
-        pos_ok, head_ok = self._supervise(meas, xl, pos_ok, head_ok, h)
-        if self.last_reset is not None and self.last_reset[1] == meas.t:
-            xl = self.x.tolist()
-        r_meas = float(meas.gyro[2]) if imu_ok else xl[32]
+        pos_ok, head_ok = self._supervise(meas, pos_ok, head_ok, h)
+        x = self.x
+        r_meas = float(meas.gyro[2]) if imu_ok else float(x[32])
         # Held samples are up to one sample period old: bring them to now with the gyro's r and the
         # estimated velocity (at 2 rad/s a 0.1 s old heading is 11° behind).
         lat = g.latency_compensation
-        psi_y = float(meas.heading) + (meas.heading_age * r_meas if lat else 0.0) if head_ok else xl[14] + xl[8]
+        psi_y = float(meas.heading) + (meas.heading_age * r_meas if lat else 0.0) if head_ok else float(x[14] + x[8])
 
         # heading measurement unwrapped next to the prediction ŷψ
-        y_psi_hat = xl[14] + (xl[8] if g.wave_filter else 0.0)
+        y_psi_hat = float(x[14] + (x[8] if g.wave_filter else 0.0))
         if pos_ok:
-            pos = (float(meas.position[0]), float(meas.position[1]))
+            pos = np.array(meas.position, dtype=float)
             if lat and meas.position_age > 0.0:
-                a, c0, s0 = meas.position_age, math.cos(xl[14]), math.sin(xl[14])
-                pos = (pos[0] + a * (c0 * xl[30] - s0 * xl[31]), pos[1] + a * (s0 * xl[30] + c0 * xl[31]))
+                pos += meas.position_age * (rot(float(x[14]))[:2, :2] @ x[30:32])   # age · R(ψ̂) ν̂
         else:
-            pos = (xl[12], xl[13])
-        y1 = [pos[0], pos[1], y_psi_hat + wrap(psi_y - y_psi_hat)]
+            pos = x[12:14].copy()
+        y1 = np.array([pos[0], pos[1], y_psi_hat + wrap(psi_y - y_psi_hat)])
         # a returning reference is blended in: feed y1 − Δ·s(t), s: 1 → 0 (raised cosine)
         ret_p, ret_h = pos_ok and self._pos_lost, head_ok and self._head_lost
         if ret_p or ret_h:
-            x = self.x
             yhat = x[ETA] + (x[[0, 4, 8]] if g.wave_filter else 0.0)
-            d = np.array(y1) - yhat
             mask = np.array([ret_p] * 2 + [ret_h])
-            self._blend = np.where(mask, d, self._blend)
+            self._blend = np.where(mask, y1 - yhat, self._blend)
             self._blend_t, self._blend_T = 0.0, g.recovery_time
         if self._blend_T > 0 and self._blend_t < self._blend_T:
-            s = 0.5 * (1 + math.cos(math.pi * self._blend_t / self._blend_T))
-            y1 = (np.array(y1) - self._blend * s).tolist()
+            y1 = y1 - self._blend * (0.5 * (1 + math.cos(math.pi * self._blend_t / self._blend_T)))
             self._blend_t += h
         # lost: the sensor said invalid (a dropout), not a rejection by the gate
         self._pos_lost = (self._pos_lost and not pos_ok) or not meas.position_valid
@@ -455,46 +449,39 @@ class Observer:
         self.dr_time = 0.0 if pos_ok else self.dr_time + h
 
         # (4.75): the accelerometer measures ν̇ + r S ν; remove r S ν = [−r v, r u] (Sec. 3.3)
-        ax, ay = (float(meas.accel_comp[0]), float(meas.accel_comp[1])) if imu_ok else (0.0, 0.0)
-        u_, v_ = xl[30], xl[31]
-        y3 = (ax - r_meas * -v_, ay - r_meas * u_)
-
-        # The rotations T(ψ_y) on floats too; the 37-state products stay in numpy.
-        c, s = math.cos(psi_y), math.sin(psi_y)
-        y1n, y1e = y1[0], y1[1]
-        tx, ty, tn = np.asarray(tau, dtype=float).tolist()
+        acc = meas.accel_comp[:2] if imu_ok else np.zeros(2)
+        nu_hat = x[NU]
+        tau_in = np.asarray(tau, dtype=float)
         if g.coriolis:
             # C(ν)ν enters like a force: at 1 rad/s it outweighs the thrusters' capacity. It takes the
             # gyro's r, not r̂: with r̂ the Munk moment closes a sway-yaw loop that is unstable at speed.
-            cx, cy, cn = self._plant.coriolis_force(u_, v_, r_meas, u_, v_)
-            tx, ty, tn = tx + cx, ty + cy, tn + cn
-        u = np.array([c * y1n + s * y1e, -s * y1n + c * y1e, y1[2], r_meas, y3[0], y3[1], tx, ty, tn])
+            tau_in = tau_in + self._plant.coriolis_force(nu_hat[0], nu_hat[1], r_meas, nu_hat[0], nu_hat[1])
+        # u' = [Rᵀ(ψ_y) y1 (N/E), y1ψ, y2, y3, τ'] (4.77)
+        c, s = math.cos(psi_y), math.sin(psi_y)
+        u_in = np.empty(NU_IN)
+        u_in[0] = c * y1[0] + s * y1[1]
+        u_in[1] = -s * y1[0] + c * y1[1]
+        u_in[2] = y1[2]
+        u_in[3] = r_meas
+        u_in[4] = acc[0] + r_meas * nu_hat[1]
+        u_in[5] = acc[1] - r_meas * nu_hat[0]
+        u_in[6:9] = tau_in
         Phi, Gam, C, Dy = self._matrices(h, pos_ok, head_ok, imu_ok)
-        pairs = self._pairs
-        z = Phi @ np.array(_rotate(xl, c, s, pairs)) + Gam @ u
-        zl = z.tolist()
-        self.x = np.array(_rotate(zl, c, -s, pairs))
         # LF acceleration estimate: model + K_a a_f (docs/theory/observer.md §3.1), body frame
         ka = g.accel_weight if (g.use_accel and imu_ok) else 0.0
-        nu = zl[30:33]
-        D, Mi = self._D, self._Minv
-        b = zl[15:18]
-        rhs = [-(D[i][0] * nu[0] + D[i][1] * nu[1] + D[i][2] * nu[2]) + b[i] + t for i, t in enumerate((tx, ty, tn))]
-        nd = [Mi[i][0] * rhs[0] + Mi[i][1] * rhs[1] + Mi[i][2] * rhs[2] for i in range(3)]
-        af = zl[35:37] if g.accel_filter_order == 2 else zl[33:35]
-        nd[0] += ka * af[0]
-        nd[1] += ka * af[1]
-        self._nu_dot = np.array(nd)
-        if not (all(map(math.isfinite, zl)) and math.hypot(zl[30], zl[31]) < NU_MAX):
+        i_af = AF2.start if g.accel_filter_order == 2 else AF.start
+        self.x, z, self._nu_dot = ko.step(x, u_in, c, s, Phi, Gam, self._pairs, self.Minv, self.D, ka, i_af)
+        if not (np.all(np.isfinite(z)) and math.hypot(z[30], z[31]) < NU_MAX):
             # last line of defence: never hand on an estimate that is not a number
             self._restart(meas)
         return self.estimate()
 
-    def _supervise(self, meas: Measurements, xl: list, pos_ok: bool, head_ok: bool, h: float) -> tuple[bool, bool]:
+    def _supervise(self, meas: Measurements, pos_ok: bool, head_ok: bool, h: float) -> tuple[bool, bool]:
         """Gate both references on their innovation; re-initialise on a consistent disagreement."""
         wf = self.gains.wave_filter
+        xl = self.x
         c, s = math.cos(xl[14]), math.sin(xl[14])
-        u, v, r = xl[30], xl[31], xl[32]
+        u, v, r = float(xl[30]), float(xl[31]), float(xl[32])
         gyro = float(meas.gyro[2]) if meas.imu_valid and math.isfinite(float(meas.gyro[2])) else r
         # increments predicted between samples, from rates that do not share the estimate's error
         self.gate_pos.advance((c * u - s * v, s * u + c * v), h)
@@ -570,21 +557,12 @@ class Observer:
         self.last_reset = (channel, meas.t)
 
     def estimate(self, valid: bool = True) -> Estimate:
-        x = self.x.tolist()
-        wf = [x[0], x[4], x[8]] if self.gains.wave_filter else [0.0, 0.0, 0.0]
-        return Estimate(eta=np.array([x[12], x[13], wrap(x[14])]), nu=np.array(x[30:33]),
-                        nu_dot=self._nu_dot.copy(), bias=np.array(x[15:18]), eta_wf=np.array(wf),
+        x = self.x
+        eta = x[ETA].copy()
+        eta[2] = wrap(eta[2])
+        wf = x[[0, 4, 8]] if self.gains.wave_filter else np.zeros(3)
+        return Estimate(eta=eta, nu=x[NU].copy(), nu_dot=self._nu_dot.copy(), bias=x[B].copy(), eta_wf=wf,
                         dead_reckoning_s=self.dr_time, valid=valid and self.initialised)
-
-
-def _rotate(xl: list, c: float, s: float, pairs) -> list:
-    """z = T(ψ) x (Rᵀ on the N/E pairs) for (c, s) = (cos ψ, sin ψ); x = Tᵀ z with s → −s."""
-    out = list(xl)
-    for a, b in pairs:
-        xa, xb = xl[a], xl[b]
-        out[a] = c * xa + s * xb
-        out[b] = -s * xa + c * xb
-    return out
 
 
 ACC_MAX = 20.0    # [m/s²] 2 g: a ship's accelerometer reading beyond this is a sensor fault
