@@ -19,6 +19,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from sim.analysis.loops import PI_SURGE_SWAY, validate_gains
 from sim.frames import S, rot, to_body, to_earth, wrap  # noqa: F401 (re-exported for callers)
+from sim.kernels import control as kc
 
 
 def _f(default, lo, hi, unit, desc):
@@ -138,7 +139,6 @@ class Controller:
         self.K = synthesise(self.gains, self.M, self.D)
         self.report = validate_gains(self.K, self.M, self.D, h)
         self._last: dict = {}
-        self._floats_for, self._floats_of = None, None   # float copies of K (see _floats)
 
     # -------------------------------------------------------------- gains
     def set_gains(self, values: dict, psi: float = 0.0) -> ControllerGains:
@@ -175,44 +175,14 @@ class Controller:
         return np.asarray(f) - self.integral_force(psi)
 
     # -------------------------------------------------------------- stepping
-    # compute and advance run every control period on 3-vectors, where numpy costs ~1 µs per call:
-    # they work on plain floats (gain matrices as nested lists, cached per synthesised gain set).
-    def _floats(self) -> dict:
-        K = self.K
-        if self._floats_for is not K:
-            ki = np.diag(K.Ki).tolist()
-            self._floats_of = dict(Kp=K.Kp.tolist(), Kd=K.Kd.tolist(), Ki=K.Ki.tolist(), Ka=K.Ka.tolist(),
-                            M=self.M.tolist(), D=self.D.tolist(), ki=ki,
-                            ki_inv=[1.0 / k if k > 0 else 0.0 for k in ki])
-            self._floats_for = K
-        return self._floats_of
-
+    # compute and advance run every control period: the arithmetic is sim/kernels/control.py.
     def compute(self, eta_hat, nu_hat, nu_dot_hat, eta_d, nu_d, nu_dot_d) -> np.ndarray:
         """τ̂ of (5.71) for the current estimate and reference (all 3 DOF, body frame)."""
-        F = self._floats()
-        eta_hat, nu_hat = _fl(eta_hat), _fl(nu_hat)
-        ex, ey, epsi = (a - b for a, b in zip(eta_hat, _fl(eta_d)))
-        psi = eta_hat[2]
-        epsi = wrap(epsi)
-        # R_eᵀ ν_d, R_eᵀ ν̇_d, Rᵀ η_e, Rᵀ ξ
-        ce, se = math.cos(epsi), math.sin(epsi)
-        vx, vy, vr = _fl(nu_d)
-        ax, ay, ar = _fl(nu_dot_d)
-        rv = (ce * vx + se * vy, -se * vx + ce * vy, vr)
-        nu_e = [n - v for n, v in zip(nu_hat, rv)]
-        # r_e Sᵀ R_eᵀ ν_d + R_eᵀ ν̇_d, with Sᵀ x = [x₂, −x₁, 0]
-        r_e = nu_hat[2] - vr
-        ff_acc = (r_e * rv[1] + ce * ax + se * ay, -r_e * rv[0] - se * ax + ce * ay, ar)
-        tau_rff = _add(_mv(F["D"], rv), _mv(F["M"], ff_acc))
-        c, s = math.cos(psi), math.sin(psi)
-        f_i = [-v for v in _mv(F["Ki"], _body(c, s, self.state.xi.tolist()))]
-        kp_e = _mv(F["Kp"], _body(c, s, (ex, ey, epsi)))
-        kd_e = _mv(F["Kd"], nu_e)
-        ka_a = _mv2(F["Ka"], self.state.af.tolist())
-        tau = [f_i[i] - kp_e[i] - kd_e[i] - ka_a[i] + tau_rff[i] for i in range(3)]
-        self._last = dict(psi=psi, eta_e=(ex, ey, epsi), tau=tau,
-                          nu_dot_e=[n - f for n, f in zip(_fl(nu_dot_hat), ff_acc)])
-        return np.array(tau)
+        K, st = self.K, self.state
+        v = [np.asarray(a, dtype=float) for a in (eta_hat, nu_hat, nu_dot_hat, eta_d, nu_d, nu_dot_d)]
+        tau, eta_e, nu_dot_e = kc.control_law(*v, st.xi, st.af, K.Kp, K.Kd, K.Ki, K.Ka, self.M, self.D)
+        self._last = dict(psi=float(v[0][2]), eta_e=eta_e, tau=tau, nu_dot_e=nu_dot_e)
+        return tau.copy()
 
     def advance(self, tau_sat: np.ndarray | None = None, dofs=(True, True, True), afb: bool = True) -> None:
         """Integrator (with back-calculation) and AFB filter after the allocation reported τ_sat."""
@@ -220,29 +190,18 @@ class Controller:
             return
         h, K, st = self.h, self.K, self.state
         L = self._last
-        F = self._floats()
-        c, s = math.cos(L["psi"]), math.sin(L["psi"])
-        ki, ki_inv = F["ki"], F["ki_inv"]
-        xi_dot = L["eta_e"]
-        if tau_sat is not None:
-            k = 1.0 / self.gains.t_aw
-            ts = _fl(tau_sat)
-            e = _earth(c, s, [ki_inv[i] * (ts[i] - L["tau"][i]) for i in range(3)])
-            xi_dot = [xi_dot[i] - k * e[i] for i in range(3)]
         # freeze ξ where K_i = 0 (body axes) and for DOFs out of control
-        xb_dot = [v if (dofs[i] and ki[i] > 0) else 0.0 for i, v in enumerate(_body(c, s, xi_dot))]
-        step = _earth(c, s, xb_dot)
-        xi = [x + h * d for x, d in zip(st.xi.tolist(), step)]
-        st.xi = np.array(xi)
+        free = np.asarray(dofs, dtype=bool) & (np.diag(K.Ki) > 0)
+        sat = L["tau"] if tau_sat is None else np.asarray(tau_sat, dtype=float)
+        st.xi, f_i = kc.integrator_step(st.xi, L["eta_e"], L["psi"], L["tau"], sat, tau_sat is not None,
+                                        1.0 / self.gains.t_aw, K.Ki, free, h)
         # clamp the integral force −K_i Rᵀ ξ to its share of the thrust capacity
-        f_i = [-v for v in _mv(F["Ki"], _body(c, s, xi))]
-        lim = [self.gains.integral_limit * cap for cap in self.capacity.tolist()]
-        if any(abs(f) > m for f, m in zip(f_i, lim)):
-            self.set_integral_force(np.clip(f_i, [-m for m in lim], lim), L["psi"])
+        lim = self.gains.integral_limit * self.capacity
+        if np.any(np.abs(f_i) > lim):
+            self.set_integral_force(np.clip(f_i, -lim, lim), L["psi"])
         if afb and dofs[0] and dofs[1]:
             a = math.exp(-h / K.t_f)
-            af = st.af.tolist()
-            st.af = np.array([a * af[0] + (1.0 - a) * L["nu_dot_e"][0], a * af[1] + (1.0 - a) * L["nu_dot_e"][1]])
+            st.af = a * st.af + (1.0 - a) * L["nu_dot_e"][:2]
 
     def reset_filter(self, nu_dot_e: np.ndarray) -> None:
         self.state.af = PI_SURGE_SWAY @ np.asarray(nu_dot_e, float)
@@ -251,34 +210,3 @@ class Controller:
         K = self.K
         return {"Kp": K.Kp.tolist(), "Kd": K.Kd.tolist(), "Ki": K.Ki.tolist(), "Ka": K.Ka.tolist(),
                 "xi": self.state.xi.tolist(), "af": self.state.af.tolist(), "validation": self.report}
-
-
-# ------------------------------------------------------------------ float helpers (hot path)
-
-def _fl(v) -> list:
-    """A 3-vector (array or sequence) as a list of floats."""
-    return v.tolist() if isinstance(v, np.ndarray) else [float(x) for x in v]
-
-
-def _mv(A: list, v) -> list:
-    """A v for a 3×3 nested-list matrix."""
-    return [r[0] * v[0] + r[1] * v[1] + r[2] * v[2] for r in A]
-
-
-def _mv2(A: list, v) -> list:
-    """A v for a 3×2 nested-list matrix (K_a)."""
-    return [r[0] * v[0] + r[1] * v[1] for r in A]
-
-
-def _add(a, b) -> list:
-    return [x + y for x, y in zip(a, b)]
-
-
-def _body(c: float, s: float, v) -> tuple:
-    """Rᵀ(ψ) v, c = cos ψ, s = sin ψ."""
-    return (c * v[0] + s * v[1], -s * v[0] + c * v[1], v[2])
-
-
-def _earth(c: float, s: float, v) -> tuple:
-    """R(ψ) v."""
-    return (c * v[0] - s * v[1], s * v[0] + c * v[1], v[2])
