@@ -9,8 +9,6 @@ where Rᵀ acts on each Earth-fixed N/E pair (`pairs`). The LF acceleration esti
 """
 from __future__ import annotations
 
-import numpy as np
-
 from sim.kernels import njit
 from sim.kernels.vessel import mv3
 

@@ -11,7 +11,7 @@ import math
 import numpy as np
 
 from sim.config import Vessel
-from sim.dp.allocation.inverse import ActuatorModel, inverse_bow, inverse_main, tau_of
+from sim.dp.allocation.inverse import ActuatorModel, command
 from sim.dp.allocation.params import AllocationParams, updated
 from sim.interfaces import ActuatorCommand
 
@@ -29,7 +29,7 @@ def check_tau(tau) -> np.ndarray:
     t = np.asarray(tau, dtype=float)
     if t.shape != (3,):
         raise ValueError(f"tau: expected shape (3,) [N, N, N·m], got {t.shape}")
-    if not all(map(math.isfinite, t.tolist())):      # on floats: runs every control period
+    if not np.all(np.isfinite(t)):
         raise ValueError("tau: every component must be a finite number")
     return t
 
@@ -81,10 +81,6 @@ class Allocator:
 
     def command(self, u) -> ActuatorCommand:
         """Inverse-map u to (ω, δ) within limits; τ is what that command really produces."""
-        m, p = self.model, self.params
-        w1, d1, s1 = inverse_main(m, float(u[0]), float(u[1]), p.inverse, p.newton_tol, p.newton_max_iter)
-        w2, d2, s2 = inverse_main(m, float(u[2]), float(u[3]), p.inverse, p.newton_tol, p.newton_max_iter)
-        w3, s3 = inverse_bow(m, float(u[4]))
-        omega, delta = (w1, w2, w3), (d1, d2)
-        return ActuatorCommand(omega=np.array(omega), delta=np.array(delta),
-                               saturated=np.array((s1, s2, s3)), tau=np.array(tau_of(m, omega, delta)))
+        p = self.params
+        omega, delta, sat, tau = command(self.model, u, p.inverse, p.newton_tol, p.newton_max_iter)
+        return ActuatorCommand(omega=omega, delta=delta, saturated=sat, tau=tau)

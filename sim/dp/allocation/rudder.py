@@ -5,8 +5,8 @@ feasibility test in the translated B-frame, null-space step to the cheaper bound
 line and continuity restoring (m ≥ 2 only). `RudderAllocator` runs it twice for Cybership II,
 once per rudder with the other locked at δ = 0, and keeps the smaller ‖u‖ (Sec. 7.4.2).
 
-The 2-D geometry is plain-float arithmetic: it is a handful of operations per call (no iterations,
-Sec. 7.3.2).
+The 2-D geometry is the compiled kernel sim/kernels/allocation.py: a handful of operations per
+call (no iterations, Sec. 7.3.2).
 """
 from __future__ import annotations
 
@@ -15,10 +15,9 @@ import math
 import numpy as np
 
 from sim.dp.allocation.base import Allocator
+from sim.kernels import allocation as ka
 
-_WEIGHING = {"sat": lambda s: min(s, 1.0),
-             "tanh": lambda s: math.tanh(2.0 * s),
-             "erf": lambda s: math.erf(2.0 * s)}
+_WEIGHING = {"sat": 0, "tanh": 1, "erf": 2}     # f of (7.50), codes of sim/kernels/allocation.py
 
 
 def sector_bounds(alpha_max: float, side: str, mode: str) -> tuple[float, float]:
@@ -49,107 +48,41 @@ class SectorAllocator:
         winv = P @ P.T                                         # W_k⁻¹ (7.27), with Π_kᵀ (erratum)
         self.winv = (float(winv[0, 0]), float(winv[0, 1]), float(winv[1, 1]))
         self.G = self.N @ np.linalg.pinv(P)                    # N (Π_k N)⁺ of (7.32), n×2
-        self._ap = tuple(tuple(float(v) for v in row) for row in self.Ap)   # plain-float copies
-        self._g = tuple((float(a), float(b)) for a, b in self.G)
         self.c_eps = 1e-12 * max(float(np.trace(winv)), 1e-300)
         self.lo, self.hi = theta_lo, theta_hi
         self.a_lo = (math.cos(theta_lo), math.sin(theta_lo))
         self.a_hi = (math.cos(theta_hi), math.sin(theta_hi))
         self.r0 = (float(r0[0]), float(r0[1]))
         self.gamma_r = gamma_r
-        f = _WEIGHING[weighing]
-        f_end = f(1.0 / gamma_r)                               # rescale so f(1/γ_r) = 1 (Fig. 7.9 erratum)
-        self.f = lambda s: min(f(s) / f_end, 1.0)
+        self.kind = _WEIGHING[weighing]
+        self.f_end = ka.weighing(self.kind, 1.0 / gamma_r)      # rescale so f(1/γ_r) = 1 (Fig. 7.9 erratum)
+        # kernel arguments, contiguous float arrays
+        self.kernel_args = (np.ascontiguousarray(self.Ap), np.ascontiguousarray(self.G),
+                            np.array(k_cols, dtype=np.int64), np.array(self.r0), np.array([theta_lo, theta_hi]),
+                            np.array(self.a_lo), np.array(self.a_hi), np.array(self.winv), self.c_eps, self.m,
+                            float(gamma_r), self.kind, self.f_end)
         self.gamma = None                                      # γ and f of the last call, for the tests
         self.weight = None
+
+    def f(self, s: float) -> float:
+        """The continuity weight f(s) (7.50), rescaled."""
+        return ka.continuity_weight(self.kind, self.f_end, s)
 
     def contains(self, px: float, py: float) -> bool:
         th = math.atan2(py, px)
         return self.lo <= th <= self.hi or (py == 0.0 and px <= 0.0)
 
     def allocate(self, tau) -> np.ndarray:
-        return np.array(self.allocate_list(*(float(t) for t in tau)))
-
-    def allocate_list(self, tx: float, ty: float, tn: float) -> list[float]:
-        """u for τ = (tx, ty, tn), as a list of n floats."""
-        us = [a * tx + b * ty + c * tn for a, b, c in self._ap]   # step 1 (7.19)
-        kx, ky = self.k_cols
-        px = us[kx] - self.r0[0]                               # B-frame, p = u*_k − Π_kᵀr° (erratum)
-        py = us[ky] - self.r0[1]
-        self.gamma = self.weight = None
-        if self.contains(px, py):                              # step 2
-            return us
-        # Infeasible wedge: sector edge a1 on p's side, and the negative x-axis a2.
-        a1 = self.a_hi if math.atan2(py, px) > self.hi else self.a_lo
-        a2 = (-1.0, 0.0)
-        w11, w12, w22 = self.winv
-        land_eps = 1e-12 * (abs(px) + abs(py))
-        best = None                                            # (J, dpx, dpy)
-        for ax, ay in (a1, a2):                                # step 4: (7.31)/(7.35), J (7.41)
-            nx, ny = -ay, ax
-            wx, wy = w11 * nx + w12 * ny, w12 * nx + w22 * ny
-            c = nx * wx + ny * wy
-            if c <= self.c_eps:                                # null space parallel to the ray
-                continue
-            npr = nx * px + ny * py
-            s = npr / c
-            dpx, dpy = -wx * s, -wy * s
-            if ax * (px + dpx) + ay * (py + dpy) >= -land_eps and (best is None or npr * s < best[0]):
-                best = (npr * s, dpx, dpy, ay == 0.0)
-        on_axis = False
-        if best is None:                                       # apex, always feasible (step 8)
-            dx, dy = -px, -py
-        else:
-            _, dx, dy, on_axis = best
-            if self.m >= 2 and abs(a1[1]) > 1e-15:             # steps 5-6 (collinear wedge: one line)
-                dx, dy = self._restore_continuity(px, py, dx, dy, a1, a2)
-        u = [u + g0 * dx + g1 * dy for u, (g0, g1) in zip(us, self._g)]   # step 8: u = u* + G Δp
-        if on_axis:                        # landed on the x-axis: p_y = 0 exactly, not ±1e-19
-            u[ky] = self.r0[1]
+        """u for τ (the geometry is sim/kernels/allocation.py)."""
+        u, gamma, weight = ka.sector_allocate(np.asarray(tau, dtype=float), *self.kernel_args)
+        self.gamma = None if math.isnan(gamma) else gamma
+        self.weight = None if math.isnan(weight) else weight
         return u
 
     def _equicost(self, px, py, a1, a2):
         """Unit e_l of the equicost line inside the wedge (7.42)-(7.44), robust form of step 5."""
-        w11, w12, w22 = self.winv
-        ns = []
-        for ax, ay in (a1, a2):
-            nx, ny = -ay, ax
-            if nx * px + ny * py < 0.0:
-                nx, ny = -nx, -ny
-            c = nx * (w11 * nx + w12 * ny) + ny * (w12 * nx + w22 * ny)
-            if c <= self.c_eps:
-                return None
-            ns.append((nx, ny, math.sqrt(c)))
-        (n1x, n1y, s1), (n2x, n2y, s2) = ns
-        gx, gy = n1x / s1 - n2x / s2, n1y / s1 - n2y / s2
-        ng = math.hypot(gx, gy)
-        if ng == 0.0:
-            return None
-        ex, ey = -gy / ng, gx / ng
-        if n1x * ex + n1y * ey < 0.0:
-            ex, ey = -ex, -ey
-        return ex, ey
-
-    def _restore_continuity(self, px, py, dx, dy, a1, a2):
-        """Δp = (f(γ/γ_r) − 1) p + f(γ/γ_r) δp (7.45)-(7.50); falls back to δp when degenerate."""
-        el = self._equicost(px, py, a1, a2)
-        ndp = math.hypot(dx, dy)
-        if el is None or ndp == 0.0:
-            return dx, dy
-        ex, ey = el
-        edx, edy = dx / ndp, dy / ndp                          # e_δ (7.45)
-        det = ex * edy - ey * edx
-        if abs(det) < 1e-12:
-            return dx, dy
-        c1 = (px * edy - py * edx) / det                       # [c1, c2] = [e_l | e_δ]⁻¹ p (7.46)
-        c2 = (ex * py - ey * px) / det
-        nb = math.hypot(px + dx - c1 * ex, py + dy - c1 * ey)  # b (7.48)
-        if nb == 0.0:
-            return dx, dy
-        gamma = c2 / nb                                        # (7.49)
-        s = self.f(max(gamma, 0.0) / self.gamma_r)
-        self.gamma, self.weight = gamma, s
-        return (s - 1.0) * px + s * dx, (s - 1.0) * py + s * dy
+        ok, ex, ey = ka.equicost(px, py, a1[0], a1[1], a2[0], a2[1], np.array(self.winv), self.c_eps)
+        return (ex, ey) if ok else None
 
 
 class RudderAllocator(Allocator):
@@ -169,12 +102,11 @@ class RudderAllocator(Allocator):
         self.choice = None                                     # "port" | "starboard" of the last call
 
     def allocate_forces(self, tau: np.ndarray) -> np.ndarray:
-        tx, ty, tn = float(tau[0]), float(tau[1]), float(tau[2])
-        u1 = self.candidates[0][1].allocate_list(tx, ty, tn)   # [u1x, u1y, u2x, u3], δ2 = 0
-        u2 = self.candidates[1][1].allocate_list(tx, ty, tn)   # [u1x, u2x, u2y, u3], δ1 = 0
-        # The locked unit's lateral force is 0, so these are the 5-vector norms; ties keep u1.
-        if sum(v * v for v in u1) <= sum(v * v for v in u2):
-            self.choice = "port"
-            return np.array((u1[0], u1[1], u1[2], 0.0, u1[3]))
-        self.choice = "starboard"
-        return np.array((u2[0], 0.0, u2[1], u2[2], u2[3]))
+        (_, a), (_, b) = self.candidates
+        pa, pb = a.kernel_args, b.kernel_args
+        # (Ap, G, k_cols, r0, sector, a_lo, a_hi, winv, c_eps, m, γ_r, kind, f_end) of each candidate
+        u, choice, _, _ = ka.rudder_allocate(np.asarray(tau, dtype=float), pa[0], pa[1], pa[2], pb[0], pb[1], pb[2],
+                                             pa[3], pa[4], pb[4], pa[5], pa[6], pb[5], pb[6], pa[7], pb[7],
+                                             pa[8], pb[8], pa[9], pb[9], pa[10], pa[11], pa[12])
+        self.choice = ("port", "starboard")[choice]
+        return u
