@@ -311,9 +311,7 @@ class DPSystem:
             cmd = self.allocator.allocate(tau)
             if any(axes):
                 # anti-windup sees what the allocation could not give on the controller's share
-                # (on floats: numpy costs ~1 µs per call on 3-vectors)
-                tc, ta, tr = self.tau_ctrl.tolist(), cmd.tau.tolist(), tau.tolist()
-                self.controller.advance([c + (a - r) for c, a, r in zip(tc, ta, tr)], dofs=axes, afb=axes[0])
+                self.controller.advance(self.tau_ctrl + (cmd.tau - tau), dofs=axes, afb=axes[0])
         self.tau_cmd = tau
         self.tau_achieved = np.array(cmd.tau, dtype=float)
         self.saturated = np.asarray(cmd.saturated, dtype=bool)
@@ -332,7 +330,7 @@ class DPSystem:
     def _raw_tau(self, est, axes) -> np.ndarray:
         if not any(axes):
             return self._joystick_tau(est)
-        if self.mode == "auto_position" and any(v != 0.0 for v in self.joystick.tolist()):
+        if self.mode == "auto_position" and bool(np.any(self.joystick != 0.0)):
             self._nudge(est)
         elif self.mode == "joystick_heading" and self.joystick[2] != 0.0:
             # the yaw stick turns the heading setpoint at the commanded rate of turn
@@ -507,7 +505,7 @@ class DPSystem:
             a.append("heading reference lost")
         if not meas.imu_valid:
             a.append("IMU lost")
-        if self.mode != "standby" and any(self.saturated.tolist()):
+        if self.mode != "standby" and bool(self.saturated.any()):
             a.append("thrust saturated")
         a.extend(self._estimate_alarms(meas.t))
         if self.mode != "standby" and self._overload_t >= self.overload_time:

@@ -14,6 +14,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from sim.frames import S, rot, wrap  # noqa: F401 (re-exported for callers)
+from sim.kernels import reference as kr
 
 
 def _f(default, lo, hi, unit, desc):
@@ -115,44 +116,20 @@ class ReferenceModel:
             self.acc[:] = 0.0
             return
         g = self.gains
-        pos, vel, acc = self.pos.tolist(), self.vel.tolist(), self.acc.tolist()
-        sp = self.setpoint.tolist()
-        e = [sp[0] - pos[0], sp[1] - pos[1], wrap(sp[2] - pos[2])]     # error(), the short way round
-        # Per DOF on floats: this runs every control period and numpy costs ~1 µs per call on 3-vectors
-        # (so the limits are read from the fields, not the array properties).
-        z = g.zeta
-        omega = (g.omega_x, g.omega_y, g.omega_psi)
-        v_max = (g.v_max_x, g.v_max_y, math.radians(g.r_max_deg))
-        a_max = (g.a_max_x, g.a_max_y, math.radians(g.rdot_max_deg))
-        brake = a_max if self.brake is None else self.brake
-        for i, (w, vmax, amax) in enumerate(zip(omega, v_max, a_max)):
-            if abs(vel[i]) > vmax + 1e-12:
-                # beyond the limit (entered at speed): brake down to it, whatever the error. The
-                # deceleration ramps in over `brake_ramp` (default 1/ω_r) so the feed-forward M ν̇_d
-                # does not step, and it is carried into the linear dynamics when the limit is reached.
-                target = -math.copysign(brake[i], vel[i])
-                ramp = brake[i] * h / (1.0 / w if self.brake_ramp is None else self.brake_ramp[i])
-                a = min(max(target, acc[i] - ramp), acc[i] + ramp)
-                v = vel[i] + h * a
-                v = math.copysign(max(abs(v), vmax), vel[i]) if v * vel[i] > 0 else math.copysign(vmax, vel[i])
-                pos[i] += h * v
-                vel[i], acc[i] = v, a
-                continue
-            jerk = w ** 3 * e[i] - (2 * z + 1) * w ** 2 * vel[i] - (2 * z + 1) * w * acc[i]
-            a = min(max(acc[i] + h * jerk, -amax), amax)
-            if abs(vel[i]) >= vmax - 1e-12 and (a > 0) - (a < 0) == (vel[i] > 0) - (vel[i] < 0):
-                a = 0.0
-            v = min(max(vel[i] + h * a, -vmax), vmax)
-            pos[i] += h * v
-            vel[i], acc[i] = v, a
-        self.pos, self.vel, self.acc = np.array(pos), np.array(vel), np.array(acc)
+        a_max = np.array([g.a_max_x, g.a_max_y, math.radians(g.rdot_max_deg)])
+        omega = np.array([g.omega_x, g.omega_y, g.omega_psi])
+        brake = a_max if self.brake is None else np.asarray(self.brake, dtype=float)
+        ramp = 1.0 / omega if self.brake_ramp is None else np.asarray(self.brake_ramp, dtype=float)
+        self.pos, self.vel, self.acc = kr.step(self.pos, self.vel, self.acc, self.setpoint, omega, g.zeta,
+                                               np.array([g.v_max_x, g.v_max_y, math.radians(g.r_max_deg)]),
+                                               a_max, brake, ramp, h)
 
     def outputs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Vessel-origin η_d (Earth), ν_d and ν̇_d (d-frame), (5.8)-(5.10); heading wrapped."""
         rx, ry = self.gains.cor_x, self.gains.cor_y
-        x, y, psi_d = self.pos.tolist()
-        vx, vy, r_d = self.vel.tolist()
-        ax, ay, rdot_d = self.acc.tolist()
+        x, y, psi_d = self.pos
+        vx, vy, r_d = self.vel
+        ax, ay, rdot_d = self.acc
         c, s = math.cos(psi_d), math.sin(psi_d)
         # S r_br = [−r_y, r_x, 0], S v = [−v_y, v_x, 0]; Rᵀ a = [c a_x + s a_y, −s a_x + c a_y, a_ψ].
         eta_d = np.array([x - (c * rx - s * ry), y - (s * rx + c * ry), wrap(psi_d)])       # (5.8)

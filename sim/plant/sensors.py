@@ -62,12 +62,12 @@ class _Sampled:
             raise ValueError(f"fault mode: must be one of {', '.join(FAULT_MODES)}, got {mode!r}")
         self.fault = Fault(mode, float(magnitude), t)
 
-    def fresh(self, step: int, n_noise: int) -> list[float] | None:
+    def fresh(self, step: int, n_noise: int) -> np.ndarray | None:
         """On a sample step, draw the noise (always, so the stream does not depend on faults) and apply
         dropout/freeze. Returns the noise draws when a fresh value should be taken, else None."""
         if step % self.every:
             return None
-        noise = self.rng.standard_normal(n_noise).tolist()
+        noise = self.rng.standard_normal(n_noise)
         mode = self.fault.mode
         self.valid = mode != "dropout"
         self.new = self.valid
@@ -180,8 +180,8 @@ class Anemometer(_Sampled):
         if n is None:
             return
         k = self.fault.noise_factor()
-        self.value = (max(0.0, speed + n[0] * self.noise * k + self.fault.offset(t)),
-                      direction + n[1] * self.noise_dir * k)
+        self.value = (float(max(0.0, speed + n[0] * self.noise * k + self.fault.offset(t))),
+                      float(direction + n[1] * self.noise_dir * k))
         self.stamp(t)
 
 
