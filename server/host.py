@@ -30,6 +30,7 @@ from typing import Any
 
 import orjson
 
+import sim.kernels as sim_kernels
 from server.errors import CommandError
 from server.rpc import answer, event
 from server.session import Session, _jsonable, load_dp_class
@@ -144,6 +145,8 @@ class Host:
     # ------------------------------------------------------------------ main loop
     def run(self) -> None:
         threading.Thread(target=self._ping, name="ping", daemon=True).start()
+        # compiled kernels loaded before "ready", so no session waits for them (sim/kernels)
+        log.debug("kernels ready in %.2f s", sim_kernels.warm())
         event(self.conn, "ready", self._ready())
         timeout = 0.0
         while self.running:

@@ -16,6 +16,14 @@ from server.testing import ServerProcess
 DEFAULT_SERVER_ARGS = ["--workers", "1", "--no-viser"]
 
 
+@pytest.fixture(scope="session", autouse=True)
+def compiled_kernels():
+    """Fill the compiled-kernel cache once before any test (sim/kernels): on a fresh checkout the
+    first compile takes tens of seconds, which the server tests' start-up timeouts must not pay."""
+    import sim.kernels
+    sim.kernels.warm()
+
+
 @pytest.fixture(scope="module")
 def srv(request):
     """The server for this test module, started with its SERVER_ARGS (1 worker, no 3D view by default)."""
