@@ -37,6 +37,11 @@ COPY config ./config
 COPY sim ./sim
 COPY server ./server
 
+# The compiled kernels (sim/kernels, numba) are compiled once here into a cache the dp user can read,
+# so neither the first session nor a restarted worker waits for the compiler.
+ENV NUMBA_CACHE_DIR=/app/.cache/numba
+RUN python -c "import sim.kernels as k; k.warm()" && chown -R dp /app/.cache
+
 USER dp
 EXPOSE 8000 8080
 HEALTHCHECK --interval=15s --timeout=3s --start-period=30s --retries=3 \

@@ -14,6 +14,7 @@ $(VENV)/.installed: pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PIP) install -q --upgrade pip
 	$(PIP) install -q -e .
+	$(PY) -c "import sim.kernels as k; print(f'compiled kernels (sim/kernels) ready in {k.warm():.0f} s')"
 	touch $@
 
 $(VENV)/.installed-test: $(VENV)/.installed pyproject.toml
