@@ -296,7 +296,7 @@ class TwinSimulation:
         row = [self.a.t]
         for sim, dp in zip((self.a, self.b), self.dp.both):
             sp = _setpoint(dp)
-            row += [*sim.x[:3], *sp, *sim.power, *sim.energy]
+            row += [*sim.x[:3].tolist(), *sp, *sim.power.tolist(), *sim.energy.tolist()]   # floats for the CSV/JSON
         self.log.append(row)
 
     # ------------------------------------------------------------------ commands (fanned out)
@@ -334,9 +334,10 @@ class TwinSimulation:
         errors = {}
         for name, sim, dp in zip(RUNS, (self.a, self.b), self.dp.both):
             sp = _setpoint(dp)
-            d = math.atan2(math.sin(sim.x[2] - sp[2]), math.cos(sim.x[2] - sp[2]))
-            errors[name] = {"north": sim.x[0] - sp[0], "east": sim.x[1] - sp[1],
-                            "position": math.hypot(sim.x[0] - sp[0], sim.x[1] - sp[1]),
+            n, e, psi = sim.x[:3].tolist()
+            d = math.atan2(math.sin(psi - sp[2]), math.cos(psi - sp[2]))
+            errors[name] = {"north": n - sp[0], "east": e - sp[1],
+                            "position": math.hypot(n - sp[0], e - sp[1]),
                             "heading_deg": math.degrees(d)}
         power = {name: {**{n: float(p) for n, p in zip(NAMES, sim.power)}, "total": float(sum(sim.power))}
                  for name, sim in zip(RUNS, (self.a, self.b))}
