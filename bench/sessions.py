@@ -13,7 +13,8 @@ times the first frame whose commanded thrust (gnc.tau_cmd) shows the new value.
 Baseline, measured in the same run: the bare cost of one real-time session in-process (50 steps
 of Simulation + DPSystem in auto_position and 20 snapshots as JSON per second). The ratio
 server-CPU-per-session / bare cost is the server's overhead factor.
-Goals (docs/benchmarks.md): 100 sessions with p99 lateness below one control period (40 ms); joystick p99 < 100 ms.
+Goals (docs/benchmarks.md): 100 sessions with p99 lateness below one control period (40 ms); joystick p99 < 100 ms;
+the fast-core goal is the same at 500 sessions (`--levels 1 100 500`; --max-sessions follows the largest level).
 The clients run on the same 2-core machine, so their CPU competes with the server's (reported).
 """
 from __future__ import annotations

@@ -8,6 +8,8 @@ running. Peer: PythonVehicleSimulator `supply('DPcontrol')`: DP PID + pseudo-inv
 Euler dynamics + 6-DOF kinematics, h = 0.02 s. Both measured interleaved in one run; the ratio uses
 the minimum over repeats of each (least disturbed by other load), the medians are printed beside it.
 The peer is found through PEER_SIM_SRC (bench/peer.py); without it only ours is measured.
+Goals: physics step ≤ 0.1× the peer's DP step, the closed loop (DP system on, Auto position) per
+physics step ≤ 0.3×.
 """
 from __future__ import annotations
 
@@ -41,8 +43,9 @@ def ours_with_gnc(steps: int) -> float | None:
         from sim.dp.modes import DPSystem
     except ImportError:
         return None
-    sim = Simulation.from_scenario("thesis-ch6", seed=1)
+    sim = Simulation.from_scenario("thesis-ch6", seed=1, control={"mode": "auto_position"})
     sim.gnc = DPSystem(sim.vessel, sim.scenario)
+    sim.run(1.0)                # past the observer's start-up
     t0 = time.perf_counter()
     for _ in range(steps):
         sim.step()
@@ -87,12 +90,12 @@ def main() -> None:
     print(f"peer: PythonVehicleSimulator supply DP loop ({origin})")
     print(f"ours, physics step (vessel+actuators+environment+sensors): {ma * 1e6:8.1f} us")
     print(f"peer, supply DP loop step:                                 {mb * 1e6:8.1f} us")
-    print(f"ratio ours/peer: {ma / mb:.2f}  (goal <= 0.50)   "
+    print(f"ratio ours/peer: {ma / mb:.2f}  (goal <= 0.10; was <= 0.50)   "
           f"[medians: {da * 1e6:.1f} / {db * 1e6:.1f} us = {da / db:.2f}]")
     if c:
         mc = min(c)
-        print(f"ours incl. DP system (observer+controller+allocation at 25 Hz): {mc * 1e6:8.1f} us/step, "
-              f"ratio {mc / mb:.2f}")
+        print(f"ours incl. DP system (observer+controller+allocation at 25 Hz, Auto position): {mc * 1e6:8.1f} "
+              f"us/step, ratio {mc / mb:.2f}  (goal <= 0.30)")
 
 
 if __name__ == "__main__":
