@@ -16,10 +16,9 @@ from server.testing import ServerProcess
 DEFAULT_SERVER_ARGS = ["--workers", "1", "--no-viser"]
 
 
-@pytest.fixture(scope="session", autouse=True)
-def compiled_kernels():
+def pytest_sessionstart(session):
     """Fill the compiled-kernel cache once before any test (sim/kernels): on a fresh checkout the
-    first compile takes tens of seconds, which the server tests' start-up timeouts must not pay."""
+    first compile takes tens of seconds, which no test's timeout and no server start-up must pay."""
     import sim.kernels
     sim.kernels.warm()
 
