@@ -149,6 +149,10 @@ class ObserverGains(BaseModel):
                                                        "axes, unstable at high rate of turn)")
     coriolis: bool = Field(True, description="model the Coriolis-centripetal force C(ν̂)ν̂ (2.63) at the estimated "
                                              "velocity")
+    rate_assist: float = _f(5.0, 0.0, 20.0, "1/s", "extra gyro gain on the part of the yaw-rate innovation beyond the "
+                                                  "dead zone; 0 = off (the linear observer of Ch. 4)")
+    rate_assist_deadzone_deg: float = _f(2.0, 0.1, 30.0, "deg/s", "yaw-rate innovation the linear observer is left to "
+                                                                 "handle alone")
 
     @property
     def omega(self) -> float:
@@ -467,10 +471,18 @@ class Observer:
         u_in[5] = acc[1] - r_meas * nu_hat[0]
         u_in[6:9] = tau_in
         Phi, Gam, C, Dy = self._matrices(h, pos_ok, head_ok, imu_ok)
+        dr = 0.0
+        if g.rate_assist > 0.0 and g.use_yaw_rate and imu_ok:
+            # Beyond a dead zone the gyro pulls r̂ hard (docs/decisions.md, "Gyro assist"): at speed in a
+            # current the model's yaw moment is wrong by more than the ω_c injection can follow.
+            e = r_meas - float(x[32] + (x[18] if g.wave_filter else 0.0))
+            dz = math.radians(g.rate_assist_deadzone_deg)
+            if abs(e) > dz:
+                dr = (1.0 - math.exp(-g.rate_assist * h)) * math.copysign(abs(e) - dz, e)
         # LF acceleration estimate: model + K_a a_f (docs/theory/observer.md §3.1), body frame
         ka = g.accel_weight if (g.use_accel and imu_ok) else 0.0
         i_af = AF2.start if g.accel_filter_order == 2 else AF.start
-        self.x, z, self._nu_dot = ko.step(x, u_in, c, s, Phi, Gam, self._pairs, self.Minv, self.D, ka, i_af)
+        self.x, z, self._nu_dot = ko.step(x, u_in, c, s, Phi, Gam, self._pairs, self.Minv, self.D, ka, i_af, dr)
         if not (np.all(np.isfinite(z)) and math.hypot(z[30], z[31]) < NU_MAX):
             # last line of defence: never hand on an estimate that is not a number
             self._restart(meas)

@@ -25,11 +25,13 @@ def rotate_pairs(x, c, s, pairs):
 
 
 @njit
-def step(x, u_in, c, s, Phi, Gam, pairs, M_inv, D, k_a, i_af):
-    """x⁺ = Tᵀ(Φ T x + Γ u') and ν̇̂ (the accelerometer filter stage read from z[i_af:i_af+2]).
+def step(x, u_in, c, s, Phi, Gam, pairs, M_inv, D, k_a, i_af, dr):
+    """x⁺ = Tᵀ(Φ T x + Γ u') and ν̇̂ (the accelerometer filter stage read from z[i_af:i_af+2]); `dr` is
+    the gyro assist's step on r̂ (sim/dp/observer.py), added to z⁺[32] before both.
 
     Returns (x⁺, z⁺, ν̇̂); z⁺ is the state in body axes (ν̂ = z⁺[30:33], b̂ = z⁺[15:18])."""
     z = Phi @ rotate_pairs(x, c, s, pairs) + Gam @ u_in
+    z[32] += dr
     x_new = rotate_pairs(z, c, -s, pairs)
     nu = z[30:33]
     f = -mv3(D, nu) + z[15:18] + u_in[6:9]
