@@ -187,19 +187,21 @@ def env_load(sim: Simulation) -> np.ndarray:
     return np.asarray(sim.tau_env) + sim.model.M @ np.asarray(at_rest)
 
 
+def _needed(share: np.ndarray, load: np.ndarray, capacity: np.ndarray, when: str) -> str:
+    j = int(np.argmax(share))
+    return (f"environment needed {share[j]:.0%} of the {('surge', 'sway', 'yaw')[j]} capacity "
+            f"({abs(load[j]):.2f} of {capacity[j]:.2f}) {when}")
+
+
 def _final_verdict(final: list[tuple], t_auto, worst_env, capacity: np.ndarray, overload=None) -> dict:
     out = {"t_auto": t_auto, "final_position_m": None, "final_heading_deg": None, "final_rate_deg_s": None,
            "recover_s": None, "recovered": False, "exceeds": None}
     if overload is not None:
         share, load, t = overload
-        j = int(np.argmax(share))
-        out["exceeds"] = (f"environment needed {share[j]:.0%} of the {('surge', 'sway', 'yaw')[j]} capacity "
-                          f"({load[j]:.2f} of {capacity[j]:.2f}) for {OVERLOAD_S:g} s up to t = {t:.1f} s")
+        out["exceeds"] = _needed(share, load, capacity, f"for {OVERLOAD_S:g} s up to t = {t:.1f} s")
     if worst_env is not None and np.any(worst_env[0] > CAPACITY_SHARE):
         share, mean, t = worst_env
-        j = int(np.argmax(share))
-        out["exceeds"] = (f"environment needed {share[j]:.0%} of the {('surge', 'sway', 'yaw')[j]} capacity "
-                          f"({abs(mean[j]):.2f} of {capacity[j]:.2f}) in the 10 s before t = {t:.0f} s")
+        out["exceeds"] = _needed(share, mean, capacity, f"in the 10 s before t = {t:.0f} s")
     if not final:
         return out
     arr = np.array(final)
