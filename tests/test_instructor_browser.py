@@ -79,6 +79,7 @@ def test_a_fault_from_the_instructor_alarms_the_trainee_whose_ack_the_instructor
     assert "INSTRUCTOR HAS CONTROL" in trainee.inner_text("#holder-banner")
     err = trainee.evaluate("dpLink.command('joystick', {surge: 0.1}).then(() => null, (e) => e.detail)")
     assert err.startswith("control: the instructor has control")
+    instructor.wait_for_selector("#sel-control[aria-pressed='true']")     # as the instructor sees it, then back
     instructor.click("#sel-control")
     trainee.wait_for_selector("#holder-banner[hidden]", state="attached", timeout=10000)
     httpx.delete(f"{srv.url}/api/sessions/{s['id']}", headers={"X-Control-Token": TOKEN})

@@ -28,6 +28,8 @@ class Watch {
     this.id = summary.id;
     this.summary = summary;
     this.state = null;
+    this.holder = summary.holder;       // who has control, by the stream or, until it catches up, by our command
+    this.holderAt = -Infinity;          // simulation time of our last control command
     this.alarms = new AlarmList(el('div'));
     this.alarms.addEventListener('ack', (e) => command(this.id, 'ack', { key: e.detail.key, text: e.detail.text.slice(0, 300) }).catch(() => {}));
     this.closed = false;
@@ -44,6 +46,8 @@ class Watch {
       try { m = JSON.parse(ev.data); } catch { return; }
       if (m.type !== 'state') return;
       this.state = m;
+      // A frame older than our own control command would show the old holder and flip the button back.
+      if (!(m.t < this.holderAt)) this.holder = m.session?.holder;
       this.alarms.update(m, this.limits());
       render(this);
     };
@@ -67,6 +71,10 @@ class Watch {
 async function command(sid, type, body = {}) {
   const r = await post(`/api/sessions/${encodeURIComponent(sid)}/commands/${type}`, body, { token });
   return r && r.result;
+}
+
+async function commandAt(sid, type, body = {}) {
+  return post(`/api/sessions/${encodeURIComponent(sid)}/commands/${type}`, body, { token });
 }
 
 // ------------------------------------------------------------------ the grid
@@ -104,7 +112,7 @@ function render(w) {
     hdg: isNum(hdg) ? fmt(hdg, 1, '°') : '—',
     alarms: c.active ? `${c.active} (${c.unacked} unack.)` : 'none',
     last: s && last ? `${fmt(s.t - last.t, 0, 's')} (${last.type})` : 'none yet',
-    holder: sess.holder === 'instructor' ? 'INSTRUCTOR' : 'trainee',
+    holder: w.holder === 'instructor' ? 'INSTRUCTOR' : 'trainee',
   };
   for (const [k, v] of Object.entries(cells)) {
     const td = tr.querySelector(`td.${k}`);
@@ -113,7 +121,7 @@ function render(w) {
   tr.querySelector('td.alarms').dataset.sev = c.unacked ? c.worst : (c.active ? 'acked' : '');
   const lim = w.limits();
   tr.querySelector('td.pos').dataset.sev = pos > lim.alarm ? 'alarm' : pos > lim.warn ? 'warning' : '';
-  tr.querySelector('td.holder').dataset.sev = sess.holder === 'instructor' ? 'warning' : '';
+  tr.querySelector('td.holder').dataset.sev = w.holder === 'instructor' ? 'warning' : '';
   tr.setAttribute('aria-selected', String(w.id === selected));
   if (w.id === selected) renderSelected(w);
 }
@@ -183,7 +191,7 @@ function renderSelected(w) {
   $('sel-name-2').textContent = name;
   $('session-label').textContent = `${name} · ${w.id}`;
   $('sel-watch').href = `./?session=${encodeURIComponent(w.id)}&watch=1`;
-  const mine = sess.holder === 'instructor';
+  const mine = w.holder === 'instructor';
   $('sel-control').textContent = mine ? 'Hand control back' : 'Take control';
   $('sel-control').setAttribute('aria-pressed', String(mine));
   if (!s) return;
@@ -221,9 +229,12 @@ function describe(i) {
 $('sel-control').addEventListener('click', async () => {
   const w = watches.get(selected);
   if (!w) return;
-  const holder = w.state?.session?.holder === 'instructor' ? 'trainee' : 'instructor';
+  const holder = w.holder === 'instructor' ? 'trainee' : 'instructor';
   try {
-    await command(w.id, 'control', { holder });
+    const r = await commandAt(w.id, 'control', { holder });
+    w.holder = r?.result?.holder ?? holder;
+    w.holderAt = r?.t ?? w.holderAt;
+    render(w);
     message(holder === 'instructor' ? `You have control of ${w.summary.trainee || w.id}` : `Control handed back to ${w.summary.trainee || 'the trainee'}`, 'info');
   } catch (e) { message(`Control: ${e.detail || e}`, 'error'); }
 });
