@@ -24,7 +24,18 @@ from pydantic import (
 from server.errors import CommandError, validation_detail
 from server.presets import check_gain_set
 from sim.config import Current, F, Waves, Wind
-from sim.names import FAULT_TARGETS, AllocationMethod, FaultMode, FaultTarget, GainGroup, Mode, fault_modes_of
+from sim.names import (
+    FAULT_TARGETS,
+    THRUSTERS,
+    AllocationMethod,
+    FaultMode,
+    FaultTarget,
+    GainGroup,
+    Mode,
+    SensorName,
+    Thruster,
+    fault_modes_of,
+)
 from sim.simulation import MAX_RAMP_S
 
 MAX_RATE = 50.0   # Hz, cap on a client's frame rate (10-20 Hz for the console, up to 50 Hz for the 3D view)
@@ -175,16 +186,21 @@ for _t in FAULT_TARGETS:
         FAULT_MODES_OF[(_t,)] = fault_modes_of(_t)
     else:
         FAULT_MODES_OF[(*_key, _t)] = FAULT_MODES_OF.pop(_key)
+LOSS_RANGE = (0.0, 1.0)     # a thrust loss takes a share in (0, 1] of the thrust
 
 
 def _fault_schema(s: dict) -> None:
-    s["oneOf"] = [{"properties": {"target": {"enum": list(ts)}, "mode": {"enum": list(ms)}}}
+    s["oneOf"] = [{"properties": {"target": {"enum": list(ts)}, "mode": {"enum": [m for m in ms if m != "loss"]}}}
                   for ts, ms in FAULT_MODES_OF.items()]
+    s["oneOf"].append({"properties": {"target": {"enum": list(THRUSTERS)}, "mode": {"const": "loss"},
+                                      "magnitude": {"exclusiveMinimum": LOSS_RANGE[0], "maximum": LOSS_RANGE[1]}},
+                       "required": ["magnitude"]})
 
 
 class FaultCmd(Cmd):
     """Inject or clear a fault, now or at a simulation time `at`: sensors drop out, freeze, jump, drift or get
-    noisy; thrusters trip or fail to full thrust; rudders stick."""
+    noisy; thrusters trip, lose thrust (magnitude: the share lost, in (0, 1]) or run away to full thrust
+    (magnitude < 0: astern); rudders stick."""
     model_config = ConfigDict(json_schema_extra=_fault_schema)
     target: FaultTarget
     mode: FaultMode
@@ -196,6 +212,10 @@ class FaultCmd(Cmd):
         modes = fault_modes_of(self.target)
         if self.mode not in modes:
             raise ValueError(f"mode: {self.mode!r} is not a fault of {self.target} (allowed: {', '.join(modes)})")
+        lo, hi = LOSS_RANGE
+        if self.mode == "loss" and not lo < self.magnitude <= hi:
+            raise ValueError(f"magnitude: {self.magnitude:g} is outside the allowed range ({lo:g}, {hi:g}] "
+                             "(the share of thrust lost)")
         return self
 
 
@@ -219,6 +239,18 @@ class ControlCmd(Cmd):
     holder: Literal["instructor", "trainee"]
 
 
+class SensorCmd(Cmd):
+    """Select or deselect a position reference, gyrocompass or anemometer for DP (409 when not fitted)."""
+    name: SensorName
+    selected: bool
+
+
+class ThrusterCmd(Cmd):
+    """Enable or disable a thruster for DP: the allocation drops it (or takes it back) in the next control period."""
+    name: Thruster
+    enabled: bool
+
+
 class PauseCmd(Cmd):
     """Stop the session's clock (the state frames go on, once a second)."""
 
@@ -240,11 +272,12 @@ class SpeedCmd(Cmd):
 COMMANDS: dict[str, type[Cmd]] = {
     "mode": ModeCmd, "setpoint": SetpointCmd, "gains": GainsCmd, "preset": PresetCmd,
     "allocation": AllocationCmd, "joystick": JoystickCmd, "actuators": ActuatorsCmd,
-    "environment": EnvironmentCmd, "fault": FaultCmd, "pause": PauseCmd, "resume": ResumeCmd,
-    "step": StepCmd, "speed": SpeedCmd, "message": MessageCmd, "ack": AckCmd, "control": ControlCmd,
+    "environment": EnvironmentCmd, "fault": FaultCmd, "sensor": SensorCmd, "thruster": ThrusterCmd,
+    "pause": PauseCmd, "resume": ResumeCmd, "step": StepCmd, "speed": SpeedCmd,
+    "message": MessageCmd, "ack": AckCmd, "control": ControlCmd,
 }
 # Commands that need the DP system (sim.modes.DPSystem) attached to the simulation.
-NEEDS_DP = frozenset({"mode", "setpoint", "gains", "preset", "allocation"})
+NEEDS_DP = frozenset({"mode", "setpoint", "gains", "preset", "allocation", "sensor", "thruster"})
 # Commands of the real-time loop only: they never change what the simulation computes.
 REALTIME_ONLY = frozenset({"pause", "resume", "step", "speed"})
 # Commands that are only recorded (who acknowledged what, who has control): never replayed.

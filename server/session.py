@@ -18,6 +18,7 @@ from server.commands import NEEDS_DP, NOT_SIMULATION
 from server.errors import CommandError
 from server.presets import check_gain_set
 from sim.config import ConfigError
+from sim.plant.sensors import NotFitted
 from sim.simulation import RampBusy, Simulation
 
 log = logging.getLogger("server.session")
@@ -162,10 +163,21 @@ def _apply(sim: Simulation, dp: Any, kind: str, c: dict) -> Any:
         if ramp:
             out["ramp"] = {"from_t": sim.t, "until_t": sim.t + round(ramp / sim.dt) * sim.dt}
         return out
+    if kind == "sensor":
+        try:
+            return dp.select_sensor(c["name"], c["selected"])
+        except ValueError as err:       # a valid name, not fitted on this vessel
+            raise CommandError(409, str(err)) from None
+    if kind == "thruster":
+        return dp.set_thruster(c["name"], c["enabled"])
     if kind == "fault":
-        if c.get("at") is not None:
-            return {"scheduled": sim.schedule(c["at"], "fault", {k: c[k] for k in ("target", "mode", "magnitude")})}
-        sim.set_fault(c["target"], c["mode"], c["magnitude"])
+        try:
+            if c.get("at") is not None:
+                return {"scheduled": sim.schedule(c["at"], "fault",
+                                                  {k: c[k] for k in ("target", "mode", "magnitude")})}
+            sim.set_fault(c["target"], c["mode"], c["magnitude"])
+        except NotFitted as err:         # a valid target this vessel does not have
+            raise CommandError(409, str(err)) from None
         return {"target": c["target"], "mode": c["mode"], "magnitude": c["magnitude"]}
     if kind == "message":
         if c.get("at") is not None:

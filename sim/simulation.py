@@ -37,7 +37,8 @@ from sim.plant.vessel import VesselModel
 
 # Independent random streams, spawned from the seed in this fixed order.
 # Appending a stream leaves the earlier ones unchanged (SeedSequence children are per index).
-STREAMS = ("waves", "current", "wind", "position", "heading", "imu", "anemometer")
+STREAMS = ("waves", "current", "wind", "position", "heading", "imu", "anemometer",
+           "position2", "position3", "heading2", "heading3", "wind2")   # the redundant sensors
 RESYNC = 1000   # re-evaluate the wave phasors from t every RESYNC steps (bounds rounding drift)
 MAX_RAMP_S = 3600.0     # longest environment ramp [s]
 MAX_MESSAGES = 20       # messages to the trainee kept in the snapshot
@@ -70,8 +71,9 @@ class Simulation:
         self.current = Current(env.current, self.dt, rngs["current"])
         self.wind = Wind(env.wind, self.dt, rngs["wind"], self.vessel.hull.length)
         sensor_rngs = [rngs["position"], rngs["heading"], rngs["imu"], rngs["anemometer"]]
+        extra = {k: rngs[k] for k in ("position2", "position3", "heading2", "heading3", "wind2")}
         self.sensors = Sensors(scenario.sensors, self.dt, sensor_rngs,
-                               self.vessel.g, self.vessel.sensors.imu_xyz)
+                               self.vessel.g, self.vessel.sensors.imu_xyz, extra)
         self.step_count = 0
         self.x = tuple(float(v) for v in (*scenario.initial.eta, *scenario.initial.nu))
         self.nu_dot = (0.0, 0.0, 0.0)
@@ -250,16 +252,19 @@ class Simulation:
                 self.message(item["text"])
 
     def set_fault(self, target: str, mode: str, magnitude: float = 0.0) -> None:
-        """Sensor faults (position, heading, imu, wind) and actuator faults (trip, full thrust, stuck rudder)."""
+        """Sensor faults (sim.names.SENSOR_NAMES, imu) and actuator faults: a thruster trips (the DP system sees
+        its ready signal drop), loses thrust (magnitude: the share of thrust lost, in (0, 1]) or runs away to full
+        thrust (magnitude: its sign, ahead or astern); a rudder sticks."""
         if not math.isfinite(magnitude):
             raise ValueError("fault magnitude: must be a finite number")
         if target in THRUSTERS:
             if mode not in fault_modes_of(target):
                 raise ValueError(f"fault mode for {target}: must be one of {', '.join(fault_modes_of(target))}, "
                                  f"got {mode!r}")
-            i = THRUSTERS.index(target)
-            self.actuators.tripped[i] = mode == "trip"
-            self.actuators.runaway[i] = mode == "full_thrust"
+            if mode == "loss" and not 0.0 < magnitude <= 1.0:
+                raise ValueError(f"fault magnitude: the share of thrust lost, in the allowed range (0, 1], "
+                                 f"got {magnitude:g}")
+            self.actuators.set_fault(THRUSTERS.index(target), mode, magnitude)
         elif target in RUDDERS:
             if mode not in fault_modes_of(target):
                 raise ValueError(f"fault mode for {target}: must be 'none' or 'stuck', got {mode!r}")
@@ -288,7 +293,12 @@ class Simulation:
         if self.timeline and self.timeline[0][0] <= self.step_count:
             self._fire_timeline()
         if self.gnc is not None and self.step_count % self.control_every == 0:
-            cmd = self.gnc.update(self.sensors.measurements(self.t), self.control_period)
+            meas = self.sensors.measurements(self.t)
+            a = self.actuators
+            # thruster feedback: shaft speeds, rudder angles, ready signals (sim/dp/thrusters.py)
+            meas.omega_fb, meas.delta_fb = tuple(a._w), tuple(a._d)
+            meas.ready = (not a.tripped[0], not a.tripped[1], not a.tripped[2])
+            cmd = self.gnc.update(meas, self.control_period)
             if cmd is not None:
                 self._ideal_tau = None
                 self.last_command = cmd
@@ -327,8 +337,15 @@ class Simulation:
     def _sample_sensors(self) -> None:
         k, t, x = self.step_count, self.t, self.x
         wf = self.eta_wf
-        self.sensors.position.sample(k, t, (x[0] + wf[0], x[1] + wf[1]))
-        self.sensors.heading.sample(k, t, wrap(x[2] + wf[2]))
+        ss = self.sensors
+        pos, psi = (x[0] + wf[0], x[1] + wf[1]), wrap(x[2] + wf[2])
+        ss.position.sample(k, t, pos)
+        ss.heading.sample(k, t, psi)
+        if ss.redundant:
+            for ref in ss.positions[1:]:
+                ref.sample(k, t, pos)
+            for gyro in ss.headings[1:]:
+                gyro.sample(k, t, psi)
         u, v, r = x[3], x[4], x[5]
         nd, aw = self.nu_dot, self.acc_wf
         acc_b = (nd[0] - r * v + aw[0], nd[1] + r * u + aw[1], 0.0)   # a^b = ν̇ + r S ν (3.15, 4.75) + WF
@@ -337,7 +354,8 @@ class Simulation:
         tilt_comp = (att.lf[1], att.lf[2]) if self._gravity_leak else tilt
         gyro = (att.rates[1], att.rates[2], r + self.nu_wf[2])
         self.sensors.imu.sample(k, t, acc_b, gyro, nd[2] + aw[2], tilt, tilt_comp)
-        self.sensors.wind.sample(k, t, self.wind.speed, self.wind.direction)
+        for anemometer in ss.winds:
+            anemometer.sample(k, t, self.wind.speed, self.wind.direction)
 
     def run(self, seconds: float) -> Simulation:
         """Advance by `seconds` of simulated time, as fast as it goes."""
@@ -358,7 +376,7 @@ class Simulation:
                  "power": float(self.power[i]),
                  "utilisation": float(abs(a.omega[i]) / self._omega_max[i]),
                  "tripped": bool(self.actuators.tripped[i]),
-                 "full_thrust": bool(self.actuators.runaway[i])}
+                 "fault": self.actuators.fault_mode[i]}
             if i < 2:
                 d.update(delta=float(a.delta[i]), delta_cmd=float(a.delta_cmd[i]),
                          rudder_stuck=bool(self.actuators.rudder_stuck[i]))
@@ -427,6 +445,10 @@ def _check_item(sim: Simulation, kind: str, p: dict) -> dict:
         mag = p.get("magnitude", 0.0)
         if not (isinstance(mag, int | float) and math.isfinite(mag) and -1e3 <= mag <= 1e3):
             raise ValueError("magnitude: must be a number (allowed range [-1000, 1000])")
+        if mode == "loss" and not 0.0 < mag <= 1.0:
+            raise ValueError(f"magnitude: the share of thrust lost, in the allowed range (0, 1], got {mag:g}")
+        if target not in THRUSTERS + RUDDERS:
+            sim.sensors.by_name(target)          # NotFitted (409) for a sensor this vessel does not have
         return {"target": target, "mode": mode, "magnitude": float(mag)}
     if kind == "environment":
         changes, ramp = p.get("changes") or {}, p.get("ramp_s", 0.0)

@@ -99,9 +99,9 @@ def test_an_alarm_acknowledgement_is_recorded_with_time_and_who(http):
 def test_a_scheduled_fault_a_ramp_and_a_message_replay_bit_for_bit(http):
     s = new_session(http)
     t0 = cmd(http, s, "pause").json()["t"]
-    r = cmd(http, s, "fault", {"target": "bow", "mode": "full_thrust", "at": t0 + 0.5})
+    r = cmd(http, s, "fault", {"target": "bow", "mode": "runaway", "at": t0 + 0.5})
     assert r.json()["result"]["scheduled"] == {"at": pytest.approx(t0 + 0.5), "kind": "fault", "target": "bow",
-                                               "mode": "full_thrust", "magnitude": 0.0}
+                                               "mode": "runaway", "magnitude": 0.0}
     r = cmd(http, s, "environment", {"current": {"speed": 0.1, "direction_deg": 90.0}, "ramp_s": 2.0})
     assert r.status_code == 200
     assert r.json()["result"]["ramp"] == {"from_t": pytest.approx(t0), "until_t": pytest.approx(t0 + 2.0)}
@@ -109,7 +109,7 @@ def test_a_scheduled_fault_a_ramp_and_a_message_replay_bit_for_bit(http):
     cmd(http, s, "step", {"n": 50})                       # t = 1.0: half the ramp
     state = http.get(f"/api/sessions/{s['id']}/state").json()
     assert state["environment"]["current"]["speed"] == pytest.approx(0.05, abs=1e-12)
-    assert state["actuators"]["bow"]["full_thrust"] and state["messages"][0]["text"] == "Watch the bow thruster"
+    assert state["actuators"]["bow"]["fault"] == "runaway" and state["messages"][0]["text"] == "Watch the bow thruster"
     cmd(http, s, "step", {"n": 60})
     live = http.get(f"/api/sessions/{s['id']}/state").json()
     assert live["environment"]["current"]["speed"] == 0.1
@@ -127,7 +127,7 @@ def test_the_fault_catalogue_lists_every_target_with_its_modes(http):
     cat = {f["target"]: f for f in http.get("/api/faults").json()}
     assert set(cat) >= {"port", "starboard", "bow", "port_rudder", "starboard_rudder", "position", "heading",
                         "imu", "wind"}
-    assert cat["bow"]["modes"] == ["none", "trip", "full_thrust"] and cat["bow"]["kind"] == "thruster"
+    assert cat["bow"]["modes"] == ["none", "trip", "loss", "runaway"] and cat["bow"]["kind"] == "thruster"
     assert "freeze" in cat["heading"]["modes"] and cat["port_rudder"]["modes"] == ["none", "stuck"]
 
 
@@ -140,7 +140,7 @@ def test_a_session_from_an_exercise_runs_its_timeline(http):
     cmd(http, s, "pause")
     cmd(http, s, "step", {"n": 1})                        # the message at t = 0 has fired at the first step
     state = http.get(f"/api/sessions/{s['id']}/state").json()
-    assert state["timeline"] == [{"at": 20.0, "kind": "fault", "target": "bow", "mode": "full_thrust",
+    assert state["timeline"] == [{"at": 20.0, "kind": "fault", "target": "bow", "mode": "runaway",
                                   "magnitude": 0.0}]
     assert state["messages"][0] == {"t": 0.0, "text": "Exercise: drive-off. You are in Auto position. Watch the "
                                                       "thruster panel."}

@@ -155,11 +155,11 @@ def test_messages_are_kept_the_latest_twenty():
 
 def test_a_thruster_failing_to_full_thrust_runs_up_to_omega_max():
     sim = _sim()
-    sim.set_fault("port", "full_thrust")
+    sim.set_fault("port", "runaway")
     sim.set_actuators([0.0, 0.0, 0.0], [0.0, 0.0])
     sim.run(2.0)                     # 20 shaft time constants (0.1 s)
     a = sim.snapshot()["actuators"]["port"]
-    assert a["omega"] == pytest.approx(30.0, rel=1e-8) and a["full_thrust"]
+    assert a["omega"] == pytest.approx(30.0, rel=1e-8) and a["fault"] == "runaway"
     assert a["thrust"] == pytest.approx(3.74e-3 * 30.0 ** 2, rel=1e-7)     # k_Tp ω_max² (E.5) = 3.366 N
     sim.set_fault("port", "trip")                                        # the breaker opens: it stops
     sim.run(2.0)

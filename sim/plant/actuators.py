@@ -111,8 +111,8 @@ class ActuatorState:
 class ActuatorDynamics:
     """First-order shaft-speed lag and rate-limited rudders, integrated exactly over one step (ZOH).
 
-    Commands are clamped to the shaft-speed and rudder-angle limits; faults (trip, full thrust, stuck
-    rudder) are masks applied on top: the lag still applies, so a runaway spins up with the shaft's time
+    Commands are clamped to the shaft-speed and rudder-angle limits; faults (trip, thrust loss, runaway,
+    stuck rudder) are masks applied on top: the lag still applies, so a runaway spins up with the shaft's time
     constant.
     """
 
@@ -123,7 +123,6 @@ class ActuatorDynamics:
         self._xy = self.xy.tolist()
         self._pc = power_coefficients(vessel)
         self.omega_max = omega_limits(vessel)
-        self._wmax = self.omega_max.tolist()
         self.delta_max = delta_limit(vessel)
         tc = np.array([a.main.time_constant, a.main.time_constant, a.bow.time_constant])
         self.decay = np.where((tc > 0) & (not ideal), np.exp(-dt / np.maximum(tc, 1e-12)), 0.0)
@@ -134,8 +133,20 @@ class ActuatorDynamics:
         self._cmd = ([0.0] * 3, [0.0] * 2)
         self._w, self._d = [0.0] * 3, [0.0] * 2
         self.tripped = np.zeros(3, dtype=bool)     # fault hook: thruster trip -> ω command 0
-        self.runaway = np.zeros(3, dtype=bool)     # fault hook: fails to full thrust -> ω command +ω_max
         self.rudder_stuck = np.zeros(2, dtype=bool)  # fault hook: rudder holds its angle
+        self.fault_mode = ["none"] * 3               # per thruster: none | trip | loss | runaway
+        self._speed_share = [1.0] * 3                # loss: ω reaches this share of its command
+        self._runaway = [0.0] * 3                    # runaway: ω goes to ±ω_max whatever the command
+
+    def set_fault(self, i: int, mode: str, magnitude: float = 0.0) -> None:
+        """Thruster i: "trip" (stops; the drive reports it), "loss" (a share `magnitude` of the thrust lost: the
+        shaft reaches √(1 − magnitude) of its commanded speed, thrust ∝ ω² (E.5)), "runaway" (full speed ahead,
+        or astern for a negative magnitude), "none"."""
+        self.fault_mode[i] = mode
+        self.tripped[i] = mode == "trip"
+        self._speed_share[i] = math.sqrt(max(0.0, 1.0 - magnitude)) if mode == "loss" else 1.0
+        self._runaway[i] = (math.copysign(1.0, magnitude) if magnitude else 1.0) * float(self.omega_max[i]) \
+            if mode == "runaway" else 0.0
 
     def command(self, omega, delta) -> None:
         s = self.state
@@ -149,8 +160,11 @@ class ActuatorDynamics:
         w_cmd, d_cmd = self._cmd
         w, d = s.omega.tolist(), s.delta.tolist()
         for i in range(3):
-            # A trip wins over a runaway: the breaker is open, the drive that ran away gets no power.
-            target = 0.0 if self.tripped[i] else self._wmax[i] if self.runaway[i] else w_cmd[i]
+            target = 0.0 if self.tripped[i] else w_cmd[i]
+            if self._runaway[i]:
+                target = self._runaway[i]
+            elif self._speed_share[i] != 1.0:
+                target *= self._speed_share[i]
             w[i] = target + (w[i] - target) * self._decay[i]
         lim = self.max_step
         for i in range(2):
