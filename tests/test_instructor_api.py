@@ -159,7 +159,8 @@ def test_a_malformed_exercise_is_listed_invalid_and_refused(tmp_path):
     for d in ("vessels", "scenarios", "exercises"):
         (tmp_path / d).mkdir()
     shutil.copy(CONFIG_DIR / "vessels" / "cybership2.toml", tmp_path / "vessels")
-    shutil.copy(CONFIG_DIR / "scenarios" / "calm.toml", tmp_path / "scenarios")
+    for sc in ("calm", "redundant"):
+        shutil.copy(CONFIG_DIR / "scenarios" / f"{sc}.toml", tmp_path / "scenarios")
     shutil.copy(CONFIG_DIR / "exercises" / "dgnss-jump.toml", tmp_path / "exercises")
     (tmp_path / "exercises" / "broken.toml").write_text(
         'scenario = "calm"\n[[timeline]]\nt = 5\nkind = "fault"\ntarget = "bow"\nmode = "stuck"\n')

@@ -10,6 +10,7 @@ from sim.config import Scenario as ScenarioModel
 from sim.dp import references as R
 from sim.dp.modes import DPSystem
 from sim.interfaces import Measurements, Sample
+from sim.names import POSITION_REFS
 from sim.simulation import Simulation
 
 
@@ -229,3 +230,28 @@ def test_one_of_each_deselected_is_lost_and_shown():
     out = r.pool(m)
     assert not out.position_valid and not out.position_new and out.heading_valid
     assert r.snapshot()["position"][0]["status"] == "deselected"
+
+
+def test_the_dgnss_jump_exercise_as_shipped_is_caught_by_the_median_test():
+    """The exercise file's own timeline (config/exercises/dgnss-jump.toml): its jump at 25 s is rejected
+    within 2 s, and the vessel stays inside the exercise's alarm radius."""
+    from sim.exercise import load_exercise
+    ex = load_exercise("dgnss-jump")
+    sim = Simulation.from_scenario(ex.scenario, seed=ex.seed)
+    dp = DPSystem(sim.vessel, sim.scenario)
+    sim.gnc = dp
+    ex.schedule_into(sim)
+    t_fault = ex.first_fault_t()
+    fault = next(i for i in ex.timeline if i.kind == "fault")
+    k = POSITION_REFS.index(fault.target)
+    log, worst, rejected_at = [], 0.0, None
+    for _ in range(int(round((t_fault + 15.0) / sim.dt))):
+        _run(sim, dp, sim.dt, log, t_fault)
+        if sim.t > t_fault:
+            worst = max(worst, math.hypot(sim.x[0], sim.x[1]))
+            if rejected_at is None and dp.references.position.status[k] == "rejected":
+                rejected_at = sim.t - t_fault
+    assert dp.mode == "auto_position"
+    assert rejected_at is not None and rejected_at < 2.0, rejected_at
+    assert worst < ex.objectives.alarm_radius_m
+    assert [a for t, a in log if t > 0] == [f"DGNSS 2 ({fault.target}) rejected: median test"]
