@@ -123,15 +123,17 @@ async def fault(body: FaultCmd, rec: ControlledSession, svc: ServicesDep,
 
 
 @router.post("/sensor")
-async def sensor(body: SensorCmd, rec: ControlledSession, svc: ServicesDep) -> CommandReply:
+async def sensor(body: SensorCmd, rec: ControlledSession, svc: ServicesDep,
+               who: AsInstructor) -> CommandReply:
     """Select or deselect a position reference, gyrocompass or anemometer for DP (409 when not fitted)."""
-    return await run(svc, rec, "sensor", body)
+    return await run(svc, rec, "sensor", body, who)
 
 
 @router.post("/thruster")
-async def thruster(body: ThrusterCmd, rec: ControlledSession, svc: ServicesDep) -> CommandReply:
+async def thruster(body: ThrusterCmd, rec: ControlledSession, svc: ServicesDep,
+               who: AsInstructor) -> CommandReply:
     """Enable or disable a thruster for DP; the allocation and the capacity follow."""
-    return await run(svc, rec, "thruster", body)
+    return await run(svc, rec, "thruster", body, who)
 
 
 @router.post("/pause")
