@@ -18,6 +18,9 @@ MAGNITUDE = {"position": "jump: offset north [m]; drift: rate [m/s]; noisy: nois
              "heading": "jump: offset [deg]; drift: rate [deg/s]; noisy: noise × factor",
              "imu": "jump/drift: accelerometer offset [m/s²] / rate; noisy: noise × factor",
              "wind": "jump/drift: speed offset [m/s] / rate; noisy: noise × factor"}
+MAGNITUDE |= {f"{base}{k}": MAGNITUDE[base] for base in ("position", "heading") for k in (2, 3)}
+MAGNITUDE["wind2"] = MAGNITUDE["wind"]
+MAGNITUDE |= {t: "loss: share of thrust lost, in (0, 1]; runaway: < 0 astern" for t in THRUSTERS}
 KIND_LABEL = {"thruster": "Thrusters", "rudder": "Rudders", "sensor": "Sensors"}
 
 

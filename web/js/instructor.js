@@ -216,6 +216,9 @@ function renderSelected(w) {
     set('env-hs', wv.hs, 3);
     set('env-tp', wv.tp, 2);
   }
+  // Only the sensors this session's vessel has (a redundant one has up to three of a kind).
+  const fitted = s.sensors?.faults;
+  if (fitted) for (const tr of document.querySelectorAll('#faults tr[data-kind=sensor]')) tr.hidden = !(tr.dataset.target in fitted);
   const tl = s.timeline || [];
   $('timeline').replaceChildren(...(tl.length ? tl.map((i) => el('div', { text: `t ${fmtTime(i.at)} · ${describe(i)}` })) : [el('span', { class: 'muted', text: 'nothing scheduled' })]));
 }
