@@ -30,6 +30,7 @@ from server.tasks import spawn
 from server.thesis import ThesisRuns
 from server.twin_jobs import Helper
 from sim.config import catalog
+from sim.exercise import exercise_catalog
 
 log = logging.getLogger("server")
 # Paths the web console's static files never answer, so a wrong method on an API route is that route's
@@ -65,6 +66,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     svc = Services(settings=settings, engine=engine, presets=PresetStore(settings.presets_file, settings.max_presets),
                    helper=helper, thesis=ThesisRuns(helper), scenarios=scenarios, invalid=cat.invalid)
     svc.metrics = metrics.registry(engine, lambda: svc.viewer)
+    good, bad = exercise_catalog()
+    for b in bad:
+        log.error("skipped invalid exercise file %s", b["error"])
+    svc.exercises = good
+    svc.exercise_list = [{"name": n, "valid": True, "title": e.title, "description": e.description,
+                          "scenario": e.scenario, "seed": e.seed, "objectives": e.objectives.model_dump(),
+                          "timeline": [i.model_dump() for i in e.timeline]} for n, e in good.items()]
+    svc.exercise_list += [{"name": b["name"], "valid": False, "file": b["file"], "error": b["error"]} for b in bad]
 
     @contextlib.asynccontextmanager
     async def lifespan(app: FastAPI):
@@ -108,7 +117,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     def openapi() -> dict:
         if app.openapi_schema is None:
             app.openapi_schema = honest_openapi(plain_openapi(), engine.gain_schema, list(cat.vessels.values()),
-                                                list(cat.scenarios))
+                                                list(cat.scenarios), list(svc.exercises))
         return app.openapi_schema
 
     app.openapi = openapi   # type: ignore[method-assign]
@@ -119,7 +128,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
 
 def honest_openapi(spec: dict, gain_schema: dict | None = None, vessels: list | None = None,
-                   scenarios: list[str] | None = None) -> dict:
+                   scenarios: list[str] | None = None, exercises: list[str] | None = None) -> dict:
     """What FastAPI cannot see: the refusals of server/guard.py (every write may meet the Origin check and
     the body limits), the DP system's gain schema (known once a worker reported it) in the bodies that
     carry gains, the vessels' actuator limits in the actuators command, the valid scenario names, and
@@ -154,6 +163,8 @@ def honest_openapi(spec: dict, gain_schema: dict | None = None, vessels: list | 
     create = schemas.get("CreateSession", {}).get("properties", {})
     if scenarios and "scenario" in create:
         create["scenario"]["anyOf"] = [{"type": "string", "enum": scenarios}, {"type": "null"}]
+    if exercises is not None and "exercise" in create:       # the valid exercises only (none: only null)
+        create["exercise"]["anyOf"] = [{"type": "string", "enum": exercises}] * bool(exercises) + [{"type": "null"}]
     act = schemas.get("ActuatorsCmd", {}).get("properties", {})
     if vessels and "omega" in act:
         main = max(v.actuators.main.omega_max for v in vessels)

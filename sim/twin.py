@@ -176,6 +176,21 @@ class TwinDP:
         for dp in self.both:
             dp.set_direct(omega, delta)
 
+    def select_sensor(self, name: str, selected: bool) -> dict:
+        out = self.a.select_sensor(name, selected)
+        self.b.select_sensor(name, selected)
+        return out
+
+    def set_thruster(self, name: str, enabled: bool) -> dict:
+        out = self.a.set_thruster(name, enabled)
+        self.b.set_thruster(name, enabled)
+        # the common capacity (the smaller of the two allocations'), as at the start
+        cap = np.minimum(self.a.capacity, self.b.capacity)
+        for dp in self.both:
+            dp.capacity = cap.copy()
+            dp.controller.capacity = cap.copy()
+        return {**out, "capacity": cap.tolist()}
+
     def set_allocator(self, method: str, alpha_max_deg: float | None = None) -> None:
         raise ValueError("allocation: a twin session compares two allocations fixed at its start; "
                          "start a new twin to compare others")
@@ -300,10 +315,23 @@ class TwinSimulation:
         self.log.append(row)
 
     # ------------------------------------------------------------------ commands (fanned out)
-    def set_environment(self, changes: dict):
-        env = self.a.set_environment(changes)     # validated here; B gets the same, valid change
-        self.b.set_environment(changes)
+    def set_environment(self, changes: dict, ramp_s: float = 0.0):
+        env = self.a.set_environment(changes, ramp_s)     # validated here; B gets the same, valid change
+        self.b.set_environment(changes, ramp_s)
         return env
+
+    def schedule(self, t: float, kind: str, payload: dict) -> dict:
+        item = self.a.schedule(t, kind, payload)
+        self.b.schedule(t, kind, payload)
+        return item
+
+    def message(self, text: str) -> dict:
+        self.b.message(text)
+        return self.a.message(text)
+
+    @property
+    def messages(self) -> list:
+        return self.a.messages
 
     def set_fault(self, target: str, mode: str, magnitude: float = 0.0) -> None:
         self.a.set_fault(target, mode, magnitude)
