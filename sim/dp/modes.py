@@ -58,6 +58,11 @@ def _validated(model: type[BaseModel], base: BaseModel, values: dict) -> BaseMod
         raise ValueError(format_validation_error(err, model, model.__name__)) from None
 
 
+def _finite(*vectors) -> bool:
+    """All components finite (on floats: runs every control period)."""
+    return all(math.isfinite(v) for vec in vectors for v in vec.tolist())
+
+
 def axis_capacity(allocator) -> np.ndarray:
     """Force each axis can get on its own [N, N, N m]: the allocator's answer to a large pure demand
     (smaller of the two directions)."""
@@ -324,7 +329,7 @@ class DPSystem:
                 self._pending = None
                 self._initial_setpoint = sp
         axes = AUTO_AXES[self.mode]
-        if any(axes) and est.valid and not (np.all(np.isfinite(est.eta)) and np.all(np.isfinite(est.nu))):
+        if any(axes) and est.valid and not _finite(est.eta, est.nu):
             # never steer on an estimate that is not a number: joystick at zero, the operator's
             self._dropped = f"{self.mode} dropped to joystick: estimate not finite"
             self.mode, self.joystick, self._entering = "joystick", np.zeros(3), True
@@ -408,20 +413,24 @@ class DPSystem:
         """The demand sent to the allocation: finite, and at most DEMAND_LIMIT × the capacity per axis
         (more cannot be given anyway; 1e27 N made the QP fail). A demand held beyond the capacity
         for `overload_time` raises an alarm: the loop is unstable or the environment too strong."""
-        lim = DEMAND_LIMIT * self.capacity
-        if not np.all(np.isfinite(tau)):
+        # on floats (numpy costs ~1 µs per call on 3-vectors); the same values as np.clip(τ, −lim, lim)
+        t, cap = tau.tolist(), self.capacity.tolist()
+        if not all(map(math.isfinite, t)):
             self._overload_t = max(self._overload_t, self.overload_time)
             self._overload_msg = "DP demand not finite: thrust zeroed; check the gains"
             return np.zeros(3)
-        over = np.abs(tau) > self.capacity
-        self._overload_t = self._overload_t + self.h if over.any() else 0.0
-        if over.any():
-            j = int(np.argmax(np.abs(tau) / self.capacity))
+        over = abs(t[0]) > cap[0] or abs(t[1]) > cap[1] or abs(t[2]) > cap[2]
+        self._overload_t = self._overload_t + self.h if over else 0.0
+        if over:
+            share = [abs(x) / c for x, c in zip(t, cap)]
+            j = share.index(max(share))               # the first largest, as np.argmax
             axis = ("surge", "sway", "yaw")[j]
-            share = f"{abs(tau[j]) / self.capacity[j]:.1f}×" if self.capacity[j] > 1e-3 else "no thrust left on it"
+            share = f"{abs(t[j]) / cap[j]:.1f}×" if cap[j] > 1e-3 else "no thrust left on it"
             self._overload_msg = (f"DP demand beyond the thrust capacity for {self._overload_t:.0f} s "
                                   f"({axis} {share}): loop unstable or environment too strong")
-        return np.clip(tau, -lim, lim)
+            lim = [DEMAND_LIMIT * c for c in cap]
+            return np.array([min(max(x, -m), m) for x, m in zip(t, lim)])
+        return tau.copy()       # within the capacity, so within the limit: np.clip would copy it unchanged
 
     def _nudge(self, est) -> None:
         """Joystick in DP moves the setpoint (body-axis nudges at half the reference speed limit)."""

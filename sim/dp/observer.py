@@ -413,7 +413,8 @@ class Observer:
         g = self.gains
         pos_ok = bool(meas.position_valid)
         head_ok = bool(meas.heading_valid)
-        imu_ok = bool(meas.imu_valid) and _imu_plausible(meas)
+        gyro, acc = _floats(meas.gyro), _floats(meas.accel_comp)     # once: numpy indexing costs per element
+        imu_ok = bool(meas.imu_valid) and _imu_plausible(acc, gyro)
         self.imu_rejected = bool(meas.imu_valid) and not imu_ok
         if not self.initialised:
             if pos_ok and head_ok:
@@ -421,10 +422,11 @@ class Observer:
             else:
                 return self.estimate(valid=False)
         xl = self.x.tolist()       # plain floats: numpy costs ~1 µs per call on 3-vectors
-        pos_ok, head_ok = self._supervise(meas, xl, pos_ok, head_ok, h)
+        mpos = _floats(meas.position)
+        pos_ok, head_ok = self._supervise(meas, xl, pos_ok, head_ok, h, gyro[2], mpos)
         if self.last_reset is not None and self.last_reset[1] == meas.t:
             xl = self.x.tolist()
-        r_meas = float(meas.gyro[2]) if imu_ok else xl[32]
+        r_meas = gyro[2] if imu_ok else xl[32]
         # Held samples are up to one sample period old: bring them to now with the gyro's r and the
         # estimated velocity (at 2 rad/s a 0.1 s old heading is 11° behind).
         lat = g.latency_compensation
@@ -433,7 +435,7 @@ class Observer:
         # heading measurement unwrapped next to the prediction ŷψ
         y_psi_hat = xl[14] + (xl[8] if g.wave_filter else 0.0)
         if pos_ok:
-            pos = (float(meas.position[0]), float(meas.position[1]))
+            pos = (mpos[0], mpos[1])
             if lat and meas.position_age > 0.0:
                 a, c0, s0 = meas.position_age, math.cos(xl[14]), math.sin(xl[14])
                 pos = (pos[0] + a * (c0 * xl[30] - s0 * xl[31]), pos[1] + a * (s0 * xl[30] + c0 * xl[31]))
@@ -459,7 +461,7 @@ class Observer:
         self.dr_time = 0.0 if pos_ok else self.dr_time + h
 
         # (4.75): the accelerometer measures ν̇ + r S ν; remove r S ν = [−r v, r u] (Sec. 3.3)
-        ax, ay = (float(meas.accel_comp[0]), float(meas.accel_comp[1])) if imu_ok else (0.0, 0.0)
+        ax, ay = (acc[0], acc[1]) if imu_ok else (0.0, 0.0)
         u_, v_ = xl[30], xl[31]
         y3 = (ax - r_meas * -v_, ay - r_meas * u_)
 
@@ -484,7 +486,8 @@ class Observer:
             dz = math.radians(g.rate_assist_deadzone_deg)
             if abs(e) > dz:
                 zl[32] += (1.0 - math.exp(-g.rate_assist * h)) * math.copysign(abs(e) - dz, e)
-        self.x = np.array(_rotate(zl, c, -s, pairs))
+        xl = _rotate(zl, c, -s, pairs)
+        self.x = np.array(xl)
         # LF acceleration estimate: model + K_a a_f (docs/theory/observer.md §3.1), body frame
         ka = g.accel_weight if (g.use_accel and imu_ok) else 0.0
         nu = zl[30:33]
@@ -499,14 +502,17 @@ class Observer:
         if not (all(map(math.isfinite, zl)) and math.hypot(zl[30], zl[31]) < NU_MAX):
             # last line of defence: never hand on an estimate that is not a number
             self._restart(meas)
-        return self.estimate()
+            return self.estimate()
+        return self.estimate(xl=xl)
 
-    def _supervise(self, meas: Measurements, xl: list, pos_ok: bool, head_ok: bool, h: float) -> tuple[bool, bool]:
-        """Gate both references on their innovation; re-initialise on a consistent disagreement."""
+    def _supervise(self, meas: Measurements, xl: list, pos_ok: bool, head_ok: bool, h: float,
+                   r_gyro: float, mpos: list) -> tuple[bool, bool]:
+        """Gate both references on their innovation; re-initialise on a consistent disagreement.
+        r_gyro: the gyro's yaw rate, mpos: the position sample, as floats."""
         wf = self.gains.wave_filter
         c, s = math.cos(xl[14]), math.sin(xl[14])
         u, v, r = xl[30], xl[31], xl[32]
-        gyro = float(meas.gyro[2]) if meas.imu_valid and math.isfinite(float(meas.gyro[2])) else r
+        gyro = r_gyro if meas.imu_valid and math.isfinite(r_gyro) else r
         # increments predicted between samples, from rates that do not share the estimate's error
         self.gate_pos.advance((c * u - s * v, s * u + c * v), h)
         self.gate_head.advance((gyro,), h)
@@ -515,7 +521,7 @@ class Observer:
             a = meas.position_age
             pn = xl[12] + (xl[0] if wf else 0.0) - a * (c * u - s * v)
             pe = xl[13] + (xl[4] if wf else 0.0) - a * (s * u + c * v)
-            mn, me = float(meas.position[0]), float(meas.position[1])
+            mn, me = mpos[0], mpos[1]
             verdict = self.gate_pos.check(math.hypot(mn - pn, me - pe), (mn, me), meas.position_new, h)
             if verdict == RESET and self._blend_T > 0.0 and self._blend_t < self._blend_T:
                 verdict = OK      # a returning reference is being blended in (dead-reckoning drift): no reset
@@ -580,8 +586,9 @@ class Observer:
         self.resets[channel] += 1
         self.last_reset = (channel, meas.t)
 
-    def estimate(self, valid: bool = True) -> Estimate:
-        x = self.x.tolist()
+    def estimate(self, valid: bool = True, xl: list | None = None) -> Estimate:
+        """xl: self.x as a list of floats when the caller has it (update)."""
+        x = self.x.tolist() if xl is None else xl
         wf = [x[0], x[4], x[8]] if self.gains.wave_filter else [0.0, 0.0, 0.0]
         return Estimate(eta=np.array([x[12], x[13], wrap(x[14])]), nu=np.array(x[30:33]),
                         nu_dot=self._nu_dot.copy(), bias=np.array(x[15:18]), eta_wf=np.array(wf),
@@ -603,11 +610,17 @@ GYRO_MAX = 10.0   # [rad/s]
 NU_MAX = 50.0     # [m/s] an estimated speed beyond this means the estimate has failed
 
 
-def _imu_plausible(meas: Measurements) -> bool:
-    """Range check on the IMU (a jump fault of 955 m/s² once overflowed the observer to NaN)."""
-    a, w = meas.accel_comp, meas.gyro
-    return (all(math.isfinite(v) and abs(v) < ACC_MAX for v in a[:2])
-            and all(math.isfinite(v) and abs(v) < GYRO_MAX for v in w))
+def _imu_plausible(a: list, w: list) -> bool:
+    """Range check on the IMU (a jump fault of 955 m/s² once overflowed the observer to NaN): accelerations
+    (surge, sway) and rates as floats. A comparison with NaN or ±inf is False, so this is the finiteness test
+    too."""
+    return (abs(a[0]) < ACC_MAX and abs(a[1]) < ACC_MAX
+            and abs(w[0]) < GYRO_MAX and abs(w[1]) < GYRO_MAX and abs(w[2]) < GYRO_MAX)
+
+
+def _floats(v) -> list:
+    """A measurement vector (array or sequence) as a list of floats."""
+    return v.tolist() if isinstance(v, np.ndarray) else [float(x) for x in v]
 
 
 class PassThrough:

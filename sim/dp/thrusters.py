@@ -42,10 +42,12 @@ class ThrusterMonitor:
         self.rudder_faults: list[str | None] = [None, None]
         self.rudder_details: list[str | None] = [None, None]
         self.alarms: list[str] = []
+        self._k, self._k_for = [0.0, 0.0, 0.0], None
 
     @property
     def available(self) -> tuple[bool, bool, bool]:
-        return tuple(e and r for e, r in zip(self.enabled, self.ready))
+        e, r = self.enabled, self.ready        # read every control period: no generator
+        return (e[0] and r[0], e[1] and r[1], e[2] and r[2])
 
     def set_enabled(self, name: str, enabled: bool) -> None:
         if name not in THRUSTERS:
@@ -54,9 +56,11 @@ class ThrusterMonitor:
 
     def commanded(self, omega, delta) -> None:
         """The command sent to the drives this control period (held until the next)."""
-        w = tuple(max(-m, min(m, float(x))) for x, m in zip(omega, self.omega_max))
-        d = tuple(max(-self.delta_max, min(self.delta_max, float(x))) for x in delta)
-        self._cmd = (w, d)
+        w, d = _floats(omega), _floats(delta)
+        m0, m1, m2 = self.omega_max
+        dm = self.delta_max
+        self._cmd = ((max(-m0, min(m0, w[0])), max(-m1, min(m1, w[1])), max(-m2, min(m2, w[2]))),
+                     (max(-dm, min(dm, d[0])), max(-dm, min(dm, d[1]))))
 
     def update(self, omega_fb, delta_fb, ready, h: float) -> None:
         """Advance the expectation over the period just ended (under the last command) and compare."""
@@ -66,8 +70,10 @@ class ThrusterMonitor:
             return
         if self._cmd is not None:
             w_cmd, d_cmd = self._cmd
-            for i in range(3):
-                k = math.exp(-h / self.tc[i]) if self.tc[i] > 0 else 0.0
+            if self._k_for != h:            # the shaft-lag factors e^{−h/T}, per control period length
+                self._k = [math.exp(-h / tc) if tc > 0 else 0.0 for tc in self.tc]
+                self._k_for = h
+            for i, k in enumerate(self._k):
                 self._w[i] = w_cmd[i] + (self._w[i] - w_cmd[i]) * k
             for i in range(2):
                 step = self.rate * h
@@ -123,3 +129,8 @@ class ThrusterMonitor:
                  "fault": self.faults[i], "detail": self.details[i],
                  **({"rudder_fault": self.rudder_faults[i], "rudder_detail": self.rudder_details[i]} if i < 2 else {})}
                 for i, n in enumerate(THRUSTERS)]
+
+
+def _floats(v) -> list:
+    """A command vector (array or sequence) as a list of floats."""
+    return v.tolist() if hasattr(v, "tolist") else [float(x) for x in v]

@@ -99,9 +99,11 @@ class Allocator:
     def command(self, u) -> ActuatorCommand:
         """Inverse-map u to (ω, δ) within limits; τ is what that command really produces."""
         m, p = self.model, self.params
-        w1, d1, s1 = inverse_main(m, float(u[0]), float(u[1]), p.inverse, p.newton_tol, p.newton_max_iter)
-        w2, d2, s2 = inverse_main(m, float(u[2]), float(u[3]), p.inverse, p.newton_tol, p.newton_max_iter)
-        w3, s3 = inverse_bow(m, float(u[4]))
+        u = u.tolist() if isinstance(u, np.ndarray) else [float(v) for v in u]   # floats once, not per element
+        inv, tol, iters = p.inverse, p.newton_tol, p.newton_max_iter
+        w1, d1, s1 = inverse_main(m, u[0], u[1], inv, tol, iters)
+        w2, d2, s2 = inverse_main(m, u[2], u[3], inv, tol, iters)
+        w3, s3 = inverse_bow(m, u[4])
         omega, delta = (w1, w2, w3), (d1, d2)
         return ActuatorCommand(omega=np.array(omega), delta=np.array(delta),
                                saturated=np.array((s1, s2, s3)), tau=np.array(tau_of(m, omega, delta)))

@@ -218,7 +218,7 @@ class RudderAllocator(Allocator):
     def allocate_forces(self, tau: np.ndarray) -> np.ndarray:
         if self.reduced:
             return self._allocate_reduced(tau)
-        tx, ty, tn = float(tau[0]), float(tau[1]), float(tau[2])
+        tx, ty, tn = tau.tolist() if isinstance(tau, np.ndarray) else map(float, tau)   # floats once
         u1 = self.candidates[0][1].allocate_list(tx, ty, tn)   # [u1x, u1y, u2x, u3], δ2 = 0
         u2 = self.candidates[1][1].allocate_list(tx, ty, tn)   # [u1x, u2x, u2y, u3], δ1 = 0
         # The locked unit's lateral force is 0, so these are the 5-vector norms; ties keep u1.
