@@ -191,7 +191,8 @@ class Controller:
         """τ̂ of (5.71) for the current estimate and reference (all 3 DOF, body frame)."""
         F = self._floats()
         eta_hat, nu_hat = _fl(eta_hat), _fl(nu_hat)
-        ex, ey, epsi = (a - b for a, b in zip(eta_hat, _fl(eta_d)))
+        d = _fl(eta_d)
+        ex, ey, epsi = eta_hat[0] - d[0], eta_hat[1] - d[1], eta_hat[2] - d[2]
         psi = eta_hat[2]
         epsi = wrap(epsi)
         # R_eᵀ ν_d, R_eᵀ ν̇_d, Rᵀ η_e, Rᵀ ξ
@@ -256,7 +257,10 @@ class Controller:
 # ------------------------------------------------------------------ float helpers (hot path)
 
 def _fl(v) -> list:
-    """A 3-vector (array or sequence) as a list of floats."""
+    """A 3-vector (array or sequence) as a list of floats; a list is taken as it is (ReferenceModel.outputs_floats
+    gives lists of floats; compute and advance only read their inputs)."""
+    if type(v) is list:
+        return v
     return v.tolist() if isinstance(v, np.ndarray) else [float(x) for x in v]
 
 

@@ -42,7 +42,13 @@ class ChannelGate:
     def advance(self, rate: tuple, h: float) -> None:
         """Accumulate the predicted increment over one control period (rate in units/s)."""
         p = self._pred or (0.0,) * len(rate)
-        self._pred = tuple(a + h * r for a, r in zip(p, rate))
+        # every control period for both channels: position (2) and heading (1) spelled out, no generator
+        if len(rate) == 2:
+            self._pred = (p[0] + h * rate[0], p[1] + h * rate[1])
+        elif len(rate) == 1:
+            self._pred = (p[0] + h * rate[0],)
+        else:
+            self._pred = tuple(a + h * r for a, r in zip(p, rate))
         self._dt += h
 
     def check(self, innovation: float, meas: tuple, new: bool, h: float, angle: bool = False) -> str:
@@ -52,10 +58,10 @@ class ChannelGate:
             if self._last is not None and self._pred is not None:
                 tol = SCATTER * self.limit
                 inc = [_diff(m, a, angle) for m, a in zip(meas, self._last)]
-                d = math.hypot(*(i - p for i, p in zip(inc, self._pred)))
+                d = math.hypot(*[i - p for i, p in zip(inc, self._pred)])
                 # or smooth on its own: the second difference of the samples (the estimated velocity may
                 # itself be what has gone wrong after a violent manoeuvre)
-                d2 = math.hypot(*(i - p for i, p in zip(inc, self._inc))) if self._inc is not None else math.inf
+                d2 = math.hypot(*[i - p for i, p in zip(inc, self._inc)]) if self._inc is not None else math.inf
                 ok = (math.isfinite(d) and d <= tol) or (math.isfinite(d2) and d2 <= tol)
                 self.streak = self.streak + 1 if ok else 0
                 self._inc = tuple(inc)

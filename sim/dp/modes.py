@@ -386,7 +386,7 @@ class DPSystem:
         self.reference.step(self.h)
         if not axes[0]:
             self._track_estimate(est, heading=False)
-        eta_d, nu_d, nu_dot_d = self.reference.outputs()
+        eta_d, nu_d, nu_dot_d = self.reference.outputs_floats()
         tau_c = self.controller.compute(est.eta, est.nu, est.nu_dot, eta_d, nu_d, nu_dot_d)
         self.tau_ctrl = tau_c
         if self.controller.gains.wind_feedforward:
@@ -570,10 +570,12 @@ class DPSystem:
 
     def _estimate_alarms(self, t: float) -> list[str]:
         obs = self.observer
-        if not hasattr(obs, "gate_pos"):
+        gp = getattr(obs, "gate_pos", None)
+        if gp is None:
             return []
         out = []
-        gates = (("position", obs.gate_pos, "m", 1.0), ("heading", obs.gate_head, "°", 180 / math.pi))
+        gates = (("position", gp, "m", 1.0), ("heading", obs.gate_head, "°", 180 / math.pi)) \
+            if gp.bad_t > 0.0 or obs.gate_head.bad_t > 0.0 else ()      # ChannelGate.beyond, read without a call
         for name, gate, unit, k in gates:
             if gate.beyond:
                 size = f"innovation {gate.innovation * k:.2f} {unit} beyond the gate {gate.limit * k:.2f} {unit}"

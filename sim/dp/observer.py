@@ -598,10 +598,11 @@ class Observer:
 def _rotate(xl: list, c: float, s: float, pairs) -> list:
     """z = T(ψ) x (Rᵀ on the N/E pairs) for (c, s) = (cos ψ, sin ψ); x = Tᵀ z with s → −s."""
     out = list(xl)
+    ns = -s                     # −s·x is (−s)·x: the same product, negated once
     for a, b in pairs:
         xa, xb = xl[a], xl[b]
         out[a] = c * xa + s * xb
-        out[b] = -s * xa + c * xb
+        out[b] = ns * xa + c * xb
     return out
 
 

@@ -149,17 +149,22 @@ class ReferenceModel:
 
     def outputs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Vessel-origin η_d (Earth), ν_d and ν̇_d (d-frame), (5.8)-(5.10); heading wrapped."""
+        eta_d, nu_d, nu_dot_d = self.outputs_floats()
+        return np.array(eta_d), np.array(nu_d), np.array(nu_dot_d)
+
+    def outputs_floats(self) -> tuple[list, list, list]:
+        """`outputs` as lists of floats, for the controller every control period (no arrays to build)."""
         rx, ry = self.gains.cor_x, self.gains.cor_y
         x, y, psi_d = self.pos.tolist()
         vx, vy, r_d = self.vel.tolist()
         ax, ay, rdot_d = self.acc.tolist()
         c, s = math.cos(psi_d), math.sin(psi_d)
         # S r_br = [−r_y, r_x, 0], S v = [−v_y, v_x, 0]; Rᵀ a = [c a_x + s a_y, −s a_x + c a_y, a_ψ].
-        eta_d = np.array([x - (c * rx - s * ry), y - (s * rx + c * ry), wrap(psi_d)])       # (5.8)
-        nu_d = np.array([c * vx + s * vy + r_d * ry, -s * vx + c * vy - r_d * rx, r_d])    # (5.9)
-        nu_dot_d = np.array([c * ax + s * ay - r_d * (-c * vy + s * vx) + rdot_d * ry,     # (5.10)
-                             -s * ax + c * ay - r_d * (s * vy + c * vx) - rdot_d * rx,
-                             rdot_d])
+        eta_d = [x - (c * rx - s * ry), y - (s * rx + c * ry), wrap(psi_d)]       # (5.8)
+        nu_d = [c * vx + s * vy + r_d * ry, -s * vx + c * vy - r_d * rx, r_d]    # (5.9)
+        nu_dot_d = [c * ax + s * ay - r_d * (-c * vy + s * vx) + rdot_d * ry,     # (5.10)
+                    -s * ax + c * ay - r_d * (s * vy + c * vx) - rdot_d * rx,
+                    rdot_d]
         return eta_d, nu_d, nu_dot_d
 
     def snapshot(self) -> dict:

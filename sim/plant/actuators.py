@@ -149,10 +149,15 @@ class ActuatorDynamics:
             if mode == "runaway" else 0.0
 
     def command(self, omega, delta) -> None:
+        # On floats, once per control period (np.clip costs several µs on 3 elements); min(max(x, lo), hi)
+        # gives np.clip's values, NaN included.
         s = self.state
-        s.omega_cmd = np.clip(np.asarray(omega, dtype=float), -self.omega_max, self.omega_max)
-        s.delta_cmd = np.clip(np.asarray(delta, dtype=float), -self.delta_max, self.delta_max)
-        self._cmd = (s.omega_cmd.tolist(), s.delta_cmd.tolist())
+        w, d = np.asarray(omega, dtype=float).tolist(), np.asarray(delta, dtype=float).tolist()
+        wm, dm = self.omega_max.tolist(), float(self.delta_max)
+        w = [min(max(x, -m), m) for x, m in zip(w, wm)]
+        d = [min(max(x, -dm), dm) for x in d]
+        s.omega_cmd, s.delta_cmd = np.array(w), np.array(d)
+        self._cmd = (w, d)
 
     def step(self) -> None:
         # Scalar loop: runs every physics step, several times faster than numpy on 3 elements.
