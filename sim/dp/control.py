@@ -211,8 +211,9 @@ class Controller:
         kd_e = _mv(F["Kd"], nu_e)
         ka_a = _mv2(F["Ka"], self.state.af.tolist())
         tau = [f_i[i] - kp_e[i] - kd_e[i] - ka_a[i] + tau_rff[i] for i in range(3)]
-        self._last = dict(psi=psi, eta_e=(ex, ey, epsi), tau=tau,
-                          nu_dot_e=[n - f for n, f in zip(_fl(nu_dot_hat), ff_acc)])
+        nd = _fl(nu_dot_hat)
+        self._last = dict(psi=psi, cs=(c, s), eta_e=(ex, ey, epsi), tau=tau,
+                          nu_dot_e=(nd[0] - ff_acc[0], nd[1] - ff_acc[1], nd[2] - ff_acc[2]))
         return np.array(tau)
 
     def advance(self, tau_sat: np.ndarray | None = None, dofs=(True, True, True), afb: bool = True) -> None:
@@ -222,23 +223,26 @@ class Controller:
         h, K, st = self.h, self.K, self.state
         L = self._last
         F = self._floats()
-        c, s = math.cos(L["psi"]), math.sin(L["psi"])
+        c, s = L["cs"]                  # cos ψ̂, sin ψ̂ of compute
         ki, ki_inv = F["ki"], F["ki_inv"]
         xi_dot = L["eta_e"]
         if tau_sat is not None:
             k = 1.0 / self.gains.t_aw
             ts = _fl(tau_sat)
-            e = _earth(c, s, [ki_inv[i] * (ts[i] - L["tau"][i]) for i in range(3)])
-            xi_dot = [xi_dot[i] - k * e[i] for i in range(3)]
+            t = L["tau"]
+            e = _earth(c, s, (ki_inv[0] * (ts[0] - t[0]), ki_inv[1] * (ts[1] - t[1]), ki_inv[2] * (ts[2] - t[2])))
+            xi_dot = (xi_dot[0] - k * e[0], xi_dot[1] - k * e[1], xi_dot[2] - k * e[2])
         # freeze ξ where K_i = 0 (body axes) and for DOFs out of control
         xb_dot = [v if (dofs[i] and ki[i] > 0) else 0.0 for i, v in enumerate(_body(c, s, xi_dot))]
         step = _earth(c, s, xb_dot)
-        xi = [x + h * d for x, d in zip(st.xi.tolist(), step)]
+        x0, x1, x2 = st.xi.tolist()
+        xi = [x0 + h * step[0], x1 + h * step[1], x2 + h * step[2]]
         st.xi = np.array(xi)
         # clamp the integral force −K_i Rᵀ ξ to its share of the thrust capacity
         f_i = [-v for v in _mv(F["Ki"], _body(c, s, xi))]
-        lim = [self.gains.integral_limit * cap for cap in self.capacity.tolist()]
-        if any(abs(f) > m for f, m in zip(f_i, lim)):
+        il = self.gains.integral_limit
+        lim = [il * cap for cap in self.capacity.tolist()]
+        if abs(f_i[0]) > lim[0] or abs(f_i[1]) > lim[1] or abs(f_i[2]) > lim[2]:
             self.set_integral_force(np.clip(f_i, [-m for m in lim], lim), L["psi"])
         if afb and dofs[0] and dofs[1]:
             a = math.exp(-h / K.t_f)

@@ -377,7 +377,7 @@ class DPSystem:
     def _raw_tau(self, est, axes) -> np.ndarray:
         if not any(axes):
             return self._joystick_tau(est)
-        if self.mode == "auto_position" and any(v != 0.0 for v in self.joystick.tolist()):
+        if self.mode == "auto_position" and self.joystick.tolist() != [0.0, 0.0, 0.0]:    # any axis deflected
             self._nudge(est)
         elif self.mode == "joystick_heading" and self.joystick[2] != 0.0:
             # the yaw stick turns the heading setpoint at the commanded rate of turn

@@ -477,7 +477,7 @@ class Observer:
         u = np.array([c * y1n + s * y1e, -s * y1n + c * y1e, y1[2], r_meas, y3[0], y3[1], tx, ty, tn])
         Phi, Gam, C, Dy = self._matrices(h, pos_ok, head_ok, imu_ok)
         pairs = self._pairs
-        z = Phi @ np.array(_rotate(xl, c, s, pairs)) + Gam @ u
+        z = np.dot(Phi, np.array(_rotate(xl, c, s, pairs))) + np.dot(Gam, u)     # np.dot: gemv as @, less overhead
         zl = z.tolist()
         if g.rate_assist > 0.0 and g.use_yaw_rate and imu_ok:
             # Beyond a dead zone the gyro pulls r̂ hard (docs/decisions.md, "Gyro assist"): at speed in a

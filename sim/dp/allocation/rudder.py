@@ -221,8 +221,10 @@ class RudderAllocator(Allocator):
         tx, ty, tn = tau.tolist() if isinstance(tau, np.ndarray) else map(float, tau)   # floats once
         u1 = self.candidates[0][1].allocate_list(tx, ty, tn)   # [u1x, u1y, u2x, u3], δ2 = 0
         u2 = self.candidates[1][1].allocate_list(tx, ty, tn)   # [u1x, u2x, u2y, u3], δ1 = 0
-        # The locked unit's lateral force is 0, so these are the 5-vector norms; ties keep u1.
-        if sum(v * v for v in u1) <= sum(v * v for v in u2):
+        # The locked unit's lateral force is 0, so these are the 5-vector norms; ties keep u1. Summed left to
+        # right as sum() does (0 + a² is a²), without a generator.
+        if (u1[0] * u1[0] + u1[1] * u1[1] + u1[2] * u1[2] + u1[3] * u1[3]
+                <= u2[0] * u2[0] + u2[1] * u2[1] + u2[2] * u2[2] + u2[3] * u2[3]):
             self.choice = "port"
             return np.array((u1[0], u1[1], u1[2], 0.0, u1[3]))
         self.choice = "starboard"
