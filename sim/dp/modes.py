@@ -58,9 +58,9 @@ def _validated(model: type[BaseModel], base: BaseModel, values: dict) -> BaseMod
         raise ValueError(format_validation_error(err, model, model.__name__)) from None
 
 
-def _finite(*vectors) -> bool:
+def _finite(eta: np.ndarray, nu: np.ndarray) -> bool:
     """All components finite (on floats: runs every control period)."""
-    return all(math.isfinite(v) for vec in vectors for v in vec.tolist())
+    return all(map(math.isfinite, eta.tolist() + nu.tolist()))
 
 
 def axis_capacity(allocator) -> np.ndarray:
@@ -359,7 +359,7 @@ class DPSystem:
                 tc, ta, tr = self.tau_ctrl.tolist(), cmd.tau.tolist(), tau.tolist()
                 self.controller.advance([c + (a - r) for c, a, r in zip(tc, ta, tr)], dofs=axes, afb=axes[0])
         self.tau_cmd = tau
-        self.tau_achieved = np.array(cmd.tau, dtype=float)
+        self.tau_achieved = cmd.tau.copy()        # ActuatorCommand.tau: a float array
         self.saturated = np.asarray(cmd.saturated, dtype=bool)
         self.last_command = cmd
         self.thrusters.commanded(cmd.omega, cmd.delta)
@@ -390,7 +390,8 @@ class DPSystem:
         tau_c = self.controller.compute(est.eta, est.nu, est.nu_dot, eta_d, nu_d, nu_dot_d)
         self.tau_ctrl = tau_c
         if self.controller.gains.wind_feedforward:
-            self.tau_wind_ff = np.array(self.wind_ff.force(float(est.eta[2]), float(est.nu[0]), float(est.nu[1])))
+            psi, (u, v, _) = est.eta.tolist()[2], est.nu.tolist()
+            self.tau_wind_ff = np.array(self.wind_ff.force(psi, u, v))
             tau_c = tau_c + self.tau_wind_ff
         else:
             self.tau_wind_ff = np.zeros(3)

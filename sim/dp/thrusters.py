@@ -75,8 +75,8 @@ class ThrusterMonitor:
                 self._k_for = h
             for i, k in enumerate(self._k):
                 self._w[i] = w_cmd[i] + (self._w[i] - w_cmd[i]) * k
+            step = self.rate * h
             for i in range(2):
-                step = self.rate * h
                 self._d[i] += max(-step, min(step, d_cmd[i] - self._d[i]))
         for i in range(3):
             fb, exp, m = float(omega_fb[i]), self._w[i], self.omega_max[i]
