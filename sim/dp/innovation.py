@@ -57,7 +57,8 @@ class ChannelGate:
         if new:
             if self._last is not None and self._pred is not None:
                 tol = SCATTER * self.limit
-                inc = [_diff(m, a, angle) for m, a in zip(meas, self._last)]
+                inc = [_diff(m, a, True) for m, a in zip(meas, self._last)] if angle else \
+                    [m - a for m, a in zip(meas, self._last)]
                 d = math.hypot(*[i - p for i, p in zip(inc, self._pred)])
                 # or smooth on its own: the second difference of the samples (the estimated velocity may
                 # itself be what has gone wrong after a violent manoeuvre)
@@ -66,7 +67,7 @@ class ChannelGate:
                 self.streak = self.streak + 1 if ok else 0
                 self._inc = tuple(inc)
                 if ok and self._dt > 0.0:
-                    rate = tuple(_diff(m, a, angle) / self._dt for m, a in zip(meas, self._last))
+                    rate = tuple(i / self._dt for i in inc)       # inc is _diff(meas, last), as computed above
                     old = self.measured_rate or rate
                     self.measured_rate = tuple(0.5 * (x + y) for x, y in zip(old, rate))
             self._last, self._pred, self._dt = meas, None, 0.0
