@@ -25,7 +25,10 @@ import gc, sys
 from sim.simulation import Simulation
 sim = Simulation.from_scenario("training", seed=1)
 if sys.argv[2] == "dp":
-    from sim.dp.modes import DPSystem
+    try:
+        from sim.dp.modes import DPSystem
+    except ImportError:             # revisions before the sim/dp package (183931d)
+        from sim.modes import DPSystem
     dp = DPSystem(sim.vessel, sim.scenario); sim.gnc = dp
     dp.request_mode("joystick"); sim.run(1.0); dp.request_mode("auto_position")
 else:

@@ -113,6 +113,8 @@ class ThrusterMonitor:
         return f"{name} thruster not following its command", numbers
 
     def _alarms(self) -> list[str]:
+        if all(self.ready) and all(self.enabled) and not any(self.faults) and not any(self.rudder_faults):
+            return []                        # the usual case, every control period: nothing to say
         out = []
         for i, name in enumerate(THRUSTERS):
             if not self.ready[i]:
