@@ -21,13 +21,15 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 SCRIPT = """
-import gc, sys
+import gc, os, sys
 from sim.simulation import Simulation
 sim = Simulation.from_scenario("training", seed=1)
 if sys.argv[2] == "dp":
-    try:
+    # revisions before the sim/dp package (183931d) have sim/modes.py; an import attempt would not tell, since
+    # the venv's editable install supplies the missing sim.dp from its own tree
+    if os.path.exists(os.path.join("sim", "dp", "modes.py")):
         from sim.dp.modes import DPSystem
-    except ImportError:             # revisions before the sim/dp package (183931d)
+    else:
         from sim.modes import DPSystem
     dp = DPSystem(sim.vessel, sim.scenario); sim.gnc = dp
     dp.request_mode("joystick"); sim.run(1.0); dp.request_mode("auto_position")
