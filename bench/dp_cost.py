@@ -44,7 +44,10 @@ def count(tree: Path, steps: int, kind: str) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         script = Path(tmp) / "run.py"
         script.write_text(SCRIPT)
-        env = {**os.environ, "PYTHONPATH": str(tree), "PYTHONHASHSEED": "0"}
+        # one BLAS thread: OpenBLAS's worker threads spin while they wait, and callgrind counts their
+        # instructions too, so with threads the count followed the machine's load (physics 245 k to 402 k)
+        env = {**os.environ, "PYTHONPATH": str(tree), "PYTHONHASHSEED": "0", "OPENBLAS_NUM_THREADS": "1",
+               "OMP_NUM_THREADS": "1"}
         out = subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={tmp}/cg.out",
                               sys.executable, str(script), str(steps), kind],
                              cwd=tree, env=env, capture_output=True, text=True, check=True)
