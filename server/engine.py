@@ -165,6 +165,11 @@ def _thread_worker(conn, index: int, use_dp: bool) -> None:
         conn.close()
 
 
+def log_entry(entry: dict) -> bytes:
+    """One event-log entry as compact JSON, in a bytes object no larger than its text."""
+    return bytes(memoryview(orjson.dumps(entry, option=orjson.OPT_SERIALIZE_NUMPY)))
+
+
 class Engine:
     def __init__(self, workers: int = 2, max_sessions: int = 100, mode: str = "process",
                  use_dp: bool = True, log_level: str = "INFO", max_clients_per_session: int = 32,
@@ -387,7 +392,9 @@ class Engine:
             rec = self.sessions.get(sid)
             if rec is None:
                 continue
-            text = orjson.dumps(entry, option=orjson.OPT_SERIALIZE_NUMPY)
+            # A copy of exact size: orjson's own bytes keep its 4 kB output buffer, so 2000 kept entries of
+            # ~150 B would hold 8 MB per session instead of 0.3 MB.
+            text = log_entry(entry)
             rec.log.append(text)
             rec.log_bytes += len(text)
             cmd = entry["command"]

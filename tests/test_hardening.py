@@ -11,6 +11,7 @@ import threading
 import time
 
 import httpx
+import orjson
 import pytest
 from websockets.exceptions import InvalidStatus
 from websockets.sync.client import connect
@@ -363,3 +364,22 @@ def test_large_reads_and_preset_floods_do_not_stall_another_clients_frames():
     assert t1 - t0 > 2.0 and len(times) > 20 * (t1 - t0) * 0.8
     print(f"longest gap between frames {max(gaps) * 1000:.0f} ms over {t1 - t0:.1f} s")
     assert max(gaps) < 0.150, f"longest gap between frames {max(gaps) * 1000:.0f} ms over {t1 - t0:.1f} s"
+
+
+def test_an_event_log_entry_holds_no_more_memory_than_its_text():
+    """The web process keeps up to LOG_KEEP entries per session: each must cost about its length, not the
+    4 kB output buffer orjson's own bytes object keeps (a soak of 20 sessions grew by 0.7 MB a minute)."""
+    import tracemalloc
+
+    from server.engine import log_entry
+    entry = {"step": 1234, "t": 24.68, "command": {"type": "joystick", "surge": 0.1, "sway": 0.0, "yaw": 0.0},
+             "result": {"ok": True, "value": {"surge": 0.1, "sway": 0.0, "yaw": 0.0}}}
+    tracemalloc.start()
+    try:
+        before = tracemalloc.get_traced_memory()[0]
+        kept = [log_entry({**entry, "step": i}) for i in range(1000)]
+        per_entry = (tracemalloc.get_traced_memory()[0] - before) / len(kept)
+    finally:
+        tracemalloc.stop()
+    assert orjson.loads(kept[7]) == {**entry, "step": 7}
+    assert per_entry < len(kept[0]) + 100, per_entry
