@@ -33,7 +33,11 @@ RATE = 20
 
 
 def rss_mb(pid: int) -> float:
-    for ln in Path(f"/proc/{pid}/status").read_text().splitlines():
+    try:
+        text = Path(f"/proc/{pid}/status").read_text()
+    except FileNotFoundError:          # replaced between the health answer and now
+        return 0.0
+    for ln in text.splitlines():
         if ln.startswith("VmRSS:"):
             return int(ln.split()[1]) / 1024
     return float("nan")
@@ -92,7 +96,8 @@ async def steer(http: httpx.AsyncClient, sessions: list[dict], until: float) -> 
 
 async def soak(base: str, pid: int, a: argparse.Namespace) -> dict:
     async with httpx.AsyncClient(base_url=base, timeout=30.0) as http:
-        workers = [w["pid"] for w in (await http.get("/api/health")).json()["worker_detail"]]
+        async def worker_pids() -> list[int]:     # asked each time: a worker found hung is replaced
+            return [w["pid"] for w in (await http.get("/api/health")).json()["worker_detail"]]
         sessions = []
         for i in range(a.sessions):
             r = await http.post("/api/sessions", json={"scenario": "training", "seed": i + 1})
@@ -116,8 +121,9 @@ async def soak(base: str, pid: int, a: argparse.Namespace) -> dict:
             now = time.monotonic()
             m = metrics((await http.get("/metrics")).text)
             infos = (await http.get("/api/sessions", params={"limit": 500})).json()
+            workers = await worker_pids()
             row = {"t": round(now - t_start, 1), "web_mb": round(rss_mb(pid), 1),
-                   "workers_mb": round(sum(rss_mb(w) for w in workers), 1),
+                   "workers_mb": round(sum(rss_mb(w) for w in workers), 1), "worker_pids": workers,
                    "lat_sum": m.get("dp_step_lateness_seconds_sum", 0.0),
                    "lat_count": m.get("dp_step_lateness_seconds_count", 0.0),
                    "lat_max_ms": round(1000 * m.get("dp_step_lateness_max_seconds", 0.0), 2),
@@ -133,7 +139,8 @@ async def soak(base: str, pid: int, a: argparse.Namespace) -> dict:
                 row["fps"] = round((row["frames"] - prev["frames"]) / (row["t"] - prev["t"]) / len(clients), 2)
                 row["steps_per_s"] = round(dn / (row["t"] - prev["t"]))
             rows.append(row)
-            print(json.dumps({k: v for k, v in row.items() if k not in ("lat_sum", "lat_count")}), flush=True)
+            print(json.dumps({k: v for k, v in row.items() if k not in ("lat_sum", "lat_count", "worker_pids")}),
+                  flush=True)
             prev = row
             if now >= t_end:
                 break
@@ -156,7 +163,8 @@ async def soak(base: str, pid: int, a: argparse.Namespace) -> dict:
             "overruns": last["overruns"], "frames_dropped": last["dropped"],
             "frames_received_after_warmup": last["frames"] - warm["frames"], "frames_expected": round(expected),
             "longest_gap_ms": max(r["gap_ms"] for r in rows[1:]) if len(rows) > 1 else None,
-            "worker_failures": last["worker_failures"]}
+            "worker_failures": last["worker_failures"],
+            "workers_replaced": len({q for r in rows for q in r["worker_pids"]}) - len(rows[0]["worker_pids"])}
 
 
 def main() -> int:
