@@ -36,7 +36,7 @@ from sim.names import (
     Thruster,
     fault_modes_of,
 )
-from sim.simulation import MAX_RAMP_S
+from sim.simulation import LOSS_RANGE, MAX_RAMP_S
 
 MAX_RATE = 50.0   # Hz, cap on a client's frame rate (10-20 Hz for the console, up to 50 Hz for the 3D view)
 
@@ -186,7 +186,6 @@ for _t in FAULT_TARGETS:
         FAULT_MODES_OF[(_t,)] = fault_modes_of(_t)
     else:
         FAULT_MODES_OF[(*_key, _t)] = FAULT_MODES_OF.pop(_key)
-LOSS_RANGE = (0.0, 1.0)     # a thrust loss takes a share in (0, 1] of the thrust
 
 
 def _fault_schema(s: dict) -> None:

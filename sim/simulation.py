@@ -46,6 +46,16 @@ MAX_TIMELINE = 500      # timeline items pending at once
 TIMELINE_KINDS = ("fault", "environment", "message")
 
 
+LOSS_RANGE = (0.0, 1.0)  # a thrust loss takes a share in (0, 1] of the thrust
+
+
+def check_loss(magnitude: float, field: str) -> None:
+    """A thrust loss's magnitude, the share of thrust lost: in (0, 1]."""
+    lo, hi = LOSS_RANGE
+    if not lo < magnitude <= hi:
+        raise ValueError(f"{field}: the share of thrust lost, in the allowed range ({lo:g}, {hi:g}], got {magnitude:g}")
+
+
 class RampBusy(ValueError):
     """A sea-state change while a sea-state ramp is under way (the server answers 409)."""
 
@@ -261,9 +271,8 @@ class Simulation:
             if mode not in fault_modes_of(target):
                 raise ValueError(f"fault mode for {target}: must be one of {', '.join(fault_modes_of(target))}, "
                                  f"got {mode!r}")
-            if mode == "loss" and not 0.0 < magnitude <= 1.0:
-                raise ValueError(f"fault magnitude: the share of thrust lost, in the allowed range (0, 1], "
-                                 f"got {magnitude:g}")
+            if mode == "loss":
+                check_loss(magnitude, "fault magnitude")
             self.actuators.set_fault(THRUSTERS.index(target), mode, magnitude)
         elif target in RUDDERS:
             if mode not in fault_modes_of(target):
@@ -445,8 +454,8 @@ def _check_item(sim: Simulation, kind: str, p: dict) -> dict:
         mag = p.get("magnitude", 0.0)
         if not (isinstance(mag, int | float) and math.isfinite(mag) and -1e3 <= mag <= 1e3):
             raise ValueError("magnitude: must be a number (allowed range [-1000, 1000])")
-        if mode == "loss" and not 0.0 < mag <= 1.0:
-            raise ValueError(f"magnitude: the share of thrust lost, in the allowed range (0, 1], got {mag:g}")
+        if mode == "loss":
+            check_loss(mag, "magnitude")
         if target not in THRUSTERS + RUDDERS:
             sim.sensors.by_name(target)          # NotFitted (409) for a sensor this vessel does not have
         return {"target": target, "mode": mode, "magnitude": float(mag)}

@@ -68,13 +68,14 @@ class Watch {
   }
 }
 
-async function command(sid, type, body = {}) {
-  const r = await post(`/api/sessions/${encodeURIComponent(sid)}/commands/${type}`, body, { token });
-  return r && r.result;
+// The whole reply ({result, step, t, mode}); command() when only the result matters.
+async function commandReply(sid, type, body = {}) {
+  return post(`/api/sessions/${encodeURIComponent(sid)}/commands/${type}`, body, { token });
 }
 
-async function commandAt(sid, type, body = {}) {
-  return post(`/api/sessions/${encodeURIComponent(sid)}/commands/${type}`, body, { token });
+async function command(sid, type, body = {}) {
+  const r = await commandReply(sid, type, body);
+  return r && r.result;
 }
 
 // ------------------------------------------------------------------ the grid
@@ -234,7 +235,7 @@ $('sel-control').addEventListener('click', async () => {
   if (!w) return;
   const holder = w.holder === 'instructor' ? 'trainee' : 'instructor';
   try {
-    const r = await commandAt(w.id, 'control', { holder });
+    const r = await commandReply(w.id, 'control', { holder });
     w.holder = r?.result?.holder ?? holder;
     w.holderAt = r?.t ?? w.holderAt;
     render(w);
