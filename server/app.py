@@ -63,9 +63,21 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                   "kind": "scenario"} for n, s in cat.scenarios.items()]
     scenarios += [{"name": b["name"], "description": "", "default": False, "valid": False, "kind": b["kind"],
                    "file": b["file"], "error": b["error"]} for b in cat.invalid]
-    svc = Services(settings=settings, engine=engine, presets=PresetStore(settings.presets_file, settings.max_presets),
+    recorder = None
+    if settings.record:
+        from server.store import Recorder, database_url
+        recorder = Recorder(database_url(settings.data_dir, settings.database_url))
+        n = recorder.close_interrupted()
+        if n:
+            log.warning("recording: %d sessions of an earlier run ended without being closed (marked ended)", n)
+    engine.recorder = recorder
+    presets = PresetStore(settings.presets_file, settings.max_presets, db=recorder.db if recorder else None)
+    svc = Services(settings=settings, engine=engine, presets=presets,
                    helper=helper, thesis=ThesisRuns(helper), scenarios=scenarios, invalid=cat.invalid)
     svc.metrics = metrics.registry(engine, lambda: svc.viewer)
+    if recorder is not None:
+        from server.recording import Replays
+        svc.replays = Replays(recorder, engine)
     good, bad = exercise_catalog()
     for b in bad:
         log.error("skipped invalid exercise file %s", b["error"])
@@ -92,6 +104,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 svc.viewer.stop()
             helper.stop()
             await engine.stop()
+            if svc.replays is not None:
+                svc.replays.close()
+            if recorder is not None:
+                await recorder.flush()
+                await asyncio.to_thread(recorder.close)
 
     app = FastAPI(title="Cybership II DP console", version="0.1.0", lifespan=lifespan,
                   description="Sessions of the DP simulator, streamed over websockets; see docs/architecture.md.")
@@ -100,7 +117,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_exception_handler(StarletteHTTPException, http_error)
     app.add_exception_handler(RequestValidationError, request_validation_error)
     app.add_middleware(RequestGuard, hosts=allowed_hosts(settings.host, settings.allow_host),
-                       origins=settings.allow_origin, max_body=settings.max_body)
+                       origins=settings.allow_origin, max_body=settings.max_body,
+                       large={"/api/recordings/import": settings.max_import})
     for router in ROUTERS:
         app.include_router(router, responses=ERROR_RESPONSES)
 

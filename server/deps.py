@@ -41,6 +41,7 @@ class Services:
     exercise_list: list = None            # GET /api/exercises: the valid ones and the invalid files
     viewer: Any = None                    # server.viewer.HullView while the 3D view runs
     metrics: Any = None                   # the prometheus-client registry of GET /metrics
+    replays: Any = None                   # server.recording.Replays: recorded sessions (None: not recording)
 
     def is_instructor(self, token: str | None) -> bool:
         mine = self.settings.instructor_token

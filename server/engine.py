@@ -22,6 +22,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import functools
+import hashlib
 import hmac
 import logging
 import multiprocessing as mp
@@ -200,6 +201,7 @@ class Engine:
         self.degraded: dict[int, str] = {}     # worker index -> why, while it is being replaced
         self._supervisor: asyncio.Task | None = None
         self._quick_failures: dict[int, int] = {}
+        self.recorder = None     # server.store.Recorder: the recording database (None: not recorded)
 
     # ------------------------------------------------------------------ life cycle
     async def start(self) -> None:
@@ -217,6 +219,9 @@ class Engine:
 
     async def stop(self) -> None:
         self.stopping = True
+        if self.recorder is not None:
+            for rec in self.sessions.values():
+                self.recorder.end(rec.id, rec.step, "the server stopped")
         if self._supervisor is not None:
             self._supervisor.cancel()
         for w in self.workers:
@@ -353,6 +358,8 @@ class Engine:
         if self.sessions.pop(rec.id, None) is None:
             return
         rec.worker.sessions.discard(rec.id)
+        if self.recorder is not None:
+            self.recorder.end(rec.id, rec.step, why)
         for c in list(rec.clients.values()):
             c.close_session(why)
 
@@ -378,6 +385,8 @@ class Engine:
                 rec = self.sessions.get(sid)
                 if rec is not None and rec.worker is w:
                     rec.step = max(rec.step, step)
+                    if self.recorder is not None:
+                        self.recorder.seen(sid, rec.step)
         elif kind == "checkpoint":
             self._on_checkpoint(w, payload)
         elif kind == "stats":
@@ -397,6 +406,8 @@ class Engine:
             text = log_entry(entry)
             rec.log.append(text)
             rec.log_bytes += len(text)
+            if self.recorder is not None:
+                self.recorder.event(sid, rec.log_count - 1, text, entry)
             cmd = entry["command"]
             kind = cmd.get("type")
             if kind == "session" and rec.head is None:
@@ -430,6 +441,8 @@ class Engine:
         if rec is None or rec.worker is not w:
             return
         rec.checkpoint = ck
+        if self.recorder is not None:
+            self.recorder.checkpoint(rec.id, ck["step"], ck["events"], ck["blob"])
         if len(rec.log) > LOG_KEEP:
             self._trim(rec)
 
@@ -526,8 +539,22 @@ class Engine:
             raise
         rec.info = info
         self.counters["sessions_created"] += 1
+        if self.recorder is not None:
+            self._record_session(rec, info)
+            await self.recorder.flush()        # the recording exists before the client knows the session
         log.info("session %s created: scenario %s, seed %d, worker %d", sid, scenario, seed, w.index)
         return rec
+
+    def _record_session(self, rec: SessionRecord, info: dict) -> None:
+        from sim.config import catalog
+        scen = catalog().scenarios.get(rec.scenario)
+        self.recorder.session({
+            "id": rec.id, "scenario": rec.scenario, "seed": rec.seed, "exercise": rec.exercise,
+            "trainee": rec.trainee, "head": orjson.dumps(rec.head).decode() if rec.head else "{}",
+            "started_at": time.time(), "vessel": scen.vessel if scen is not None else None,
+            "twin": orjson.dumps(rec.twin).decode() if rec.twin is not None else None,
+            "token_hash": hashlib.sha256(rec.token.encode()).hexdigest(), "origin": "live",
+            "last_step": rec.step, "dt": scen.simulation.dt if scen is not None else None})
 
     async def delete(self, sid: str) -> bool:
         """Remove a session; False when it is already gone (a concurrent delete, the reaper, a worker exit)."""
@@ -535,6 +562,8 @@ class Engine:
         if rec is None:
             return False
         rec.worker.sessions.discard(sid)
+        if self.recorder is not None:
+            self.recorder.end(sid, rec.step, "deleted")
         self.counters["frames_sent"] += rec.frames_sent
         self.counters["frames_dropped"] += rec.frames_dropped
         for c in list(rec.clients.values()):
@@ -600,6 +629,8 @@ class Engine:
         fut = self.submit(rec.worker, "command", sid=rec.id, cmd=cmd, by="instructor" if instructor else "trainee")
         rec.in_flight += 1
         fut.add_done_callback(functools.partial(self._command_done, rec))
+        if self.recorder is not None:       # answered once its log entries are committed (server/store.py)
+            return self.recorder.durable(fut)
         return fut
 
     def _command_done(self, rec: SessionRecord, fut: asyncio.Future) -> None:

@@ -63,11 +63,13 @@ def origin_allowed(origin: str | None, host: str | None, allowed: list[str] | tu
 
 
 class RequestGuard:
-    def __init__(self, app, hosts: tuple[str, ...], origins: list[str], max_body: int):
+    def __init__(self, app, hosts: tuple[str, ...], origins: list[str], max_body: int,
+                 large: dict[str, int] | None = None):
         self.app = app
         self.hosts = hosts
         self.origins = list(origins)
         self.max_body = max_body
+        self.large = dict(large or {})       # path -> its own body limit (an imported recording)
 
     async def __call__(self, scope, receive, send):
         if scope["type"] not in ("http", "websocket"):
@@ -89,9 +91,10 @@ class RequestGuard:
             return await _refuse(scope, receive, send, 403,
                                  f"Origin: {origin} may not write here (only pages of this server; start it "
                                  "with --allow-origin to add one)")
+        max_body = self.large.get(scope["path"], self.max_body)
         declared = headers.get("content-length")
-        if declared is not None and declared.isdigit() and int(declared) > self.max_body:
-            return await _refuse(scope, receive, send, 413, _too_large(int(declared), self.max_body))
+        if declared is not None and declared.isdigit() and int(declared) > max_body:
+            return await _refuse(scope, receive, send, 413, _too_large(int(declared), max_body))
         has_body = (declared not in (None, "0")) or "chunked" in headers.get("transfer-encoding", "")
         ctype = headers.get("content-type", "").split(";")[0].strip().lower()
         if has_body and ctype not in JSON_TYPES:
@@ -104,8 +107,8 @@ class RequestGuard:
                 return                                  # the client went away
             body += msg.get("body", b"")
             more = msg.get("more_body", False)
-            if len(body) > self.max_body:
-                return await _refuse(scope, receive, send, 413, _too_large(len(body), self.max_body))
+            if len(body) > max_body:
+                return await _refuse(scope, receive, send, 413, _too_large(len(body), max_body))
         if body and ctype not in JSON_TYPES:
             return await _refuse(scope, receive, send, 415,
                                  f"Content-Type: {ctype or 'missing'}: request bodies must be application/json")

@@ -89,6 +89,12 @@ class EngineCollector(Collector):
             for s in stats:
                 cpu.add_metric([f"worker{s['index']}"], s["cpu"])
         yield cpu
+        rc = e.recorder
+        if rc is not None:
+            yield _counter("dp_record_commits", "Transactions committed by the recording database's writer.",
+                           rc.commits)
+            yield _counter("dp_record_rows", "Writes (log entries, checkpoints, sessions) committed.", rc.rows)
+            yield _counter("dp_record_errors", "Recording writes that failed (the sessions went on).", rc.errors)
         viewer = self.viewer()
         if viewer is not None:
             yield _gauge("dp_viser_clients", "Browsers connected to the 3D view.", viewer.client_count())

@@ -82,8 +82,9 @@ def _check_value(where: str, v: object, p: dict | None, ranges: bool) -> object:
 
 
 class PresetStore:
-    def __init__(self, path: Path | None = None, max_presets: int = 100):
+    def __init__(self, path: Path | None = None, max_presets: int = 100, db=None):
         self.path = path
+        self.db = db if path is None else None     # the recording database (server/store.py), without a file
         self.max_presets = max_presets
         self.builtin: frozenset[str] = frozenset()     # the DP system's preset names, once a worker reports them
         self.lock = threading.Lock()
@@ -96,6 +97,15 @@ class PresetStore:
             except (ValueError, KeyError, TypeError, CommandError) as err:
                 log.warning("ignoring the presets file %s: %s", path, getattr(err, "message", err))
                 self.presets = {}
+        if self.db is not None:
+            from server.store import presets as table
+            with self.db.connect() as conn:
+                for name, data in conn.execute(table.select().with_only_columns(table.c.name, table.c.data)):
+                    try:
+                        p = json.loads(data)
+                        self.presets[name] = {"gains": check_gain_set(p["gains"], None), "owner": p.get("owner")}
+                    except (ValueError, KeyError, TypeError, CommandError) as err:
+                        log.warning("ignoring the stored preset %r: %s", name, getattr(err, "message", err))
 
     def page(self, offset: int = 0, limit: int = 100) -> tuple[list[dict], int]:
         names = sorted(self.presets)
@@ -148,6 +158,16 @@ class PresetStore:
             self._write()
 
     def _write(self) -> None:
+        if self.db is not None:
+            import time
+
+            from server.store import presets as table
+            with self.db.begin() as conn:          # the whole set in one transaction, as the file is replaced
+                conn.execute(table.delete())
+                if self.presets:
+                    conn.execute(table.insert(), [{"name": n, "data": json.dumps(p), "updated_at": time.time()}
+                                                  for n, p in sorted(self.presets.items())])
+            return
         if self.path is None:
             return
         self.path.parent.mkdir(parents=True, exist_ok=True)

@@ -50,7 +50,16 @@ class Settings(BaseSettings):
                                                             "clients or commands (0 = never)")
     config_dir: Path | None = Field(None, description="take vessels/ and scenarios/ from this directory instead "
                                                       "of config/")
-    presets_file: Path | None = Field(None, description="keep saved gain presets in this JSON file")
+    presets_file: Path | None = Field(None, description="keep saved gain presets in this JSON file (default: in the "
+                                                        "recording database)")
+    data_dir: Path = Field(Path("data"), description="directory of the recording database (recordings.db, SQLite "
+                                                     "in WAL mode): sessions, commands, checkpoints, presets")
+    database_url: str | None = Field(None, max_length=2000,
+                                     description="record into this database instead (SQLAlchemy URL, e.g. "
+                                                 "postgresql+psycopg://user@host/db)")
+    max_import: int = Field(64 * 1024 * 1024, ge=1024, le=1 << 30,
+                            description="largest recording file POST /api/recordings/import takes [bytes] (413 beyond)")
+    record: CliImplicitFlag[bool] = Field(True, description="record every session (--no-record: do not)")
     max_presets: int = Field(100, ge=0, le=10_000, description="most user presets kept (409 beyond)")
     max_body: int = Field(64 * 1024, ge=1024, le=16 * 1024 * 1024,
                           description="largest REST request body [bytes] (413 beyond)")

@@ -1,5 +1,5 @@
 """The API's routers, one per resource (docs/architecture.md "Server API")."""
-from server.routes import commands, instructor, presets, sessions, stream, system, twin
+from server.routes import commands, instructor, presets, recordings, sessions, stream, system, twin
 
 ROUTERS = [sessions.router, commands.router, stream.router, twin.router, presets.router, system.router,
-           instructor.router]
+           instructor.router, recordings.router]

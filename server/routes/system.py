@@ -34,6 +34,9 @@ class Health(BaseModel):
     dp: bool = Field(description="the DP system is part of this build")
     worker_detail: list[WorkerHealth]
     invalid_config: list[str] = Field(description="configuration files skipped at start (GET /api/scenarios)")
+    recording: str = Field("off", description="the recording database: off, sqlite, postgresql ...")
+    recording_error: str | None = Field(None, description="a recording write failed within the last minute "
+                                                          "(the sessions go on; not recorded meanwhile)")
 
 
 class Hull(BaseModel):
@@ -85,7 +88,9 @@ async def health(svc: ServicesDep) -> Health:
     alive = sum(1 for w in h["workers"] if w["alive"])
     body = Health(ok=h["ok"], status="ok" if h["ok"] else "degraded", degraded=h["degraded"], workers=alive,
                   sessions=len(engine.sessions), dp=engine.dp_available, worker_detail=h["workers"],
-                  invalid_config=[b["error"] for b in svc.invalid])
+                  invalid_config=[b["error"] for b in svc.invalid],
+                  recording=engine.recorder.kind if engine.recorder is not None else "off",
+                  recording_error=engine.recorder.health if engine.recorder is not None else None)
     if not body.ok:
         return JSONResponse(body.model_dump(), status_code=503)
     return body
