@@ -269,7 +269,11 @@ class Recorder:
         """Wait until everything queued so far is committed."""
         loop = asyncio.get_running_loop()
         fut = loop.create_future()
-        self.when_done(self._seq, lambda: fut.done() or fut.set_result(None), loop)
+        def done() -> None:
+            if not fut.done():
+                fut.set_result(None)
+        # Called from the writer thread: hand it to the loop.
+        self.when_done(self._seq, lambda: loop.is_closed() or loop.call_soon_threadsafe(done), loop)
         await fut
 
     def durable(self, fut: asyncio.Future) -> asyncio.Future:

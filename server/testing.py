@@ -108,3 +108,91 @@ class ServerProcess:
 
     def __exit__(self, *exc) -> None:
         self.stop()
+
+
+PG_BIN = Path(os.environ.get("DP_PG_BIN", "/usr/lib/postgresql/15/bin"))
+
+
+def free_port() -> int:
+    import socket
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class PostgresServer:
+    """A throw-away PostgreSQL server in a temporary directory on a free port (Debian's postgresql-15), for
+    the recording database's tests and bench/storage.py. initdb refuses to run as root, so as root the
+    server runs as the `postgres` user (runuser).
+
+        with PostgresServer() as pg:
+            url = pg.new_database()      # postgresql+psycopg://postgres@127.0.0.1:PORT/dbN
+    """
+
+    def __init__(self):
+        self.dir: Path | None = None
+        self.port = 0
+        self._n = 0
+
+    @staticmethod
+    def missing() -> str | None:
+        """Why no server can be started here (None: it can)."""
+        for tool in ("initdb", "pg_ctl"):
+            if not (PG_BIN / tool).exists():
+                return f"PostgreSQL is not installed ({PG_BIN / tool} is missing; apt-get install postgresql-15)"
+        if os.geteuid() == 0:
+            import pwd
+            try:
+                pwd.getpwnam("postgres")
+            except KeyError:
+                return "running as root and there is no postgres user to run initdb as"
+        return None
+
+    def _run(self, *args: str) -> None:
+        pre = ["runuser", "-u", "postgres", "--"] if os.geteuid() == 0 else []
+        p = subprocess.run([*pre, *args], capture_output=True, text=True, timeout=120)
+        if p.returncode != 0:
+            raise RuntimeError(f"{' '.join(args[:2])} failed: {p.stdout}{p.stderr}")
+
+    def start(self) -> PostgresServer:
+        self.dir = Path(tempfile.mkdtemp(prefix="dp-pg-"))
+        if os.geteuid() == 0:
+            import pwd
+            pw = pwd.getpwnam("postgres")
+            os.chown(self.dir, pw.pw_uid, pw.pw_gid)
+        data = self.dir / "data"
+        self._run(str(PG_BIN / "initdb"), "-D", str(data), "-U", "postgres", "--auth=trust", "-E", "UTF8",
+                  "--no-sync")
+        self.port = free_port()
+        opts = f"-p {self.port} -k {self.dir} -c listen_addresses=127.0.0.1"
+        self._run(str(PG_BIN / "pg_ctl"), "-D", str(data), "-o", opts, "-l", str(self.dir / "log"), "-w", "start")
+        return self
+
+    def url(self, db: str = "postgres") -> str:
+        return f"postgresql+psycopg://postgres@127.0.0.1:{self.port}/{db}"
+
+    def new_database(self) -> str:
+        import psycopg
+        self._n += 1
+        name = f"db{self._n}"
+        with psycopg.connect(f"host=127.0.0.1 port={self.port} user=postgres dbname=postgres",
+                             autocommit=True) as conn:
+            conn.execute(f"CREATE DATABASE {name}")
+        return self.url(name)
+
+    def stop(self) -> None:
+        if self.dir is None:
+            return
+        try:
+            self._run(str(PG_BIN / "pg_ctl"), "-D", str(self.dir / "data"), "-m", "immediate", "-w", "stop")
+        except Exception:
+            pass
+        import shutil
+        shutil.rmtree(self.dir, ignore_errors=True)
+        self.dir = None
+
+    def __enter__(self) -> PostgresServer:
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
