@@ -8,7 +8,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 PIP := $(VENV)/bin/pip
 
-.PHONY: run test lint fuzz soak install install-test web chromium experiments bench clean
+.PHONY: run test lint fuzz soak install install-test web chromium postgresql kill-test experiments bench clean
 
 $(VENV)/.installed: pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -22,7 +22,7 @@ $(VENV)/.installed-test: $(VENV)/.installed pyproject.toml
 
 install: $(VENV)/.installed web
 
-install-test: $(VENV)/.installed-test web chromium
+install-test: $(VENV)/.installed-test web chromium postgresql
 
 # Third-party browser code comes from npm, pinned by web/package-lock.json, served locally.
 web:
@@ -36,6 +36,17 @@ chromium:
 	@command -v chromium >/dev/null 2>&1 || { \
 	  echo "installing Debian chromium for the browser tests"; \
 	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; }
+
+# Debian's PostgreSQL server binaries: tests/test_recording.py runs on PostgreSQL too (a throw-away server in a
+# tmp dir, started by the test; no service is set up).
+postgresql:
+	@test -x /usr/lib/postgresql/15/bin/initdb || { \
+	  echo "installing Debian postgresql-15 for the recording tests"; \
+	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq postgresql-15 >/dev/null; }
+
+# The recording database's kill test at full length: 20 SIGKILLs mid-burst (5 in `make test`).
+kill-test: install-test
+	DP_KILL_RUNS=20 $(PY) -m pytest tests/test_recording_kill.py -s -o timeout=1200
 
 run: install
 	$(PY) -m server --host $(HOST) --port $(PORT)

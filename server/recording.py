@@ -174,7 +174,7 @@ class Replays:
 
     def last_step(self, rec: Recording) -> int:
         live = self.live_step(rec.id)
-        evs = max((e["step"] for e in rec.events), default=0)
+        evs = max((S.entry_end(e) for e in rec.events), default=0)
         return max(int(rec.row.get("last_step") or 0), live or 0, evs)
 
     def _blob(self, sid: str, step: int) -> bytes:

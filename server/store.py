@@ -148,6 +148,14 @@ def _upgrade_1_to_2(conn) -> None:
 UPGRADES = {1: _upgrade_1_to_2}
 
 
+def entry_end(e: dict) -> int:
+    """The last step an entry vouches for: a single-step command is logged where it starts, n steps before."""
+    c = e["command"]
+    if c.get("type") == "step" and e["result"].get("ok", True):
+        return int(e["step"]) + int(c.get("n", 1))
+    return int(e["step"])
+
+
 class StoreError(RuntimeError):
     pass
 
@@ -403,6 +411,9 @@ class Recorder:
                                 .where(sessions.c.ended_at.is_(None))).all()
             for sid, seen, started in rows:
                 last = conn.execute(select(func.max(events.c.step)).where(events.c.session_id == sid)).scalar() or 0
+                for (entry,) in conn.execute(select(events.c.entry).where(events.c.session_id == sid,
+                                                                         events.c.type == "step")):
+                    last = max(last, entry_end(orjson.loads(entry)))
                 ck = conn.execute(select(func.max(checkpoints.c.step))
                                   .where(checkpoints.c.session_id == sid)).scalar() or 0
                 conn.execute(sessions.update().where(sessions.c.id == sid)
