@@ -35,10 +35,15 @@ class ServerProcess:
         self.url = ""
         self.proc: subprocess.Popen | None = None
         self.log_path = Path(tempfile.mkstemp(prefix="dpserver-", suffix=".log")[1])
+        self.data_dir: str | None = None
         self._lines: list[str] = []
 
     def start(self) -> ServerProcess:
         cmd = [sys.executable, *self.launcher, "--port", str(self.port), "--log-level", "warning", *self.args]
+        if not {"--data-dir", "--database-url", "--no-record"} & set(self.args):
+            if self.data_dir is None:        # a recording database of its own, kept over restarts
+                self.data_dir = tempfile.mkdtemp(prefix="dpserver-data-")
+            cmd += ["--data-dir", self.data_dir]
         if "--viser-port" not in self.args and "--no-viser" not in self.args:
             cmd += ["--viser-port", "0"]
         env = {**os.environ, "PYTHONUNBUFFERED": "1"}

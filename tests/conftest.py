@@ -7,6 +7,9 @@
 """
 from __future__ import annotations
 
+import os
+import tempfile
+
 import httpx
 import pytest
 from browser import VIEW, launch
@@ -14,6 +17,9 @@ from browser import VIEW, launch
 from server.testing import ServerProcess
 
 DEFAULT_SERVER_ARGS = ["--workers", "1", "--no-viser"]
+# The recording database of an app made in this process goes to a temporary directory, never ./data
+# (a server subprocess gets one of its own: server/testing.py).
+os.environ.setdefault("DP_DATA_DIR", tempfile.mkdtemp(prefix="dp-test-data-"))
 
 
 @pytest.fixture(scope="module")

@@ -91,7 +91,9 @@ function rowOf(w) {
   if (!tr) {
     tr = el('tr', { 'data-session': w.id, onclick: () => select(w.id) },
       ...['trainee', 'what', 'mode', 'pos', 'hdg', 'alarms', 'last', 'holder'].map((c) => el('td', { class: c })),
-      el('td', { class: 'open' }, el('a', { href: `./?session=${encodeURIComponent(w.id)}&watch=1`, target: '_blank', rel: 'noopener', text: 'watch ↗', onclick: (e) => e.stopPropagation() })));
+      el('td', { class: 'open' }, el('a', { href: `./?session=${encodeURIComponent(w.id)}&watch=1`, target: '_blank', rel: 'noopener', text: 'watch ↗', onclick: (e) => e.stopPropagation() }),
+        ' ', el('a', { href: `./?replay=${encodeURIComponent(w.id)}`, target: '_blank', rel: 'noopener', text: 'replay ↗', onclick: (e) => e.stopPropagation() }),
+        ' ', el('a', { href: `debrief.html?id=${encodeURIComponent(w.id)}`, target: '_blank', rel: 'noopener', 'data-debrief': w.id, text: 'debrief ↗', onclick: (e) => e.stopPropagation() })));
     $('sessions').tBodies[0].append(tr);
   }
   return tr;
@@ -362,6 +364,24 @@ $('ex-start').addEventListener('click', async () => {
   } catch (e) { err.textContent = e.detail || String(e); }
 });
 
+// ------------------------------------------------------------------ recorded sessions (server/store.py)
+async function loadRecordings() {
+  const body = $('recordings')?.tBodies[0];
+  if (!body) return;
+  let list;
+  try { list = await get('/api/recordings?limit=50', { token }); } catch (e) {
+    $('rec-err').textContent = e.detail || String(e);
+    return;
+  }
+  $('rec-err').textContent = '';
+  body.replaceChildren(...list.map((r) => el('tr', { 'data-recording': r.id },
+    el('td', { text: r.trainee || '—' }), el('td', { text: r.exercise || r.scenario }),
+    el('td', { class: 'num-out', text: fmtTime(r.duration_s) }),
+    el('td', { text: r.running ? 'running' : (r.origin && r.origin.startsWith('import') ? 'imported' : 'ended') }),
+    el('td', {}, el('a', { href: `./?replay=${encodeURIComponent(r.id)}`, target: '_blank', rel: 'noopener', text: 'replay ↗' }), ' ',
+      el('a', { href: `debrief.html?id=${encodeURIComponent(r.id)}`, target: '_blank', rel: 'noopener', text: 'debrief ↗' })))));
+}
+
 // ------------------------------------------------------------------ sign in
 async function signIn(t) {
   try {
@@ -400,6 +420,8 @@ async function start() {
   await Promise.all([loadFaults(), loadExercises()]);
   await poll();
   setInterval(poll, 1000);
+  loadRecordings();
+  setInterval(loadRecordings, 10000);
 }
 
 window.dpInstructor = { watches, select: (id) => select(id) };   // for tests and the browser console

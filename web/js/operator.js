@@ -4,6 +4,7 @@
 
 import { get } from './api.js';
 import { boot } from './boot.js';
+import { bootReplay } from './replay.js';
 import { message } from './chrome.js';
 import { AlarmList } from './alarms.js';
 import { Compass } from './compass.js';
@@ -21,7 +22,9 @@ const MODE_NAMES = {
 };
 const JOY_FULL = [4.0, 1.5, 1.0];   // N, N, N m: bar full scale for commanded/achieved τ
 
-const link = boot({ rate: 20 });
+// ?replay=ID: a recorded session, played from the server's recomputed frames (replay.js), read-only.
+const replayId = new URLSearchParams(location.search).get('replay');
+const link = replayId ? bootReplay(replayId) : boot({ rate: 20 });
 window.dpLink = link;                // for tests and the browser console
 
 // ------------------------------------------------------------------ instruments
