@@ -83,8 +83,8 @@ def test_a_version_1_database_opens_and_is_upgraded(db_url):
     entries = [{"step": 0, "t": 0.0, "command": head, "result": {"ok": True}},
                {"step": 40, "t": 0.8, "command": {"type": "mode", "mode": "nonsense"},
                 "result": {"ok": False, "status": 409, "error": "mode: refused"}},
-               {"step": 75, "t": 1.5, "command": {"type": "actuators", "omega": [3.0, 3.0, 0.0], "delta_deg": [0.0, 0.0]},
-                "result": {"ok": True, "value": {}}},
+               {"step": 75, "t": 1.5, "command": {"type": "actuators", "omega": [3.0, 3.0, 0.0],
+                                                  "delta_deg": [0.0, 0.0]}, "result": {"ok": True, "value": {}}},
                {"step": 90, "t": 1.8, "command": {"type": "pause"}, "result": {"ok": True, "value": {}}}]
     with old.begin() as conn:
         for ddl in S.V1_DDL:

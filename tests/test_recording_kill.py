@@ -110,4 +110,5 @@ def test_sigkill_during_a_burst_loses_no_acknowledged_command(tmp_path):
             assert end == offline, f"run {run}: the frame at step {last} differs from a replay from the seed"
     finally:
         srv.stop()
-    print(f"{RUNS} kills, {sum(acks)} acknowledged commands checked; restart {sum(restarts) / len(restarts):.2f} s mean, {max(restarts):.2f} s max")
+    print(f"{RUNS} kills, {sum(acks)} acknowledged commands checked; restart {sum(restarts) / len(restarts):.2f} s "
+          f"mean, {max(restarts):.2f} s max")
