@@ -85,6 +85,7 @@ class Replays:
         self.pool = ThreadPoolExecutor(REPLAY_THREADS, thread_name_prefix="replay")
         self._recs: OrderedDict[str, Recording] = OrderedDict()
         self._cursors: OrderedDict[str, Cursor] = OrderedDict()
+        self._debriefs: OrderedDict[str, DebriefRun] = OrderedDict()
         self._lock = threading.Lock()
 
     def close(self) -> None:
@@ -263,33 +264,37 @@ class Replays:
         return {"last_step": last, "dt": rec.dt, "frames": out}
 
     # ------------------------------------------------------------------ debrief
-    def debrief(self, sid: str, limits: dict | None = None, force: bool = False) -> dict:
+    def debrief(self, sid: str) -> dict:
         rec = self._load(sid)
-        lim = {**DEFAULT_LIMITS, **(limits or {})}
         last = self.last_step(rec)
-        if not force and lim == DEFAULT_LIMITS:
-            with self.db.connect() as conn:
-                r = conn.execute(select(S.results.c.n_events, S.results.c.last_step, S.results.c.data)
-                                 .where(S.results.c.session_id == sid)).first()
-            if r is not None and r[0] == len(rec.events) and r[1] == last:
-                return orjson.loads(r[2])
-        out = compute_debrief(rec, last, lim)
-        if lim == DEFAULT_LIMITS:
-            data = orjson.dumps(out).decode()
-            alarm_rows = [{"session_id": sid, "idx": i, "key": a["key"][:200], "severity": a["severity"],
-                           "text": a["text"], "t_on": a["t_on"], "t_off": a["t_off"], "ack_t": a["ack_t"],
-                           "reaction_s": a["reaction_s"]} for i, a in enumerate(out["alarms"])]
+        with self.db.connect() as conn:
+            r = conn.execute(select(S.results.c.n_events, S.results.c.last_step, S.results.c.data)
+                             .where(S.results.c.session_id == sid)).first()
+        if r is not None and r[0] == len(rec.events) and r[1] == last:
+            return orjson.loads(r[2])
+        run = self._debriefs.get(sid)
+        if run is None or run.step > last:
+            run = DebriefRun(rec, debrief_limits(rec.head))
+        self._debriefs[sid] = run
+        self._debriefs.move_to_end(sid)
+        while len(self._debriefs) > CURSORS:
+            self._debriefs.popitem(last=False)
+        run.advance(rec.events, last)
+        out = run.result(rec)
+        data = orjson.dumps(out).decode()
+        alarm_rows = [{"session_id": sid, "idx": i, "key": a["key"][:200], "severity": a["severity"],
+                       "text": a["text"], "t_on": a["t_on"], "t_off": a["t_off"], "ack_t": a["ack_t"],
+                       "reaction_s": a["reaction_s"]} for i, a in enumerate(out["alarms"])]
+        n = len(rec.events)
 
-            n = len(rec.events)
-
-            def save(conn, sid=sid, n=n, data=data, rows=alarm_rows):
-                conn.execute(S.results.delete().where(S.results.c.session_id == sid))
-                conn.execute(S.results.insert().values(session_id=sid, n_events=n, last_step=last, data=data,
-                                                       computed_at=time.time()))
-                conn.execute(S.alarms.delete().where(S.alarms.c.session_id == sid))
-                if rows:
-                    conn.execute(S.alarms.insert(), rows)
-            self.rc.call(save)
+        def save(conn, sid=sid, n=n, data=data, rows=alarm_rows):
+            conn.execute(S.results.delete().where(S.results.c.session_id == sid))
+            conn.execute(S.results.insert().values(session_id=sid, n_events=n, last_step=last, data=data,
+                                                   computed_at=time.time()))
+            conn.execute(S.alarms.delete().where(S.alarms.c.session_id == sid))
+            if rows:
+                conn.execute(S.alarms.insert(), rows)
+        self.rc.call(save)
         return out
 
     # ------------------------------------------------------------------ export / import
@@ -377,122 +382,159 @@ def parse_export(data: bytes) -> dict:
     return doc
 
 
-def compute_debrief(rec: Recording, last: int, lim: dict) -> dict:
-    """One replay of the whole recording from its seed, followed step by step (see the module doc)."""
-    from sim.twin import froude_factors
-    sim, dp, reason = start(rec.head)
-    sim_a = getattr(sim, "a", sim)            # a twin is judged on run A
-    dp_a = dp.both[0] if hasattr(dp, "both") else dp
-    progress = None
-    if rec.head.get("exercise") is not None:
-        from sim.exercise import Progress
-        progress = Progress(rec.head["exercise"])
-    evs = rec.events
-    cmd_times = [(e["t"], e["command"]["type"], e["command"].get("key")) for e in evs[1:]
-                 if e["result"].get("ok", True) and e["command"]["type"] not in ("subscribe",)]
-    dt = sim_a.dt
-    mode_time: dict[str, float] = {}
-    max_dev = max_hdg = 0.0
-    t_max_dev = t_max_hdg = None
-    beyond = {"warn_m": 0.0, "alarm_m": 0.0, "heading_warn_deg": 0.0, "heading_alarm_deg": 0.0}
-    active: dict[str, dict] = {}
-    alarm_log: list[dict] = []
-    trace: list[list[float]] = []
-    every = max(1, round(1.0 / dt))           # the plots: one sample per simulated second
-    names = list(sim_a.snapshot()["actuators"])
-    j = 1
-    while True:
-        k = j
-        while k < len(evs) and evs[k]["step"] <= sim.step_count:
-            k += 1
-        if k > j:
-            run_to(sim, dp, reason, evs[j:k], sim.step_count)
-            for e in evs[j:k]:       # as Session.operator_action: an accepted command, not an ack
-                if progress is not None and e["command"]["type"] not in ("ack", "subscribe", "control", "message") \
-                        and e["result"].get("ok", True):
-                    progress.command(e["t"])
-            j = k
-        if sim.step_count >= last:
-            break
-        sim.step()
-        t = sim_a.t
-        mode = getattr(dp_a, "mode", "standby") if dp_a is not None else "standby"
-        mode_time[mode] = mode_time.get(mode, 0.0) + dt
-        sp = _setpoint_of(dp_a) if dp_a is not None else None
-        dev = hdg = None
-        current: dict[str, tuple[str, str]] = {}
-        if sp is not None and mode in AUTO_MODES:
-            x = sim_a.x
-            if mode == "auto_position":
-                dev = math.hypot(x[0] - sp[0], x[1] - sp[1])
-                if dev > max_dev:
-                    max_dev, t_max_dev = dev, t
-                if dev > lim["warn_m"]:
-                    beyond["warn_m"] += dt
-                if dev > lim["alarm_m"]:
-                    beyond["alarm_m"] += dt
-                    current["pos-dev"] = ("alarm", f"Position deviation over {lim['alarm_m']:g} m")
-                elif dev > lim["warn_m"]:
-                    current["pos-dev"] = ("warning", f"Position deviation over {lim['warn_m']:g} m")
-            hdg = abs(math.degrees((x[2] - sp[2] + math.pi) % (2 * math.pi) - math.pi))
-            if hdg > max_hdg:
-                max_hdg, t_max_hdg = hdg, t
-            if hdg > lim["heading_warn_deg"]:
-                beyond["heading_warn_deg"] += dt
-            if hdg > lim["heading_alarm_deg"]:
-                beyond["heading_alarm_deg"] += dt
-                current["hdg-dev"] = ("alarm", f"Heading deviation over {lim['heading_alarm_deg']:g}°")
-            elif hdg > lim["heading_warn_deg"]:
-                current["hdg-dev"] = ("warning", f"Heading deviation over {lim['heading_warn_deg']:g}°")
-        if progress is not None and dp_a is not None:
-            progress.after_step(t, sim_a.x, sp, mode)
-        acts = sim_a.actuators
-        for i, name in enumerate(names):
-            if acts.tripped[i]:
-                current[f"trip-{name}"] = ("alarm", f"{name.capitalize()} thruster tripped")
-            if i < 2 and acts.rudder_stuck[i]:
-                current[f"stuck-{name}"] = ("alarm", f"{name.capitalize()} rudder stuck")
-        for a in (getattr(dp_a, "alarms", None) or []):
-            current[f"gnc:{a}"] = ("warning", a)
-        for key, (sev, txt) in current.items():
-            if key not in active:
-                active[key] = {"key": key, "severity": sev, "text": txt, "t_on": t, "t_off": None,
-                               "ack_t": None, "reaction_s": None, "reaction": None}
-                alarm_log.append(active[key])
-            elif sev == "alarm" and active[key]["severity"] != "alarm":
-                active[key]["severity"], active[key]["text"] = sev, txt
-        for key in [k2 for k2 in active if k2 not in current]:
-            active.pop(key)["t_off"] = t
-        if sim.step_count % every == 0:
-            trace.append([round(t, 3), dev if dev is not None else None, hdg, float(sum(sim_a.energy)), mode])
-    # The operator's reactions: the acknowledgement of the alarm's key, the first command after its onset.
-    for a in alarm_log:
-        a["ack_t"] = next((ct for ct, kind, key in cmd_times if kind == "ack" and key == a["key"]
-                           and ct >= a["t_on"]), None)
-        first = next(((ct, kind) for ct, kind, _ in cmd_times if kind not in ("ack",) and kind not in
-                      ("pause", "resume", "speed", "step") and ct >= a["t_on"]), None)
-        if first is not None:
-            a["reaction_s"], a["reaction"] = first[0] - a["t_on"], first[1]
-    f = froude_factors(sim_a.vessel.scale)
-    e_model = float(sum(sim_a.energy))
-    report = progress.report(sim_a.t) if progress is not None else None
-    return {
-        "id": rec.id, "scenario": rec.row["scenario"], "seed": rec.row["seed"], "trainee": rec.row.get("trainee"),
-        "exercise": rec.row.get("exercise"), "started_at": rec.row.get("started_at"),
-        "ended_at": rec.row.get("ended_at"), "duration_s": sim_a.t, "last_step": sim.step_count, "limits": lim,
-        "mode_time_s": mode_time, "max_position_dev_m": max_dev, "t_max_position_dev": t_max_dev,
-        "max_heading_dev_deg": max_hdg, "t_max_heading_dev": t_max_hdg,
-        "time_beyond_s": {"position_warning": beyond["warn_m"], "position_alarm": beyond["alarm_m"],
-                          "heading_warning": beyond["heading_warn_deg"], "heading_alarm": beyond["heading_alarm_deg"]},
-        "alarms": alarm_log,
-        "energy": {"model_J": e_model, "model_Wh": e_model / 3600.0, "full_scale_J": e_model * f["energy"],
-                   "full_scale_kWh": e_model * f["energy"] / 3.6e6, "scale": f["scale"],
-                   "energy_factor": f["energy"], "power_factor": f["power"],
-                   "full_scale_duration_s": sim_a.t * f["time"]},
-        "objectives": report["objectives"] if report else [],
-        "commands": len([e for e in evs[1:] if e["command"]["type"] not in NOT_SIMULATION]),
-        "trace": {"columns": ["t", "position_dev_m", "heading_dev_deg", "energy_J", "mode"], "rows": trace},
-    }
+def debrief_limits(head: dict) -> dict:
+    """The warning and alarm limits a session is judged by: its exercise's (sim/exercise.py objectives: the alarm
+    at the limit, the warning at half of it), else the console's defaults (web/js/operator.js limits)."""
+    lim = dict(DEFAULT_LIMITS)
+    o = (head.get("exercise") or {}).get("objectives") or {}
+    if o.get("alarm_radius_m"):
+        lim["alarm_m"], lim["warn_m"] = float(o["alarm_radius_m"]), float(o["alarm_radius_m"]) / 2
+    if o.get("heading_limit_deg"):
+        h = float(o["heading_limit_deg"])
+        lim["heading_alarm_deg"], lim["heading_warn_deg"] = h, h / 2
+    return lim
+
+
+class DebriefRun:
+    """One replay of a recording from its seed, followed step by step (see the module doc); `advance` goes on
+    from where it stopped, so a running session's debrief costs only the steps since the last one."""
+
+    def __init__(self, rec: Recording, lim: dict):
+        self.lim = lim
+        self.sim, self.dp, self.reason = start(rec.head)
+        self.sim_a = getattr(self.sim, "a", self.sim)            # a twin is judged on run A
+        self.dp_a = self.dp.both[0] if hasattr(self.dp, "both") else self.dp
+        self.progress = None
+        if rec.head.get("exercise") is not None:
+            from sim.exercise import Progress
+            self.progress = Progress(rec.head["exercise"])
+        self.j = 1
+        self.mode_time: dict[str, float] = {}
+        self.max_dev = self.max_hdg = 0.0
+        self.t_max_dev = self.t_max_hdg = None
+        self.beyond = {"warn_m": 0.0, "alarm_m": 0.0, "heading_warn_deg": 0.0, "heading_alarm_deg": 0.0}
+        self.active: dict[str, dict] = {}
+        self.alarm_log: list[dict] = []
+        self.trace: list[list] = []
+        self.every = max(1, round(1.0 / self.sim_a.dt))        # the plots: one sample per simulated second
+        self.names = list(self.sim_a.snapshot()["actuators"])
+
+    @property
+    def step(self) -> int:
+        return self.sim.step_count
+
+    def advance(self, evs: list[dict], last: int) -> None:
+        sim, sim_a, dp_a, lim, dt = self.sim, self.sim_a, self.dp_a, self.lim, self.sim_a.dt
+        while True:
+            k = self.j
+            while k < len(evs) and evs[k]["step"] <= sim.step_count:
+                k += 1
+            if k > self.j:
+                run_to(sim, self.dp, self.reason, evs[self.j:k], sim.step_count)
+                for e in evs[self.j:k]:       # as Session.operator_action: an accepted command, not an ack
+                    if self.progress is not None and e["result"].get("ok", True) and \
+                            e["command"]["type"] not in ("ack", "subscribe", "control", "message"):
+                        self.progress.command(e["t"])
+                self.j = k
+            if sim.step_count >= last:
+                return
+            sim.step()
+            t = sim_a.t
+            mode = getattr(dp_a, "mode", "standby") if dp_a is not None else "standby"
+            self.mode_time[mode] = self.mode_time.get(mode, 0.0) + dt
+            sp = _setpoint_of(dp_a) if dp_a is not None else None
+            dev = hdg = None
+            current: dict[str, tuple[str, str]] = {}
+            if sp is not None and mode in AUTO_MODES:
+                x = sim_a.x
+                if mode == "auto_position":
+                    dev = math.hypot(x[0] - sp[0], x[1] - sp[1])
+                    if dev > self.max_dev:
+                        self.max_dev, self.t_max_dev = dev, t
+                    if dev > lim["warn_m"]:
+                        self.beyond["warn_m"] += dt
+                    if dev > lim["alarm_m"]:
+                        self.beyond["alarm_m"] += dt
+                        current["pos-dev"] = ("alarm", f"Position deviation over {lim['alarm_m']:g} m")
+                    elif dev > lim["warn_m"]:
+                        current["pos-dev"] = ("warning", f"Position deviation over {lim['warn_m']:g} m")
+                hdg = abs(math.degrees((x[2] - sp[2] + math.pi) % (2 * math.pi) - math.pi))
+                if hdg > self.max_hdg:
+                    self.max_hdg, self.t_max_hdg = hdg, t
+                if hdg > lim["heading_warn_deg"]:
+                    self.beyond["heading_warn_deg"] += dt
+                if hdg > lim["heading_alarm_deg"]:
+                    self.beyond["heading_alarm_deg"] += dt
+                    current["hdg-dev"] = ("alarm", f"Heading deviation over {lim['heading_alarm_deg']:g}°")
+                elif hdg > lim["heading_warn_deg"]:
+                    current["hdg-dev"] = ("warning", f"Heading deviation over {lim['heading_warn_deg']:g}°")
+            if self.progress is not None and dp_a is not None:
+                self.progress.after_step(t, sim_a.x, sp, mode)
+            acts = sim_a.actuators
+            for i, name in enumerate(self.names):
+                if acts.tripped[i]:
+                    current[f"trip-{name}"] = ("alarm", f"{name.capitalize()} thruster tripped")
+                if i < 2 and acts.rudder_stuck[i]:
+                    current[f"stuck-{name}"] = ("alarm", f"{name.capitalize()} rudder stuck")
+            for a in (getattr(dp_a, "alarms", None) or []):
+                current[f"gnc:{a}"] = ("warning", a)
+            for key, (sev, txt) in current.items():
+                if key not in self.active:
+                    self.active[key] = {"key": key, "severity": sev, "text": txt, "t_on": t, "t_off": None,
+                                        "ack_t": None, "reaction_s": None, "reaction": None}
+                    self.alarm_log.append(self.active[key])
+                elif sev == "alarm" and self.active[key]["severity"] != "alarm":
+                    self.active[key]["severity"], self.active[key]["text"] = sev, txt
+            for key in [k2 for k2 in self.active if k2 not in current]:
+                self.active.pop(key)["t_off"] = t
+            if sim.step_count % self.every == 0:
+                self.trace.append([round(t, 3), dev, hdg, float(sum(sim_a.energy)), mode])
+
+    def result(self, rec: Recording) -> dict:
+        from sim.twin import froude_factors
+        evs, sim_a = rec.events, self.sim_a
+        cmd_times = [(e["t"], e["command"]["type"], e["command"].get("key")) for e in evs[1:]
+                     if e["result"].get("ok", True) and e["command"]["type"] != "subscribe"]
+        # The operator's reactions: the acknowledgement of the alarm's key, the first command after its onset.
+        alarms = []
+        for a0 in self.alarm_log:
+            a = dict(a0)
+            a["ack_t"] = next((ct for ct, kind, key in cmd_times if kind == "ack" and key == a["key"]
+                               and ct >= a["t_on"]), None)
+            first = next(((ct, kind) for ct, kind, _ in cmd_times if kind not in
+                          ("ack", "pause", "resume", "speed", "step") and ct >= a["t_on"]), None)
+            if first is not None:
+                a["reaction_s"], a["reaction"] = first[0] - a["t_on"], first[1]
+            alarms.append(a)
+        f = froude_factors(sim_a.vessel.scale)
+        e_model = float(sum(sim_a.energy))
+        report = self.progress.report(sim_a.t) if self.progress is not None else None
+        b = self.beyond
+        return {
+            "id": rec.id, "scenario": rec.row["scenario"], "seed": rec.row["seed"],
+            "trainee": rec.row.get("trainee"), "exercise": rec.row.get("exercise"),
+            "started_at": rec.row.get("started_at"), "ended_at": rec.row.get("ended_at"), "duration_s": sim_a.t,
+            "last_step": self.sim.step_count, "limits": self.lim, "mode_time_s": dict(self.mode_time),
+            "max_position_dev_m": self.max_dev, "t_max_position_dev": self.t_max_dev,
+            "max_heading_dev_deg": self.max_hdg, "t_max_heading_dev": self.t_max_hdg,
+            "time_beyond_s": {"position_warning": b["warn_m"], "position_alarm": b["alarm_m"],
+                              "heading_warning": b["heading_warn_deg"], "heading_alarm": b["heading_alarm_deg"]},
+            "alarms": alarms,
+            "energy": {"model_J": e_model, "model_Wh": e_model / 3600.0, "full_scale_J": e_model * f["energy"],
+                       "full_scale_kWh": e_model * f["energy"] / 3.6e6, "scale": f["scale"],
+                       "energy_factor": f["energy"], "power_factor": f["power"],
+                       "full_scale_duration_s": sim_a.t * f["time"]},
+            "objectives": report["objectives"] if report else [],
+            "commands": len([e for e in evs[1:] if e["command"]["type"] not in NOT_SIMULATION]),
+            "trace": {"columns": ["t", "position_dev_m", "heading_dev_deg", "energy_J", "mode"],
+                      "rows": list(self.trace)},
+        }
+
+
+def compute_debrief(rec: Recording, last: int, lim: dict | None = None) -> dict:
+    run = DebriefRun(rec, lim or debrief_limits(rec.head))
+    run.advance(rec.events, last)
+    return run.result(rec)
 
 
 def debrief_csv(d: dict) -> str:

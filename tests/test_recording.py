@@ -341,3 +341,29 @@ def test_debrief_figures_by_hand(srv):
     assert d["trainee"] == "Ada" and len(d["trace"]["rows"]) == 300 * dt // 1
     assert csv.status_code == 200 and csv.headers["content-type"].startswith("text/csv")
     assert "Port thruster tripped,alarm,2.02" in csv.text
+
+
+def test_a_growing_debrief_equals_a_fresh_one_and_takes_the_exercise_limits(srv):
+    """The debrief of a running session goes on from where it stopped; the figures equal those of the same
+    recording debriefed from scratch (its imported copy). An exercise's objectives set the limits."""
+    with httpx.Client(base_url=srv.url, timeout=60) as c:
+        s = c.post("/api/sessions", json={"exercise": "drift-off", "trainee": "Bo"}).json()
+        sid, tok = s["id"], s["control_token"]
+        h = {"X-Control-Token": tok}
+        at = _cmd(c, sid, tok, "pause")["step"]
+        _cmd(c, sid, tok, "step", {"n": 200 - at})
+        first = c.get(f"/api/recordings/{sid}/debrief", headers=h).json()
+        _cmd(c, sid, tok, "joystick", {"surge": 0.2, "sway": 0.1, "yaw": 0.0})
+        _cmd(c, sid, tok, "step", {"n": 150})
+        grown = c.get(f"/api/recordings/{sid}/debrief", headers=h).json()
+        exp = c.get(f"/api/recordings/{sid}/export", headers=h)
+        new = c.post("/api/recordings/import", content=exp.content,
+                     headers={**INSTR, "Content-Type": "application/json"}).json()["id"]
+        fresh = c.get(f"/api/recordings/{new}/debrief", headers=INSTR).json()
+    assert first["last_step"] == 200 and grown["last_step"] == fresh["last_step"] == 350
+    assert grown["limits"]["alarm_m"] == 0.5 and grown["limits"]["warn_m"] == 0.25
+    assert grown["objectives"] and grown["objectives"][0]["key"] == "radius"
+    for k in ("id", "ended_at", "started_at"):
+        grown.pop(k)
+        fresh.pop(k)
+    assert grown == fresh

@@ -122,33 +122,22 @@ async def get_frames(sid: str, svc: ServicesDep, token: Token, step: Step = 0,
     return Response(_json(await rp.run(rp.frames, sid, step, count, stride)), media_type="application/json")
 
 
-Lim = Annotated[float | None, Query(gt=0.0, le=1000.0)]
-
-
-def _limits(warn_m, alarm_m, heading_warn_deg, heading_alarm_deg) -> dict:
-    return {k: v for k, v in (("warn_m", warn_m), ("alarm_m", alarm_m), ("heading_warn_deg", heading_warn_deg),
-                              ("heading_alarm_deg", heading_alarm_deg)) if v is not None}
-
-
-@router.get("/{sid}/debrief", responses=responses(401, 403, 404, 422, 503))
-async def get_debrief(sid: str, svc: ServicesDep, token: Token, warn_m: Lim = None, alarm_m: Lim = None,
-                      heading_warn_deg: Lim = None, heading_alarm_deg: Lim = None) -> dict[str, Any]:
-    """Time in each mode, the largest deviations and the time beyond the warning and alarm limits (default
-    0.15 / 0.3 m, 5 / 10°), every alarm with the operator's reaction, the energy at model and full scale,
-    the exercise's objectives, and a trace per simulated second: one replay of the whole session."""
+@router.get("/{sid}/debrief", responses=responses(401, 403, 404, 503))
+async def get_debrief(sid: str, svc: ServicesDep, token: Token) -> dict[str, Any]:
+    """Time in each mode, the largest deviations and the time beyond the warning and alarm limits (the
+    exercise's objectives: the alarm at its limit, the warning at half of it; else the console's 0.15 / 0.3 m,
+    5 / 10°), every alarm with the operator's reaction, the energy at model and full scale, the exercise's
+    objectives, and a trace per simulated second: one replay of the session (continued as it grows)."""
     await _readable(svc, sid, token)
     rp = _replays(svc)
-    lim = _limits(warn_m, alarm_m, heading_warn_deg, heading_alarm_deg)
-    return Response(_json(await rp.run(rp.debrief, sid, lim)), media_type="application/json")
+    return Response(_json(await rp.run(rp.debrief, sid)), media_type="application/json")
 
 
-@router.get("/{sid}/debrief.csv", responses={200: {"content": {"text/csv": {}}}, **responses(401, 403, 404, 422,
-                                                                                               503)})
-async def get_debrief_csv(sid: str, svc: ServicesDep, token: Token, warn_m: Lim = None, alarm_m: Lim = None,
-                          heading_warn_deg: Lim = None, heading_alarm_deg: Lim = None) -> Response:
+@router.get("/{sid}/debrief.csv", responses={200: {"content": {"text/csv": {}}}, **responses(401, 403, 404, 503)})
+async def get_debrief_csv(sid: str, svc: ServicesDep, token: Token) -> Response:
     await _readable(svc, sid, token)
     rp = _replays(svc)
-    d = await rp.run(rp.debrief, sid, _limits(warn_m, alarm_m, heading_warn_deg, heading_alarm_deg))
+    d = await rp.run(rp.debrief, sid)
     return Response(debrief_csv(d), media_type="text/csv",
                     headers={"Content-Disposition": f'attachment; filename="debrief-{sid}.csv"'})
 
