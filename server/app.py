@@ -90,6 +90,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @contextlib.asynccontextmanager
     async def lifespan(app: FastAPI):
         await engine.start()
+        if svc.replays is not None and settings.worker_mode == "process":
+            svc.replays.start_process()           # replay and debrief compute off this process's GIL
         svc.presets.builtin = frozenset(engine.dp_presets)
         commands.GAIN_SCHEMA.update(engine.gain_schema or {})
         if settings.viser:

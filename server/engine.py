@@ -575,6 +575,8 @@ class Engine:
                 await self.request(rec.worker, "delete", sid=sid)
             except CommandError:
                 pass
+        if self.recorder is not None:
+            await self.recorder.flush()          # its recording says it ended before the answer does
         log.info("session %s deleted", sid)
         return True
 

@@ -53,6 +53,9 @@ class CommandError(Exception):
         self.status = status
         self.message = message
 
+    def __reduce__(self):            # raised in another process (the replay process) and pickled back
+        return (CommandError, (self.status, self.message))
+
 
 def validation_detail(err: ValidationError, model: type[BaseModel]) -> str:
     """"<field>: <message> (allowed range ...)" per error, joined by "; "."""

@@ -30,6 +30,7 @@ import threading
 import time
 from collections import OrderedDict
 from concurrent.futures import ThreadPoolExecutor
+from typing import Any
 
 import cloudpickle
 import orjson
@@ -86,16 +87,40 @@ class Replays:
         self._recs: OrderedDict[str, Recording] = OrderedDict()
         self._cursors: OrderedDict[str, Cursor] = OrderedDict()
         self._debriefs: OrderedDict[str, DebriefRun] = OrderedDict()
+        self.live: dict[str, int | None] = {}
+        self.proc = None                  # ProcessPoolExecutor of the replay process (start_process)
         self._lock = threading.Lock()
 
     def close(self) -> None:
         self.pool.shutdown(wait=False, cancel_futures=True)
+        if self.proc is not None:
+            self.proc.shutdown(wait=False, cancel_futures=True)
 
     async def run(self, fn, *args):
         return await asyncio.get_running_loop().run_in_executor(self.pool, fn, *args)
 
+    def start_process(self) -> None:
+        """Replay in a process of its own: a long debrief or seek then never holds this process's GIL (the
+        event loop's frames and commands of every live session)."""
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+        self.proc = ProcessPoolExecutor(1, mp_context=mp.get_context("spawn"), initializer=_child_init,
+                                        initargs=(self.rc.url,))
+        self.proc.submit(_child_call, "ping", "", None)      # its imports now, not on the first request
+
+    async def compute(self, op: str, sid: str, *args) -> Any:
+        """op (frame, frames, debrief, debrief_csv, export, import) in the replay process (or this process's
+        replay thread without one); the answer as JSON bytes (text for the CSV)."""
+        live = self.live_step(sid) if sid else None
+        loop = asyncio.get_running_loop()
+        if self.proc is not None:
+            return await loop.run_in_executor(self.proc, _child_call, op, sid, live, *args)
+        return await loop.run_in_executor(self.pool, _do, self, op, sid, *args)
+
     # ------------------------------------------------------------------ listing
     def live_step(self, sid: str) -> int | None:
+        if sid in self.live:                       # the replay process: told by the web process with each call
+            return self.live[sid]
         rec = self.engine.sessions.get(sid) if self.engine is not None else None
         return rec.step if rec is not None else None
 
@@ -380,6 +405,34 @@ def parse_export(data: bytes) -> dict:
     if evs[0]["command"] != s["head"]:
         raise CommandError(422, "events.0: must be the head entry (the session's creation)")
     return doc
+
+
+_CHILD: Replays | None = None
+
+
+def _child_init(url: str) -> None:
+    global _CHILD
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_IGN)      # the web process stops it
+    _CHILD = Replays(S.Recorder(url))
+
+
+def _child_call(op: str, sid: str, live: int | None, *args):
+    if op == "ping":
+        return None
+    _CHILD.live = {sid: live} if sid else {}
+    return _do(_CHILD, op, sid, *args)
+
+
+def _do(rp: Replays, op: str, sid: str, *args):
+    if op == "import":
+        return orjson.dumps(rp.import_(*args))
+    if op == "debrief_csv":
+        return debrief_csv(rp.debrief(sid))
+    if op == "export":
+        return rp.export(sid)
+    out = {"frame": rp.frame, "frames": rp.frames, "debrief": rp.debrief}[op](sid, *args)
+    return orjson.dumps(out, option=orjson.OPT_SERIALIZE_NUMPY)
 
 
 def debrief_limits(head: dict) -> dict:

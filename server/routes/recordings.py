@@ -16,7 +16,7 @@ from pydantic import BaseModel, Field
 
 from server.deps import TOKEN_HEADER, Instructor, ServicesDep
 from server.errors import CommandError, responses
-from server.recording import FORMAT, FORMAT_VERSION, MAX_FRAMES, debrief_csv
+from server.recording import FORMAT, FORMAT_VERSION, MAX_FRAMES
 
 router = APIRouter(prefix="/api/recordings", tags=["recordings"])
 token_header = APIKeyHeader(name=TOKEN_HEADER, scheme_name="ControlToken", auto_error=False)
@@ -93,7 +93,7 @@ async def import_recording(request: Request, svc: ServicesDep, _: Instructor,
     not one, or does not replay here, is refused (422) and nothing is stored."""
     rp = _replays(svc)
     body = await request.body()
-    return await rp.run(rp.import_, body, name)
+    return Response(await rp.compute("import", "", body, name), status_code=201, media_type="application/json")
 
 
 @router.get("/{sid}", responses=responses(401, 403, 404, 503))
@@ -108,7 +108,7 @@ async def get_frame(sid: str, svc: ServicesDep, token: Token, step: Step = 0) ->
     for bit), from the nearest checkpoint."""
     await _readable(svc, sid, token)
     rp = _replays(svc)
-    return Response(_json(await rp.run(rp.frame, sid, step)), media_type="application/json")
+    return Response(await rp.compute("frame", sid, step), media_type="application/json")
 
 
 @router.get("/{sid}/frames", responses=responses(401, 403, 404, 422, 503))
@@ -119,7 +119,7 @@ async def get_frames(sid: str, svc: ServicesDep, token: Token, step: Step = 0,
     """`count` frames from `step` on, `stride` steps apart: what the replay view plays."""
     await _readable(svc, sid, token)
     rp = _replays(svc)
-    return Response(_json(await rp.run(rp.frames, sid, step, count, stride)), media_type="application/json")
+    return Response(await rp.compute("frames", sid, step, count, stride), media_type="application/json")
 
 
 @router.get("/{sid}/debrief", responses=responses(401, 403, 404, 503))
@@ -130,15 +130,14 @@ async def get_debrief(sid: str, svc: ServicesDep, token: Token) -> dict[str, Any
     objectives, and a trace per simulated second: one replay of the session (continued as it grows)."""
     await _readable(svc, sid, token)
     rp = _replays(svc)
-    return Response(_json(await rp.run(rp.debrief, sid)), media_type="application/json")
+    return Response(await rp.compute("debrief", sid), media_type="application/json")
 
 
 @router.get("/{sid}/debrief.csv", responses={200: {"content": {"text/csv": {}}}, **responses(401, 403, 404, 503)})
 async def get_debrief_csv(sid: str, svc: ServicesDep, token: Token) -> Response:
     await _readable(svc, sid, token)
     rp = _replays(svc)
-    d = await rp.run(rp.debrief, sid)
-    return Response(debrief_csv(d), media_type="text/csv",
+    return Response(await rp.compute("debrief_csv", sid), media_type="text/csv",
                     headers={"Content-Disposition": f'attachment; filename="debrief-{sid}.csv"'})
 
 
@@ -149,8 +148,7 @@ async def export_recording(sid: str, svc: ServicesDep, token: Token) -> Response
     of another server."""
     await _readable(svc, sid, token)
     rp = _replays(svc)
-    body = await rp.run(rp.export, sid)
-    return Response(body, media_type="application/json",
+    return Response(await rp.compute("export", sid), media_type="application/json",
                     headers={"Content-Disposition": f'attachment; filename="recording-{sid}.json"'})
 
 
