@@ -103,9 +103,10 @@ class Replays:
         """Replay in a process of its own: a long debrief or seek then never holds this process's GIL (the
         event loop's frames and commands of every live session)."""
         import multiprocessing as mp
+        import os
         from concurrent.futures import ProcessPoolExecutor
         self.proc = ProcessPoolExecutor(1, mp_context=mp.get_context("spawn"), initializer=_child_init,
-                                        initargs=(self.rc.url,))
+                                        initargs=(self.rc.url, os.getpid()))
         self.proc.submit(_child_call, "ping", "", None)      # its imports now, not on the first request
 
     async def compute(self, op: str, sid: str, *args) -> Any:
@@ -410,10 +411,17 @@ def parse_export(data: bytes) -> dict:
 _CHILD: Replays | None = None
 
 
-def _child_init(url: str) -> None:
+def _child_init(url: str, parent: int) -> None:
     global _CHILD
+    import os
     import signal
     signal.signal(signal.SIGINT, signal.SIG_IGN)      # the web process stops it
+
+    def orphaned(parent: int) -> None:                 # a SIGKILLed web process cannot: go with it
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(0)
+    threading.Thread(target=orphaned, args=(parent,), name="parent-watch", daemon=True).start()
     _CHILD = Replays(S.Recorder(url))
 
 
