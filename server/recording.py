@@ -5,7 +5,9 @@ A frame of a recording is recomputed, never stored: from the nearest checkpoint 
 are re-applied at their step indices (server/replay.py run_to), so it is the live run's frame bit for
 bit. A cursor per recording keeps the replayed state, so playing on costs only the steps between two
 frames; a seek costs at most CHECKPOINT_STEPS steps (~0.3 ms each) and one unpickling. All of it runs
-in one thread of its own (REPLAY_THREADS; so the cursors need no lock), never in the event loop's.
+in the replay process (`Replays.start_process`: one spawned process, so a long debrief never holds the web
+process's GIL) and there in one thread (so the cursors need no lock); without it (thread workers, tests), in
+one thread of the web process (REPLAY_THREADS), never in the event loop's.
 
 The debrief replays the whole session once (the same code) and follows, each step: the time in each
 mode, the position and heading deviation from the setpoint and the time beyond the warning and alarm
@@ -51,6 +53,9 @@ MAX_IMPORT_EVENTS = 1_000_000
 DEFAULT_LIMITS = {"warn_m": 0.15, "alarm_m": 0.3, "heading_warn_deg": 5.0, "heading_alarm_deg": 10.0}
 AUTO_MODES = ("auto_position", "auto_heading", "joystick_heading")
 REPLAY_THREADS = 1
+FRAMES_BUDGET_S = 2.0         # a frames request stops after this long with the frames it has (the view asks again)
+DEBRIEF_BUDGET_S = 4.0        # a debrief request computes this long at most; {complete: false} until it is done
+CHECKPOINT_COMMANDS = 100     # a checkpoint of our own after this many re-applied commands (gain sets cost ms each)
 
 
 class Recording:
@@ -231,9 +236,11 @@ class Replays:
             # before it (an imported recording has none), strictly before the live end (a command may still come
             # at that step).
             nxt = min(step, (cur.step // CHECKPOINT_STEPS + 1) * CHECKPOINT_STEPS)
+            i0 = cur.ev_i
             self._advance(rec, cur, nxt)
-            if nxt % CHECKPOINT_STEPS == 0 and nxt < limit and not any(
-                    nxt - CHECKPOINT_STEPS < c[0] <= nxt for c in rec.checkpoints):
+            many = cur.ev_i - max([i0] + [c[1] for c in rec.checkpoints if c[0] <= cur.step]) >= CHECKPOINT_COMMANDS
+            if nxt < limit and (many or nxt % CHECKPOINT_STEPS == 0 and not any(
+                    nxt - CHECKPOINT_STEPS < c[0] <= nxt for c in rec.checkpoints)):
                 self._save_checkpoint(rec, cur)
         if cur.step == step:
             self._advance(rec, cur, step)      # the commands of this very step
@@ -282,15 +289,16 @@ class Replays:
         last = self.last_step(rec)
         out = []
         s = min(step, last)
+        end = time.monotonic() + FRAMES_BUDGET_S
         for _ in range(count):
             out.append(self._frame(rec, self._cursor_at(rec, s)))
-            if s >= last:
+            if s >= last or time.monotonic() > end:      # fewer frames rather than a late answer
                 break
             s = min(last, s + stride)
         return {"last_step": last, "dt": rec.dt, "frames": out}
 
     # ------------------------------------------------------------------ debrief
-    def debrief(self, sid: str) -> dict:
+    def debrief(self, sid: str, budget: float = DEBRIEF_BUDGET_S) -> dict:
         rec = self._load(sid)
         last = self.last_step(rec)
         with self.db.connect() as conn:
@@ -305,8 +313,14 @@ class Replays:
         self._debriefs.move_to_end(sid)
         while len(self._debriefs) > CURSORS:
             self._debriefs.popitem(last=False)
-        run.advance(rec.events, last)
+        end = time.monotonic() + budget
+        while run.step < last and time.monotonic() < end:
+            run.advance(rec.events, min(last, run.step + 250))
         out = run.result(rec)
+        out["complete"] = run.step >= last
+        out["progress"] = run.step / last if last else 1.0
+        if not out["complete"]:            # asked again, it goes on from here
+            return out
         data = orjson.dumps(out).decode()
         alarm_rows = [{"session_id": sid, "idx": i, "key": a["key"][:200], "severity": a["severity"],
                        "text": a["text"], "t_on": a["t_on"], "t_off": a["t_off"], "ack_t": a["ack_t"],
@@ -595,7 +609,7 @@ class DebriefRun:
 def compute_debrief(rec: Recording, last: int, lim: dict | None = None) -> dict:
     run = DebriefRun(rec, lim or debrief_limits(rec.head))
     run.advance(rec.events, last)
-    return run.result(rec)
+    return {**run.result(rec), "complete": True, "progress": 1.0}
 
 
 def debrief_csv(d: dict) -> str:
@@ -605,6 +619,8 @@ def debrief_csv(d: dict) -> str:
     w = csv.writer(buf)
     w.writerow(["session", d["id"], "scenario", d["scenario"], "seed", d["seed"], "trainee", d["trainee"] or "",
                 "exercise", d["exercise"] or ""])
+    if not d.get("complete", True):
+        w.writerow(["complete", "false", "progress", f"{d['progress']:.3f}", "(ask again: the debrief goes on)"])
     w.writerow(["duration_s", f"{d['duration_s']:.2f}", "max_position_dev_m", f"{d['max_position_dev_m']:.4f}",
                 "max_heading_dev_deg", f"{d['max_heading_dev_deg']:.3f}"])
     for k, v in d["time_beyond_s"].items():

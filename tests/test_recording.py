@@ -328,7 +328,7 @@ def test_debrief_figures_by_hand(srv):
         live = c.get(f"/api/sessions/{sid}/state").json()
         d = c.get(f"/api/recordings/{sid}/debrief", headers={"X-Control-Token": tok}).json()
         csv = c.get(f"/api/recordings/{sid}/debrief.csv", headers=INSTR)
-    assert d["last_step"] == 300 and d["duration_s"] == pytest.approx(300 * dt)
+    assert d["complete"] and d["last_step"] == 300 and d["duration_s"] == pytest.approx(300 * dt)
     assert sum(d["mode_time_s"].values()) == pytest.approx(300 * dt) and set(d["mode_time_s"]) == {"standby"}
     trip = next(a for a in d["alarms"] if a["key"] == "trip-port")
     assert trip["t_on"] == pytest.approx(101 * dt) and trip["t_off"] is None and trip["severity"] == "alarm"

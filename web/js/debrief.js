@@ -110,7 +110,11 @@ async function main() {
   $('db-export').addEventListener('click', () => download(`/api/recordings/${encodeURIComponent(id)}/export`, `recording-${id}.json`).catch((e) => { $('db-err').textContent = String(e.message || e); }));
   $('db-print').addEventListener('click', () => window.print());
   try {
-    const d = await get(`/api/recordings/${encodeURIComponent(id)}/debrief`, { token, timeout: 120000 });
+    let d = await get(`/api/recordings/${encodeURIComponent(id)}/debrief`, { token, timeout: 60000 });
+    while (!d.complete) {            // a long session: the server computes a few seconds per request
+      $('db-info').textContent = `Computing the debrief: ${Math.round(100 * d.progress)} % of the session replayed…`;
+      d = await get(`/api/recordings/${encodeURIComponent(id)}/debrief`, { token, timeout: 60000 });
+    }
     render(d);
     if (conn) { conn.dataset.state = 'up'; conn.textContent = 'RECORDED'; }
     document.body.dataset.ready = '1';
