@@ -107,3 +107,28 @@ def test_unknown_coriolis_option_rejected(supply):
 def test_speed_without_data_rejected(supply):
     with pytest.raises(ValueError, match="U: "):
         UnifiedPlant.from_hydro(supply, U=3.0)
+
+
+@pytest.mark.parametrize("model", ["linear", "nonlinear"])
+def test_compiled_rhs_equals_the_matrix_form(supply, model):
+    """The kernel's scalar J(Θ)ν and C_RB(ν)ν against J (94) and the skew-symmetric C_RB of kinematics.py."""
+    from sim.plant.kinematics import coriolis, jacobian
+    p = UnifiedPlant.from_hydro(supply, coriolis_model=model)
+    rng = np.random.default_rng(3)
+    x = p.x.copy()
+    x[:12] = rng.normal(size=12) * [5, 5, 1, 0.2, 0.2, 3, 2, 1, 0.5, 0.1, 0.1, 0.1]
+    x[12:] = rng.normal(size=p.n_mem)
+    c = np.concatenate([rng.normal(size=6), p.c0[6:]])
+    want = np.concatenate([jacobian(x[:6]) @ x[6:12], p.F @ x + c])
+    if model == "nonlinear":
+        want[6:12] -= p.Minv @ (coriolis(p.pm.M_RB, x[6:12]) @ x[6:12])
+    assert np.allclose(p.rhs(x, c), want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
+
+
+def test_the_euler_singularity_is_refused_and_the_state_kept(supply):
+    p = UnifiedPlant.from_hydro(supply)
+    p.x[4] = math.radians(89.5)
+    before = p.x.copy()
+    with pytest.raises(ValueError, match=r"theta: 89\.5° is at the Euler singularity"):
+        p.step(np.zeros(6), np.zeros(6), 0.05)
+    assert np.array_equal(p.x, before) and p.t == 0.0

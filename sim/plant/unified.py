@@ -11,18 +11,21 @@ Forward speed, eqs. (134)-(137): Mν̇ + C_RB ν + Dν + μ + g(η) = τ_env + �
 angles and energy checks. The steady input τ̄ = C_RB ν̄ + D ν̄ holds u = U (Sec. 5.3): `tau_bar`.
 
 State x = [η (6), ν (6), χ (n)]; all linear terms are one precomputed matrix F, so one RHS is one
-(6+n)×(12+n) mat-vec plus the scalar kinematics. Fixed-step RK4, inputs held over a step.
+(6+n)×(12+n) mat-vec plus the scalar kinematics. Fixed-step RK4, inputs held over a step, in one
+compiled kernel (`_rk4`): in numpy the ~30 array operations of a step cost more than their arithmetic.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 from sim.hydro.data import HydroData
 from sim.hydro.identify import from_arrays
-from sim.plant.kinematics import coriolis, eta_dot
+from sim.plant.kinematics import THETA_MAX, coriolis
 
 
 def l_star() -> np.ndarray:
@@ -163,26 +166,75 @@ class UnifiedPlant:
     def rhs(self, x: np.ndarray, c: np.ndarray) -> np.ndarray:
         """ẋ for state x; c holds M⁻¹(τ + τ_env) in its first six rows and the constant χ drive."""
         xd = np.empty_like(x)
-        xd[:6] = eta_dot(x[:6].tolist(), x[6:12].tolist())
-        xd[6:] = self.F @ x + c
-        if self.nonlinear:
-            nu = x[6:12]
-            xd[6:12] -= self.Minv @ (coriolis(self.pm.M_RB, nu) @ nu)
+        if not _rhs(x, self.F, c, self.Minv, self.pm.M_RB, self.nonlinear, xd):
+            _singular(x[4])
         return xd
 
     def step(self, tau, tau_env, dt: float) -> None:
         """One RK4 step with τ and τ_env held (zero-order hold)."""
-        c = self.c0.copy()
-        c[:6] += self.Minv @ (np.asarray(tau, dtype=float) + np.asarray(tau_env, dtype=float))
-        x, f = self.x, self.rhs
-        k1 = f(x, c)
-        k2 = f(x + 0.5 * dt * k1, c)
-        k3 = f(x + 0.5 * dt * k2, c)
-        k4 = f(x + dt * k3, c)
-        self.x = x + (dt / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+        x = self.x.copy()
+        tau = np.asarray(tau, dtype=float) + np.asarray(tau_env, dtype=float)
+        if not _rk4(x, tau, self.F, self.c0, self.Minv, self.pm.M_RB, self.nonlinear, dt):
+            _singular(x[4])
+        self.x = x
         self.t += dt
 
     def energy(self) -> float:
         """½νᵀMν + ½ηᵀGη (Fossen (2005) eq. (139) plus the hydrostatic potential)."""
         nu, eta = self.nu, self.eta
         return 0.5 * float(nu @ self.pm.M @ nu) + 0.5 * float(eta @ self.pm.G @ eta)
+
+
+def _singular(theta: float):
+    raise ValueError(f"theta: {math.degrees(theta):.1f}° is at the Euler singularity (allowed range [-89, 89] deg)")
+
+
+@njit(cache=True)
+def _rhs(x, F, c, Minv, M_RB, nonlinear, out) -> bool:
+    """out = ẋ: η̇ = J(Θ)ν (94) on scalars, [ν̇; χ̇] = F x + c, minus M⁻¹C_RB(ν)ν when nonlinear.
+    False (out unset) at the Euler singularity |θ| > THETA_MAX, where T_Θ (93) does not exist."""
+    phi, theta, psi = x[3], x[4], x[5]
+    if abs(theta) > THETA_MAX:
+        return False
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    cp, sp = math.cos(psi), math.sin(psi)
+    u, v, w, p, q, r = x[6], x[7], x[8], x[9], x[10], x[11]
+    out[0] = cp * ct * u + (-sp * cf + cp * st * sf) * v + (sp * sf + cp * cf * st) * w
+    out[1] = sp * ct * u + (cp * cf + sp * st * sf) * v + (-cp * sf + sp * cf * st) * w
+    out[2] = -st * u + ct * sf * v + ct * cf * w
+    out[3] = p + (sf * q + cf * r) * st / ct
+    out[4] = cf * q - sf * r
+    out[5] = (sf * q + cf * r) / ct
+    out[6:] = F @ x + c
+    if nonlinear:
+        # C_RB(ν)ν = [ν₂ × a; ν₁ × a + ν₂ × b], a = M11ν₁ + M12ν₂, b = M21ν₁ + M22ν₂ (Fossen 2011, Thm 3.2)
+        nu = x[6:12]
+        m = M_RB @ nu
+        cn = np.empty(6)
+        cn[0] = q * m[2] - r * m[1]
+        cn[1] = r * m[0] - p * m[2]
+        cn[2] = p * m[1] - q * m[0]
+        cn[3] = v * m[2] - w * m[1] + q * m[5] - r * m[4]
+        cn[4] = w * m[0] - u * m[2] + r * m[3] - p * m[5]
+        cn[5] = u * m[1] - v * m[0] + p * m[4] - q * m[3]
+        out[6:12] -= Minv @ cn
+    return True
+
+
+@njit(cache=True)
+def _rk4(x, tau, F, c0, Minv, M_RB, nonlinear, dt) -> bool:
+    """x ← one classical RK4 step of ẋ = _rhs(x) in place, τ held; False at the Euler singularity."""
+    c = c0.copy()
+    c[:6] += Minv @ tau
+    k1, k2, k3, k4 = np.empty_like(x), np.empty_like(x), np.empty_like(x), np.empty_like(x)
+    if not _rhs(x, F, c, Minv, M_RB, nonlinear, k1):
+        return False
+    if not _rhs(x + 0.5 * dt * k1, F, c, Minv, M_RB, nonlinear, k2):
+        return False
+    if not _rhs(x + 0.5 * dt * k2, F, c, Minv, M_RB, nonlinear, k3):
+        return False
+    if not _rhs(x + dt * k3, F, c, Minv, M_RB, nonlinear, k4):
+        return False
+    x += (dt / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+    return True
