@@ -18,11 +18,8 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from sim.analysis.loops import PI_SURGE_SWAY, validate_gains
+from sim.config import F
 from sim.frames import S, rot, to_body, to_earth, wrap  # noqa: F401 (re-exported for callers)
-
-
-def _f(default, lo, hi, unit, desc):
-    return Field(default, ge=lo, le=hi, description=desc, json_schema_extra={"unit": unit})
 
 
 class ControllerGains(BaseModel):
@@ -31,31 +28,31 @@ class ControllerGains(BaseModel):
 
     synthesis: Literal["poles", "direct"] = Field(
         "poles", description="'poles': K from Ω, Λ, K_i, γ (5.55)-(5.64); 'direct': K_p, K_d, K_i given")
-    omega_x: float = _f(1.2, 0.05, 3.0, "rad/s", "closed-loop natural frequency Ω, surge (6.1)")
-    omega_y: float = _f(0.7, 0.05, 3.0, "rad/s", "closed-loop natural frequency Ω, sway (6.1)")
-    omega_psi: float = _f(0.8, 0.05, 3.0, "rad/s", "closed-loop natural frequency Ω, yaw (6.1)")
-    zeta_x: float = _f(1.0, 0.3, 2.0, "-", "relative damping Λ, surge (6.2)")
-    zeta_y: float = _f(1.0, 0.3, 2.0, "-", "relative damping Λ, sway (6.2)")
-    zeta_psi: float = _f(1.0, 0.3, 2.0, "-", "relative damping Λ, yaw (6.2)")
+    omega_x: float = F(1.2, 0.05, 3.0, "rad/s", "closed-loop natural frequency Ω, surge (6.1)")
+    omega_y: float = F(0.7, 0.05, 3.0, "rad/s", "closed-loop natural frequency Ω, sway (6.1)")
+    omega_psi: float = F(0.8, 0.05, 3.0, "rad/s", "closed-loop natural frequency Ω, yaw (6.1)")
+    zeta_x: float = F(1.0, 0.3, 2.0, "-", "relative damping Λ, surge (6.2)")
+    zeta_y: float = F(1.0, 0.3, 2.0, "-", "relative damping Λ, sway (6.2)")
+    zeta_psi: float = F(1.0, 0.3, 2.0, "-", "relative damping Λ, yaw (6.2)")
     ki_mode: Literal["fixed_ki", "fixed_kibar"] = Field(
         "fixed_ki", description="'fixed_ki': K_i as given (Ch. 6); 'fixed_kibar': K_i = M_a K̄_i (5.64)")
-    ki_x: float = _f(0.02, 0.0, 5.0, "N/(m s)", "integral gain K_i, surge (6.3); also used by 'direct'")
-    ki_y: float = _f(0.02, 0.0, 5.0, "N/(m s)", "integral gain K_i, sway (6.3)")
-    ki_psi: float = _f(0.02, 0.0, 5.0, "N m/(rad s)", "integral gain K_i, yaw (6.3)")
-    kibar_x: float = _f(0.0, 0.0, 5.0, "1/s^3", "normalised integral gain K̄_i, surge (5.64)")
-    kibar_y: float = _f(0.0, 0.0, 5.0, "1/s^3", "normalised integral gain K̄_i, sway (5.64)")
-    kibar_psi: float = _f(0.0, 0.0, 5.0, "1/s^3", "normalised integral gain K̄_i, yaw (5.64)")
-    kp_x: float = _f(0.5, 0.0, 1000.0, "N/m", "'direct' K_p, surge (7.53)")
-    kp_y: float = _f(0.8, 0.0, 1000.0, "N/m", "'direct' K_p, sway (7.53)")
-    kp_psi: float = _f(0.5, 0.0, 1000.0, "N m/rad", "'direct' K_p, yaw (7.53)")
-    kd_x: float = _f(8.0, 0.0, 1000.0, "N s/m", "'direct' K_d, surge (7.54)")
-    kd_y: float = _f(6.0, 0.0, 1000.0, "N s/m", "'direct' K_d, sway (7.54)")
-    kd_psi: float = _f(1.0, 0.0, 1000.0, "N m s/rad", "'direct' K_d, yaw (7.54)")
-    gamma_x: float = _f(0.0, 0.0, 3.0, "-", "acceleration feedback γ1: K_a11 = γ1 m11 (Table 6.1)")
-    gamma_y: float = _f(0.0, 0.0, 3.0, "-", "acceleration feedback γ2: K_a22 = γ2 m22")
-    t_f: float = _f(0.5, 0.05, 5.0, "s", "AFB low-pass time constant T_f (5.52)")
-    t_aw: float = _f(10.0, 0.1, 1000.0, "s", "anti-windup back-calculation time T_aw")
-    integral_limit: float = _f(0.5, 0.0, 1.0, "-", "integral force limit per DOF, fraction of thrust capacity")
+    ki_x: float = F(0.02, 0.0, 5.0, "N/(m s)", "integral gain K_i, surge (6.3); also used by 'direct'")
+    ki_y: float = F(0.02, 0.0, 5.0, "N/(m s)", "integral gain K_i, sway (6.3)")
+    ki_psi: float = F(0.02, 0.0, 5.0, "N m/(rad s)", "integral gain K_i, yaw (6.3)")
+    kibar_x: float = F(0.0, 0.0, 5.0, "1/s^3", "normalised integral gain K̄_i, surge (5.64)")
+    kibar_y: float = F(0.0, 0.0, 5.0, "1/s^3", "normalised integral gain K̄_i, sway (5.64)")
+    kibar_psi: float = F(0.0, 0.0, 5.0, "1/s^3", "normalised integral gain K̄_i, yaw (5.64)")
+    kp_x: float = F(0.5, 0.0, 1000.0, "N/m", "'direct' K_p, surge (7.53)")
+    kp_y: float = F(0.8, 0.0, 1000.0, "N/m", "'direct' K_p, sway (7.53)")
+    kp_psi: float = F(0.5, 0.0, 1000.0, "N m/rad", "'direct' K_p, yaw (7.53)")
+    kd_x: float = F(8.0, 0.0, 1000.0, "N s/m", "'direct' K_d, surge (7.54)")
+    kd_y: float = F(6.0, 0.0, 1000.0, "N s/m", "'direct' K_d, sway (7.54)")
+    kd_psi: float = F(1.0, 0.0, 1000.0, "N m s/rad", "'direct' K_d, yaw (7.54)")
+    gamma_x: float = F(0.0, 0.0, 3.0, "-", "acceleration feedback γ1: K_a11 = γ1 m11 (Table 6.1)")
+    gamma_y: float = F(0.0, 0.0, 3.0, "-", "acceleration feedback γ2: K_a22 = γ2 m22")
+    t_f: float = F(0.5, 0.05, 5.0, "s", "AFB low-pass time constant T_f (5.52)")
+    t_aw: float = F(10.0, 0.1, 1000.0, "s", "anti-windup back-calculation time T_aw")
+    integral_limit: float = F(0.5, 0.0, 1.0, "-", "integral force limit per DOF, fraction of thrust capacity")
     wind_feedforward: bool = Field(True, description="cancel the measured wind's load (anemometer, Sec. 2.6)")
 
 

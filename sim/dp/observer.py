@@ -21,7 +21,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 from scipy.linalg import expm
 
-from sim.config import Vessel
+from sim.config import F, Vessel
 from sim.dp.innovation import OK, REJECT, RESET, ChannelGate
 from sim.frames import TWO_PI, rot, wrap
 from sim.interfaces import Measurements
@@ -112,34 +112,30 @@ def lf_gains(m: float, d: float, omega_c: float, omega_o: float, zeta_o: float =
 
 # ------------------------------------------------------------------ gains (pydantic)
 
-def _f(default, lo, hi, unit, desc):
-    return Field(default, ge=lo, le=hi, description=desc, json_schema_extra={"unit": unit})
-
-
 class ObserverGains(BaseModel):
     """Live-tunable observer parameters (unit, default, allowed range in the schema)."""
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_assignment=True)
 
-    wave_period: float = _f(0.75, 0.2, 30.0, "s", "wave peak period T_p the notch is centred on (ω = 2π/T_p)")
-    zeta: float = _f(0.1, 0.01, 1.0, "-", "relative damping ζ of the wave model (4.98)")
-    delta: float = _f(10.0, 1.0, 100.0, "-", "notch damping δ ≥ 1: depth −20·p·log10(δ) dB at ω, p = 2 (4.101)")
-    cutoff_ratio: float = _f(0.1, 0.02, 10.0, "-", "LF cut-off ω_c/ω = k21/ω (4.101); the thesis asks ω_c ≥ ω "
+    wave_period: float = F(0.75, 0.2, 30.0, "s", "wave peak period T_p the notch is centred on (ω = 2π/T_p)")
+    zeta: float = F(0.1, 0.01, 1.0, "-", "relative damping ζ of the wave model (4.98)")
+    delta: float = F(10.0, 1.0, 100.0, "-", "notch damping δ ≥ 1: depth −20·p·log10(δ) dB at ω, p = 2 (4.101)")
+    cutoff_ratio: float = F(0.1, 0.02, 10.0, "-", "LF cut-off ω_c/ω = k21/ω (4.101); the thesis asks ω_c ≥ ω "
                                                    "(decisions.md)")
-    accel_cutoff_ratio: float = _f(0.5, 0.05, 10.0, "-", "accelerometer filter cut-off T_f⁻¹/ω (4.109 uses ω_c/ω; "
+    accel_cutoff_ratio: float = F(0.5, 0.05, 10.0, "-", "accelerometer filter cut-off T_f⁻¹/ω (4.109 uses ω_c/ω; "
                                                          "lower cuts the WF tail)")
-    accel_filter_order: int = _f(1, 1, 2, "-", "order of the accelerometer filter a_f: 1 = (4.76), 2 = two cascaded "
+    accel_filter_order: int = F(1, 1, 2, "-", "order of the accelerometer filter a_f: 1 = (4.76), 2 = two cascaded "
                                                "stages")
-    lf_bandwidth: float = _f(0.1, 0.02, 2.0, "rad/s", "bandwidth ω_o of the LF velocity/bias loop (sets K61, K31)")
-    bias_inv_time: float = _f(0.0, 0.0, 1.0, "1/s", "T_b⁻¹ of the bias model; 0 = pure integral action")
-    accel_weight: float = _f(0.95, 0.0, 0.95, "-", "K_a: 0 = model only, → 1 = accelerometer at LF (4.80); 1 leaves "
+    lf_bandwidth: float = F(0.1, 0.02, 2.0, "rad/s", "bandwidth ω_o of the LF velocity/bias loop (sets K61, K31)")
+    bias_inv_time: float = F(0.0, 0.0, 1.0, "1/s", "T_b⁻¹ of the bias model; 0 = pure integral action")
+    accel_weight: float = F(0.95, 0.0, 0.95, "-", "K_a: 0 = model only, → 1 = accelerometer at LF (4.80); 1 leaves "
                                                    "the bias unobservable")
-    recovery_time: float = _f(5.0, 0.0, 60.0, "s", "blend-in time of a returning position reference")
+    recovery_time: float = F(5.0, 0.0, 60.0, "s", "blend-in time of a returning position reference")
     latency_compensation: bool = Field(True, description="bring held position/heading samples to the control instant "
                                                          "(age × rate)")
-    gate_position: float = _f(0.25, 0.01, 100.0, "m", "innovation gate: a position sample farther from the prediction "
+    gate_position: float = F(0.25, 0.01, 100.0, "m", "innovation gate: a position sample farther from the prediction "
                                                       "is rejected")
-    gate_heading_deg: float = _f(10.0, 0.5, 90.0, "deg", "innovation gate on the heading")
-    reset_time: float = _f(2.0, 0.2, 60.0, "s", "rejection time after which a consistent reference re-initialises the "
+    gate_heading_deg: float = F(10.0, 0.5, 90.0, "deg", "innovation gate on the heading")
+    reset_time: float = F(2.0, 0.2, 60.0, "s", "rejection time after which a consistent reference re-initialises the "
                                                 "estimate")
     wave_filter: bool = Field(True, description="notch out wave-frequency motion (K11, K42, K53 on)")
     use_accel: bool = Field(True, description="use the IMU surge/sway accelerations (y3)")
@@ -148,9 +144,9 @@ class ObserverGains(BaseModel):
                                                        "axes, unstable at high rate of turn)")
     coriolis: bool = Field(True, description="model the Coriolis-centripetal force C(ν̂)ν̂ (2.63) at the estimated "
                                              "velocity")
-    rate_assist: float = _f(5.0, 0.0, 20.0, "1/s", "extra gyro gain on the part of the yaw-rate innovation beyond the "
+    rate_assist: float = F(5.0, 0.0, 20.0, "1/s", "extra gyro gain on the part of the yaw-rate innovation beyond the "
                                                   "dead zone; 0 = off (the linear observer of Ch. 4)")
-    rate_assist_deadzone_deg: float = _f(2.0, 0.1, 30.0, "deg/s", "yaw-rate innovation the linear observer is left to "
+    rate_assist_deadzone_deg: float = F(2.0, 0.1, 30.0, "deg/s", "yaw-rate innovation the linear observer is left to "
                                                                  "handle alone")
 
     @property
