@@ -235,3 +235,50 @@ def test_auto_position_at_speed_stops_ahead_without_turning_back():
     xs = np.array(xs)
     assert xs.max() - sp[0] < 0.3                    # at most a small overshoot past the stop point
     assert abs(xs[-1] - sp[0]) < 0.1 and abs(sim.x[1] - sp[1]) < 0.1
+
+
+class _BoxAllocator:
+    """Attainable set |τ_i| ≤ c_i, each axis clipped on its own: the direction share is max |τ_i|/c_i."""
+    def __init__(self, c):
+        self.c = np.asarray(c, dtype=float)
+
+    def allocate(self, tau):
+        from types import SimpleNamespace
+        return SimpleNamespace(tau=np.clip(tau, -self.c, self.c))
+
+
+def test_direction_share_of_a_box_is_the_largest_axis_share():
+    from sim.experiments.operator_stress import direction_share
+    c = np.array([6.0, 1.5, 1.2])
+    alloc = _BoxAllocator(c)
+    assert direction_share(alloc, np.array([3.0, 0.3, -0.3]), c) == pytest.approx(0.5, rel=2e-3)
+    assert direction_share(alloc, np.array([0.0, -3.0, 0.0]), c) == pytest.approx(2.0, rel=2e-3)
+    assert direction_share(alloc, np.zeros(3), c) == 0.0
+
+
+def test_direction_share_sees_sway_beside_yaw_beyond_the_attainable_set():
+    """Cybership II's rudder allocation: at share s the demand τ/s is attained and 1.05 τ/s is not; a
+    sway load of 62 % of the sway axis' capacity needs 70 % beside a yaw moment (11 % of the yaw axis')
+    of one sense and over 100 % beside the other (training #140's environment)."""
+    from sim.experiments.operator_stress import direction_share
+    sim, dp = _dp()
+    c = dp.capacity
+
+    def err(t):
+        return float(np.max(np.abs(dp.allocator.allocate(t).tau - t) / c))
+    for t in (np.array([0.0, 0.5, 0.0]), np.array([0.0, -0.5, 0.2]), np.array([1.0, 0.2, -0.1])):
+        s = direction_share(dp.allocator, t, c)
+        assert err(t / s) <= 1.1e-3 * float(np.max(np.abs(t / s) / c))
+        assert err(1.05 * t / s) > 0.01 * float(np.max(np.abs(t / s) / c))
+    shares = {(a, b): direction_share(dp.allocator, np.array([0.0, a * 0.62 * c[1], b * 0.11 * c[2]]), c)
+              for a in (1, -1) for b in (1, -1)}
+    assert shares[(1, 1)] > 1.0 and shares[(-1, -1)] > 1.0
+    assert shares[(1, -1)] < 0.75 and shares[(-1, 1)] < 0.75
+
+
+def test_a_sway_load_beside_a_yaw_moment_beyond_the_attainable_set_is_counted_apart():
+    """training #140: the sway load is 66 % and the yaw moment 11 % of their own axes' capacities, but
+    together they need about all of the capacity in their direction; the vessel holds position only by
+    letting its heading swing ±5°, so the script is not judged."""
+    r = run_script("training", 1, 140)
+    assert r["exceeds"] and "in the direction of its load" in r["exceeds"], r

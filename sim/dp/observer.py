@@ -333,6 +333,7 @@ class Observer:
         self._blend = np.zeros(3)        # measurement offset being blended out after a dropout
         self._blend_t = 0.0
         self._blend_T = 0.0
+        self._blend_s = 1.0              # s(t) of the last control period
         self._nu_dot = np.zeros(3)
         self.bias_limit = np.full(3, np.inf)    # a bias beyond this is dropped on a reset (DPSystem sets it)
         self.gate_pos = ChannelGate(self.gains.gate_position, self.gains.reset_time)
@@ -446,10 +447,18 @@ class Observer:
             d = np.array(y1) - yhat
             mask = np.array([ret_p] * 2 + [ret_h])
             self._blend = np.where(mask, d, self._blend)
-            self._blend_t, self._blend_T = 0.0, g.recovery_time
+            self._blend_t, self._blend_T, self._blend_s = 0.0, g.recovery_time, 1.0
         if self._blend_T > 0 and self._blend_t < self._blend_T:
             s = 0.5 * (1 + math.cos(math.pi * self._blend_t / self._blend_T))
             y1 = (np.array(y1) - self._blend * s).tolist()
+            # The estimate slides with the fed measurement, outside the observer's dynamics: fed through
+            # them, the dead-reckoning offset would read as a force and wind up the bias (1.6 N of
+            # phantom bias from a 0.35 m offset, which then drove the next dead reckoning off).
+            shift = (self._blend * (self._blend_s - s)).tolist()
+            xl[12] += shift[0]
+            xl[13] += shift[1]
+            xl[14] += shift[2]
+            self._blend_s = s
             self._blend_t += h
         # lost: the sensor said invalid (a dropout), not a rejection by the gate
         self._pos_lost = (self._pos_lost and not pos_ok) or not meas.position_valid

@@ -12,8 +12,11 @@ Auto position requested, then runs 120 s. Criteria (docs/experiments.md, "Operat
   - at most one estimate reset;
   - 120 s after the last Auto position request the vessel holds within 0.3 m and 5° of its
     setpoint with |r| < 1°/s (checked over the last 10 s).
-A script whose environment needs, over any 10 s, more than 80 % of the thrust capacity on an axis
-is counted apart, with the reason: the vessel is then swept away whatever the DP system does.
+A script whose environment needs, over any 10 s, more than 80 % of one axis' thrust capacity, or more
+than the thrust attainable in the direction of its load (surge, sway and yaw together), is counted
+apart, with the reason: the vessel is then swept away, or holds only by giving up heading, whatever the
+DP system does. A sway load beside a yaw moment can lie outside the attainable set although each is
+well inside its own axis' capacity.
 `--only N` replays script N of each scenario and prints its timeline.
 """
 from __future__ import annotations
@@ -37,7 +40,8 @@ FINAL_S = 120.0
 HOLD = {"position_m": 0.3, "heading_deg": 5.0, "rate_deg_s": 1.0, "window_s": 10.0}
 EST_LIMIT_M = 0.5
 OVERLOAD_S = 2.0       # beyond the capacity this long, on any axis: no DP system holds (counted apart)
-CAPACITY_SHARE = 0.8
+CAPACITY_SHARE = 0.8   # of one axis' capacity (the allocator's largest force on it, with what it gives on the others)
+DIRECTION_SHARE = 1.0  # of the attainable thrust in the load's direction: beyond it no DP system holds
 
 
 @dataclass
@@ -121,7 +125,7 @@ def run_script(scenario: str, seed: int, index: int, trace: bool = False) -> dic
     sim.gnc = dp
     t_auto, worst_est, worst_t, alarms, log = None, 0.0, 0.0, set(), []
     final: list[tuple] = []
-    env_sum, env_n, worst_env = np.zeros(3), 0, None
+    env_sum, env_signed, env_n, worst_env = np.zeros(3), np.zeros(3), 0, None
     over_t, overload = 0.0, None
     i = 0
     t_end = math.inf
@@ -149,17 +153,21 @@ def run_script(scenario: str, seed: int, index: int, trace: bool = False) -> dic
             if not math.isfinite(e) or e > worst_est:
                 worst_est, worst_t = e, sim.t
         alarms.update(dp.alarms)
-        load = np.abs(env_load(sim))       # body frame, like the capacity; 10 s block means
+        signed = env_load(sim)             # body frame, like the capacity; 10 s block means
+        load = np.abs(signed)
         env_sum += load
+        env_signed += signed
         over_t = over_t + sim.control_period if np.any(load > dp.capacity) else 0.0
         if over_t >= OVERLOAD_S - 1e-9 and overload is None:
             overload = (load / dp.capacity, load, sim.t)
         env_n += 1
         if env_n * sim.control_period >= 10.0:
             share = env_sum / env_n / dp.capacity
-            if worst_env is None or share.max() > worst_env[0].max():
-                worst_env = (share, env_sum / env_n, sim.t)
-            env_sum, env_n = np.zeros(3), 0
+            mean = env_signed / env_n
+            combined = direction_share(dp.allocator, -mean, dp.capacity)   # the thrust must give −load
+            if worst_env is None or _over(share, combined) > _over(worst_env[0], worst_env[3]):
+                worst_env = (share, mean, sim.t, combined)
+            env_sum, env_signed, env_n = np.zeros(3), np.zeros(3), 0
         if t_auto is not None and dp.mode == "auto_position":
             sp = dp.reference.setpoint
             final.append((sim.t, math.hypot(sim.x[0] - sp[0], sim.x[1] - sp[1]),
@@ -187,8 +195,39 @@ def env_load(sim: Simulation) -> np.ndarray:
     return np.asarray(sim.tau_env) + sim.model.M @ np.asarray(at_rest)
 
 
-def _needed(share: np.ndarray, load: np.ndarray, capacity: np.ndarray, when: str) -> str:
+def _over(share: np.ndarray, combined: float) -> float:
+    """How far a 10 s block is beyond the limits (> 1: counted apart)."""
+    return max(float(share.max()) / CAPACITY_SHARE, combined / DIRECTION_SHARE)
+
+
+def direction_share(allocator, tau: np.ndarray, capacity: np.ndarray) -> float:
+    """Share of the thrust capacity in the direction of τ that τ needs: 1/λ* for the largest λ* with λ*τ
+    attainable (the allocator's answer within 0.1 % of it, each axis in units of its capacity). The
+    attainable set is convex and holds 0, so λτ is attainable for every λ ≤ λ* (bisection)."""
+    t = np.asarray(tau, dtype=float) / capacity
+    if not np.any(t):
+        return 0.0
+
+    def attainable(lam: float) -> bool:
+        got = np.asarray(allocator.allocate(lam * t * capacity).tau) / capacity
+        return float(np.max(np.abs(got - lam * t))) <= 1e-3 * lam * float(np.max(np.abs(t)))
+
+    lo, hi = 0.0, 1.0 / float(np.max(np.abs(t)))          # an axis at its capacity (often not the end)
+    while attainable(hi):
+        lo, hi = hi, 2.0 * hi
+        if hi > 1e6:
+            return 0.0
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if attainable(mid) else (lo, mid)
+    return math.inf if lo == 0.0 else 1.0 / lo
+
+
+def _needed(share: np.ndarray, load: np.ndarray, capacity: np.ndarray, when: str, combined: float = 0.0) -> str:
     j = int(np.argmax(share))
+    if combined / DIRECTION_SHARE > share[j] / CAPACITY_SHARE:
+        return (f"environment needed {combined:.0%} of the thrust capacity in the direction of its load "
+                f"(surge, sway, yaw {load[0]:+.2f}, {load[1]:+.2f}, {load[2]:+.2f}) {when}")
     return (f"environment needed {share[j]:.0%} of the {('surge', 'sway', 'yaw')[j]} capacity "
             f"({abs(load[j]):.2f} of {capacity[j]:.2f}) {when}")
 
@@ -199,9 +238,9 @@ def _final_verdict(final: list[tuple], t_auto, worst_env, capacity: np.ndarray, 
     if overload is not None:
         share, load, t = overload
         out["exceeds"] = _needed(share, load, capacity, f"for {OVERLOAD_S:g} s up to t = {t:.1f} s")
-    if worst_env is not None and np.any(worst_env[0] > CAPACITY_SHARE):
-        share, mean, t = worst_env
-        out["exceeds"] = _needed(share, mean, capacity, f"in the 10 s before t = {t:.0f} s")
+    if worst_env is not None and (worst_env[0].max() > CAPACITY_SHARE or worst_env[3] > DIRECTION_SHARE):
+        share, mean, t, combined = worst_env
+        out["exceeds"] = _needed(share, mean, capacity, f"in the 10 s before t = {t:.0f} s", combined)
     if not final:
         return out
     arr = np.array(final)
