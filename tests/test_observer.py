@@ -270,3 +270,32 @@ def test_gyro_assist_pulls_the_rate_beyond_the_dead_zone_by_the_exact_first_orde
         obs.update(_meas(h, (0.0, 0.0), 0.0), np.zeros(3), h)
         same.append(float(obs.x[32]))
     assert same[0] == same[1]
+
+
+def test_a_returning_reference_slides_the_estimate_back_without_winding_up_the_bias():
+    """At rest with exact measurements, a 0.3 m dead-reckoning offset is slid back over recovery_time
+    along the raised cosine, outside the observer's dynamics: the innovation stays zero, so the bias
+    does not move, and at the end the estimate sits on the reference (docs/theory/observer.md §7)."""
+    obs, h = Observer(V), 0.04
+    t = 0.0
+    for _ in range(500):
+        obs.update(_meas(t, (0.0, 0.0), 0.0), np.zeros(3), h)
+        t += h
+    for _ in range(25):                                   # 1 s without a position reference
+        obs.update(_meas(t, (0.0, 0.0), 0.0, pos_ok=False), np.zeros(3), h)
+        t += h
+    obs.x[12] += 0.3                                      # the drift dead reckoning left behind
+    b0 = obs.x[15:18].copy()
+    north = []
+    for _ in range(int(obs.gains.recovery_time / h) + 25):
+        e = obs.update(_meas(t, (0.0, 0.0), 0.0), np.zeros(3), h)
+        north.append(e.eta[0])
+        t += h
+    north = np.array(north)
+    assert np.all(np.diff(north) <= 1e-9)                 # slides back monotonically, no overshoot
+    assert abs(north[-1]) < 1e-3
+    i0 = int(np.argmax(north < 0.3 - 1e-6)) - 1          # the gate first sees STREAK consistent samples
+    assert 0 <= i0 <= 5
+    k = int(obs.gains.recovery_time / h / 2)              # half way: s = 1/2 of the raised cosine
+    assert north[i0 + k] == pytest.approx(0.15, abs=0.005)
+    assert np.abs(obs.x[15:18] - b0).max() < 1e-3, (obs.x[15:18], b0)

@@ -15,6 +15,22 @@ from sim.plant.vessel import VesselModel
 from sim.simulation import Simulation
 
 RATES = np.radians([0, 20, 40, 60, 90, 120, 180])
+SHORT_RUN = [(scn, 1, i) for scn in ("calm", "current", "training") for i in range(8)]
+NAMED = [("training", 1, 60), ("current", 1, 192), ("training", 1, 162), ("training", 1, 140), ("current", 1, 59)]
+
+
+def _run(job):
+    return run_script(*job)
+
+
+@pytest.fixture(scope="module")
+def scripts():
+    """Every operator-stress script this file judges, run once on both cores (each is deterministic and
+    independent of the others; results keyed by (scenario, seed, index))."""
+    from concurrent.futures import ProcessPoolExecutor
+    jobs = SHORT_RUN + NAMED
+    with ProcessPoolExecutor(2) as ex:
+        return dict(zip(jobs, ex.map(_run, jobs)))
 
 
 def worst_frozen(g: ObserverGains) -> float:
@@ -178,9 +194,9 @@ def test_random_valid_commands_keep_everything_finite_and_bounded(script):
             assert np.all(np.isfinite(dp.estimate.eta))
 
 
-def test_operator_stress_short_run():
+def test_operator_stress_short_run(scripts):
     """Eight seeded scripts per scenario in fast time (the full run: docs/experiments.md)."""
-    results = [run_script(scn, 1, i) for scn in ("calm", "current", "training") for i in range(8)]
+    results = [scripts[j] for j in SHORT_RUN]
     judged = [r for r in results if not r["exceeds"]]
     assert len(judged) >= 12
     for r in results:
@@ -189,17 +205,17 @@ def test_operator_stress_short_run():
 
 
 @pytest.mark.parametrize("scenario,index", [("training", 60), ("current", 192)])
-def test_long_joystick_run_at_speed_in_a_current_needs_no_heading_reset(scenario, index):
+def test_long_joystick_run_at_speed_in_a_current_needs_no_heading_reset(scripts, scenario, index):
     """The two scripts of the full run that reset the heading twice (r̂ 15°/s off the gyro at speed in a
     current) pass with the gyro assist, without a reset (docs/decisions.md, "Gyro assist")."""
-    r = run_script(scenario, 1, index)
+    r = scripts[(scenario, 1, index)]
     assert r["resets"] == 0 and r["worst_estimate_m"] < 0.5 and r["pass"], r
 
 
-def test_a_current_whose_munk_moment_outweighs_the_yaw_capacity_is_counted_apart():
+def test_a_current_whose_munk_moment_outweighs_the_yaw_capacity_is_counted_apart(scripts):
     """training #162: 2.7 m/s of current for 7 s; its drag is within the sway capacity, its Munk moment
     is seven times the yaw capacity, so the script is not judged."""
-    r = run_script("training", 1, 162)
+    r = scripts[("training", 1, 162)]
     assert r["exceeds"] and "yaw capacity" in r["exceeds"], r
 
 
@@ -276,9 +292,17 @@ def test_direction_share_sees_sway_beside_yaw_beyond_the_attainable_set():
     assert shares[(1, -1)] < 0.75 and shares[(-1, 1)] < 0.75
 
 
-def test_a_sway_load_beside_a_yaw_moment_beyond_the_attainable_set_is_counted_apart():
+def test_a_sway_load_beside_a_yaw_moment_beyond_the_attainable_set_is_counted_apart(scripts):
     """training #140: the sway load is 66 % and the yaw moment 11 % of their own axes' capacities, but
     together they need about all of the capacity in their direction; the vessel holds position only by
     letting its heading swing ±5°, so the script is not judged."""
-    r = run_script("training", 1, 140)
+    r = scripts[("training", 1, 140)]
     assert r["exceeds"] and "in the direction of its load" in r["exceeds"], r
+
+
+def test_a_dead_reckoning_offset_winds_up_no_bias(scripts):
+    """current #59: two dropouts during fast spins. The first one's 0.35 m offset, blended back through the
+    observer's dynamics, used to read as 1.6 N of bias, on which the second dropout drifted 0.48 m; the
+    estimate now slides back outside them (docs/decisions.md, "Dead-reckoning recovery without bias wind-up")."""
+    r = scripts[("current", 1, 59)]
+    assert r["pass"] and r["worst_estimate_m"] < 0.45 and r["resets"] == 0, r
