@@ -180,6 +180,8 @@ def honest_openapi(spec: dict, gain_schema: dict | None = None, vessels: list | 
         return node
 
     lift(spec)
+    from server.recording import RECORDING_FILE_SCHEMA
+    schemas.setdefault("RecordingFile", RECORDING_FILE_SCHEMA)
     create = schemas.get("CreateSession", {}).get("properties", {})
     if scenarios and "scenario" in create:
         create["scenario"]["anyOf"] = [{"type": "string", "enum": scenarios}, {"type": "null"}]

@@ -53,6 +53,12 @@ MAX_IMPORT_EVENTS = 1_000_000
 DEFAULT_LIMITS = {"warn_m": 0.15, "alarm_m": 0.3, "heading_warn_deg": 5.0, "heading_alarm_deg": 10.0}
 AUTO_MODES = ("auto_position", "auto_heading", "joystick_heading")
 REPLAY_THREADS = 1
+# The body of POST /api/recordings/import in the OpenAPI schema (server/app.py honest_openapi adds it).
+RECORDING_FILE_SCHEMA = {
+    "type": "object", "description": "a file of GET /api/recordings/{sid}/export",
+    "required": ["format", "version", "session", "events"],
+    "properties": {"format": {"const": FORMAT}, "version": {"const": FORMAT_VERSION},
+                   "session": {"type": "object"}, "events": {"type": "array", "minItems": 1}}}
 FRAMES_BUDGET_S = 2.0         # a frames request stops after this long with the frames it has (the view asks again)
 DEBRIEF_BUDGET_S = 4.0        # a debrief request computes this long at most; {complete: false} until it is done
 CHECKPOINT_COMMANDS = 100     # a checkpoint of our own after this many re-applied commands (gain sets cost ms each)

@@ -16,7 +16,7 @@ from pydantic import BaseModel, Field
 
 from server.deps import TOKEN_HEADER, Instructor, ServicesDep
 from server.errors import CommandError, responses
-from server.recording import FORMAT, FORMAT_VERSION, MAX_FRAMES
+from server.recording import MAX_FRAMES
 
 router = APIRouter(prefix="/api/recordings", tags=["recordings"])
 token_header = APIKeyHeader(name=TOKEN_HEADER, scheme_name="ControlToken", auto_error=False)
@@ -82,10 +82,7 @@ async def list_recordings(svc: ServicesDep, _: Instructor,
 
 @router.post("/import", status_code=201, responses=responses(401, 403, 413, 422, 503),
              openapi_extra={"requestBody": {"required": True, "content": {"application/json": {"schema": {
-                 "type": "object", "description": "a file of GET /api/recordings/{sid}/export",
-                 "required": ["format", "version", "session", "events"],
-                 "properties": {"format": {"const": FORMAT}, "version": {"const": FORMAT_VERSION},
-                                "session": {"type": "object"}, "events": {"type": "array", "minItems": 1}}}}}}})
+                 "$ref": "#/components/schemas/RecordingFile"}}}}})
 async def import_recording(request: Request, svc: ServicesDep, _: Instructor,
                            name: Annotated[str, Query(max_length=150, description="the file's name, kept with "
                                                                                   "it")] = "") -> RecordingSummary:
