@@ -12,7 +12,8 @@ one thread of the web process (REPLAY_THREADS), never in the event loop's.
 The debrief replays the whole session once (the same code) and follows, each step: the time in each
 mode, the position and heading deviation from the setpoint and the time beyond the warning and alarm
 limits, the alarms (the DP system's list and the console's checks of alarms.js: deviation, tripped
-thrusters, stuck rudders) with the operator's reaction (acknowledgement, first command after the onset),
+thrusters, stuck rudders) with the operator's reaction (acknowledgement; the first related command after the
+onset, `related`),
 the energy at model and full scale (Froude, sim/twin.py froude_factors) and the exercise's objectives
 (sim/exercise.py Progress). The result is kept in the `results` table until the recording grows.
 
@@ -53,6 +54,19 @@ MAX_IMPORT_EVENTS = 1_000_000
 DEFAULT_LIMITS = {"warn_m": 0.15, "alarm_m": 0.3, "heading_warn_deg": 5.0, "heading_alarm_deg": 10.0}
 AUTO_MODES = ("auto_position", "auto_heading", "joystick_heading")
 REPLAY_THREADS = 1
+# A reaction to an alarm is a command that acts on the vessel or the DP system. The environment, faults and
+# messages are what the instructor or the exercise does to the trainee; pause, step and speed only decide
+# when steps run; an acknowledgement is timed on its own (ack_t).
+REACTIONS = frozenset({"mode", "setpoint", "gains", "preset", "allocation", "joystick", "actuators", "sensor",
+                       "thruster"})
+
+
+def related(alarm_key: str) -> frozenset:
+    """The commands that count as the operator's reaction to the alarm `alarm_key`: a thruster's trip or
+    stuck rudder is not answered by a sensor command."""
+    if alarm_key.startswith(("trip-", "stuck-")):
+        return REACTIONS - {"sensor"}
+    return REACTIONS
 # The body of POST /api/recordings/import in the OpenAPI schema (server/app.py honest_openapi adds it).
 RECORDING_FILE_SCHEMA = {
     "type": "object", "description": "a file of GET /api/recordings/{sid}/export",
@@ -576,14 +590,15 @@ class DebriefRun:
         evs, sim_a = rec.events, self.sim_a
         cmd_times = [(e["t"], e["command"]["type"], e["command"].get("key")) for e in evs[1:]
                      if e["result"].get("ok", True) and e["command"]["type"] != "subscribe"]
-        # The operator's reactions: the acknowledgement of the alarm's key, the first command after its onset.
+        # The operator's reactions: the acknowledgement of the alarm's key, the first related command after
+        # its onset (`related`).
         alarms = []
         for a0 in self.alarm_log:
             a = dict(a0)
             a["ack_t"] = next((ct for ct, kind, key in cmd_times if kind == "ack" and key == a["key"]
                                and ct >= a["t_on"]), None)
-            first = next(((ct, kind) for ct, kind, _ in cmd_times if kind not in
-                          ("ack", "pause", "resume", "speed", "step") and ct >= a["t_on"]), None)
+            rel = related(a["key"])
+            first = next(((ct, kind) for ct, kind, _ in cmd_times if kind in rel and ct >= a["t_on"]), None)
             if first is not None:
                 a["reaction_s"], a["reaction"] = first[0] - a["t_on"], first[1]
             alarms.append(a)

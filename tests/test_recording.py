@@ -311,7 +311,8 @@ def test_a_corrupt_file_is_refused_and_nothing_changes(srv, body, says):
 # ---------------------------------------------------------------------------------------------- debrief
 def test_debrief_figures_by_hand(srv):
     """A port thruster trip at step 100 shows as an alarm from t = 101·dt (the first step it is tripped
-    after); the trainee's ack at step 150 and first command at step 200 make the reaction times."""
+    after); the trainee's ack at step 150 and first command at step 200 make the reaction times (a change of
+    the environment at step 170 is not a reaction)."""
     dt = 0.02
     with httpx.Client(base_url=srv.url, timeout=60) as c:
         s = c.post("/api/sessions", json={"scenario": "calm", "seed": 2, "trainee": "Ada"}).json()
@@ -322,7 +323,9 @@ def test_debrief_figures_by_hand(srv):
         _cmd(c, sid, tok, "fault", {"target": "port", "mode": "trip", "magnitude": 0.0})
         _cmd(c, sid, tok, "step", {"n": 50})
         _cmd(c, sid, tok, "ack", {"key": "trip-port", "text": "Port thruster tripped"})
-        _cmd(c, sid, tok, "step", {"n": 50})
+        _cmd(c, sid, tok, "step", {"n": 20})
+        _cmd(c, sid, tok, "environment", {"wind": {"speed": 1.0, "direction_deg": 90.0}})   # not a reaction
+        _cmd(c, sid, tok, "step", {"n": 30})
         _cmd(c, sid, tok, "actuators", {"omega": [0.0, 0.0, 0.0], "delta_deg": [0.0, 0.0]})
         _cmd(c, sid, tok, "step", {"n": 100})
         live = c.get(f"/api/sessions/{sid}/state").json()
