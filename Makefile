@@ -44,7 +44,7 @@ postgresql:
 	  echo "installing Debian postgresql-15 for the recording tests"; \
 	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq postgresql-15 >/dev/null; }
 
-# The recording database's kill test at full length: 20 SIGKILLs mid-burst (5 in `make test`).
+# The recording database's kill test at full length: 20 SIGKILLs mid-burst (2 in `make test`).
 kill-test: install-test
 	DP_KILL_RUNS=20 $(PY) -m pytest tests/test_recording_kill.py -s -o timeout=1200
 

@@ -172,9 +172,21 @@ def _extrapolate(c, x, t_more):
     return z, tau
 
 
+def _heading_step_1800(name):
+    return _heading_step(name, 1800.0)
+
+
+@pytest.fixture(scope="module")
+def heading_steps():
+    """The two 1800 s runs, one per core (each ~15 s on a slow machine)."""
+    from concurrent.futures import ProcessPoolExecutor
+    with ProcessPoolExecutor(2) as ex:
+        return dict(zip(("pid", "high"), ex.map(_heading_step_1800, ("pid", "high"))))
+
+
 @pytest.mark.parametrize("name", ["pid", "high"])
-def test_heading_step_criterion_with_an_earth_fixed_disturbance(name):
-    c, x, tau, r_peak = _heading_step(name, 1800.0)
+def test_heading_step_criterion_with_an_earth_fixed_disturbance(heading_steps, name):
+    c, x, tau, r_peak = heading_steps[name]
     assert math.degrees(r_peak) == pytest.approx(26.7, rel=0.10)
     north_err_mm = 1e3 * abs(x[0])
     if name == "pid":

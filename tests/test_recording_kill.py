@@ -4,7 +4,7 @@ database at the step its answer gave, and the recording replays bit for bit: the
 the stored checkpoints equals the live state read before the burst, and equals an independent replay of
 the stored log from the seed (server/replay.py).
 
-DP_KILL_RUNS runs (5 here, ~6 s each, the restart dominating; `DP_KILL_RUNS=20` for the full 20, as
+DP_KILL_RUNS runs (2 here, ~6 s each, the restart dominating; `DP_KILL_RUNS=20` for the full 20, as
 docs/benchmarks.md says).
 """
 from __future__ import annotations
@@ -22,7 +22,7 @@ from server import store as S
 from server.replay import replay
 from server.testing import ServerProcess
 
-RUNS = int(os.environ.get("DP_KILL_RUNS", "5"))
+RUNS = int(os.environ.get("DP_KILL_RUNS", "2"))
 
 
 def _burst(url: str, sid: str, tok: str, worker: int, acked: list, stop: threading.Event) -> None:

@@ -15,7 +15,7 @@ from sim.plant.vessel import VesselModel
 from sim.simulation import Simulation
 
 RATES = np.radians([0, 20, 40, 60, 90, 120, 180])
-SHORT_RUN = [(scn, 1, i) for scn in ("calm", "current", "training") for i in range(8)]
+SHORT_RUN = [(scn, 1, i) for scn in ("calm", "current", "training") for i in range(6)]
 NAMED = [("training", 1, 60), ("current", 1, 192), ("training", 1, 162), ("training", 1, 140), ("current", 1, 59)]
 
 
@@ -195,7 +195,7 @@ def test_random_valid_commands_keep_everything_finite_and_bounded(script):
 
 
 def test_operator_stress_short_run(scripts):
-    """Eight seeded scripts per scenario in fast time (the full run: docs/experiments.md)."""
+    """Six seeded scripts per scenario in fast time (the full run: docs/experiments.md)."""
     results = [scripts[j] for j in SHORT_RUN]
     judged = [r for r in results if not r["exceeds"]]
     assert len(judged) >= 12

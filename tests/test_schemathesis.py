@@ -22,7 +22,7 @@ import pytest
 
 from server.testing import ServerProcess
 
-EXAMPLES = int(os.environ.get("DP_FUZZ_EXAMPLES", "8"))      # per operation: ~2000 cases in ~25 s
+EXAMPLES = int(os.environ.get("DP_FUZZ_EXAMPLES", "8"))      # per operation; ~4000 cases with the coverage phase
 SEED = os.environ.get("DP_FUZZ_SEED", "1")
 EVERYTHING = os.environ.get("DP_FUZZ_ALL") == "1"
 
