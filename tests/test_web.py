@@ -358,7 +358,9 @@ def test_full_yaw_spin_then_auto_position_holds(page, srv):
     page.click("[data-mode=auto_position]")
     page.wait_for_selector("[data-mode=auto_position][aria-pressed=true]")
     t1 = page_time(page)
-    wait_until(lambda: page_time(page) > t1 + 120.0, timeout=60, what="120 s of Auto position")
+    # 24 s of wall time at 5x; the guard is generous because a loaded 2-core machine can fall behind the
+    # 5x (the session then runs slower, not differently)
+    wait_until(lambda: page_time(page) > t1 + 120.0, timeout=150, what="120 s of Auto position")
     m = re.search(r"deviation ([\d.]+)", page.inner_text("#plot-read"))
     assert m and float(m.group(1)) < 0.3, page.inner_text("#plot-read")
     assert abs(srv.state(sid)["nu"][2]) < 0.02
