@@ -218,9 +218,10 @@ def test_no_long_tasks_while_streaming(browser, srv):
         time.sleep(4.0)
         assert page.evaluate("dpLink.state.step") > n0    # it was streaming
         long_tasks = page.evaluate(f"window.__long.filter(([t]) => t > {start})")
-        # The browser reports tasks over 50 ms. On a loaded 2-core machine a single one just over that can
-        # be the OS descheduling the renderer; the page's own work shows as repeated or longer ones.
-        assert len(long_tasks) <= 1 and all(d < 100 for _, d in long_tasks), \
+        # The browser reports tasks over 50 ms. On a slow 2-core machine one or two just over that (51 and
+        # 61 ms in one CI run) can be the OS descheduling the renderer; the page's own per-frame work shows
+        # as a task in most of the 20 frames a second, or as longer ones.
+        assert len(long_tasks) <= 3 and all(d < 100 for _, d in long_tasks), \
             f"long tasks (start ms, duration ms): {long_tasks}"
     finally:
         ctx.close()
