@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from sim.hydro.data import HydroData
-from sim.plant.kinematics import coriolis, eta_dot, jacobian, rotation, rotation_small, t_theta
+from sim.plant.kinematics import coriolis, jacobian, rotation, rotation_small, t_theta
 from sim.plant.unified import forward_speed_model, l_star, zero_speed_model
 
 NPZ = Path(__file__).resolve().parents[1] / "config" / "vessels"
@@ -58,9 +58,13 @@ def test_t_theta_and_guard():
 
 
 def test_scalar_kinematics_equals_jacobian():
+    """The plant kernel's J(Θ)ν on scalars (sim/plant/unified.py `_rhs`, its η̇ rows) against J (94)."""
+    from sim.plant.unified import _rhs
     eta = np.array([1.0, 2.0, 3.0, 0.2, -0.3, 1.1])
     nu = np.array([1.0, -0.5, 0.2, 0.03, -0.02, 0.05])
-    assert np.allclose(eta_dot(eta, nu), jacobian(eta) @ nu, atol=1e-14)
+    x, out = np.concatenate([eta, nu]), np.empty(12)
+    assert _rhs(x, np.zeros((6, 12)), np.zeros(6), np.eye(6), np.eye(6), False, out)
+    assert np.allclose(out[:6], jacobian(eta) @ nu, atol=1e-14)
 
 
 def test_l_star_identity():

@@ -51,23 +51,6 @@ def rotation_small(xi4: float, xi5: float, xi6: float) -> np.ndarray:
     return np.array([[1.0, -xi6, xi5], [xi6, 1.0, -xi4], [-xi5, xi4, 1.0]])
 
 
-def eta_dot(eta, nu) -> tuple:
-    """J(Θ)ν written on scalars (six trig calls, no matrix allocation): the plant's hot path."""
-    phi, theta, psi = eta[3], eta[4], eta[5]
-    if abs(theta) > THETA_MAX:
-        raise ValueError(f"theta: {math.degrees(theta):.1f}° is at the Euler singularity (allowed range [-89, 89] deg)")
-    cf, sf = math.cos(phi), math.sin(phi)
-    ct, st = math.cos(theta), math.sin(theta)
-    cp, sp = math.cos(psi), math.sin(psi)
-    u, v, w, p, q, r = nu
-    return (cp * ct * u + (-sp * cf + cp * st * sf) * v + (sp * sf + cp * cf * st) * w,
-            sp * ct * u + (cp * cf + sp * st * sf) * v + (-cp * sf + sp * cf * st) * w,
-            -st * u + ct * sf * v + ct * cf * w,
-            p + (sf * q + cf * r) * st / ct,
-            cf * q - sf * r,
-            (sf * q + cf * r) / ct)
-
-
 def coriolis(M: np.ndarray, nu) -> np.ndarray:
     """Skew-symmetric C(ν) of a symmetric 6×6 mass matrix (Fossen 2011, Thm 3.2):
     C = [[0, −S(M11ν1 + M12ν2)], [−S(M11ν1 + M12ν2), −S(M21ν1 + M22ν2)]], so νᵀC(ν)ν = 0."""
