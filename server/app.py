@@ -136,7 +136,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     def openapi() -> dict:
         if app.openapi_schema is None:
-            app.openapi_schema = honest_openapi(plain_openapi(), engine.gain_schema, list(cat.vessels.values()),
+            # the vessels sessions can run on: those of the valid scenarios
+            used = [cat.vessels[n] for n in sorted({s.vessel for s in cat.scenarios.values()})]
+            app.openapi_schema = honest_openapi(plain_openapi(), engine.gain_schema, used,
                                                 list(cat.scenarios), list(svc.exercises))
         return app.openapi_schema
 

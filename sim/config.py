@@ -9,10 +9,10 @@ import os
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal, Union
 
 import annotated_types
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError
 
 from sim.names import AllocationMethod, Mode, SensorFaultMode
 
@@ -119,13 +119,89 @@ class Rudder(Strict):
     rate_max_deg: float = F(0.0, 0.0, 1000.0, "deg/s", "rudder rate limit [A]; 0 = none")
 
 
-class Actuators(Strict):
-    main: Propeller = Propeller()
-    bow: Propeller = Propeller(k_tp=1.84e-4, k_tn=1.88e-4, omega_max=60.0, time_constant=0.1, diameter=0.03, k_q=0.025)
-    rudder: Rudder = Rudder()
-    port_xy: Vec2 = (-0.54, -0.075)       # r_t1 (E.9) [m]
-    starboard_xy: Vec2 = (-0.54, 0.075)   # r_t2 (E.10) [m]
-    bow_x: float = F(0.466, -100, 100, "m", "bow tunnel x; 0.466 m, not the printed 1.14 (docs/decisions.md)")
+# ---- thruster layout: one [[thrusters]] table per unit (docs/theory/allocation.md §10)
+
+class ThrusterBase(Propeller):
+    """What every thruster has: a name, a position in b, the thrust and power model (E.5) and a lag.
+    Frozen: a layout changes by replacing `Vessel.thrusters`, so views built from it stay true."""
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+    name: str = Field(..., min_length=1, max_length=32, pattern=r"^[a-z][a-z0-9_]*$",
+                      description="unique name, lower case (used in commands, faults and the console)")
+    position: Vec2 = Field(..., description="(x, y) of the thrust's point of action in b [m], x forward, y to starboard")
+
+
+class TunnelThruster(ThrusterBase):
+    type: Literal["tunnel"]
+    direction_deg: float = F(90.0, -180.0, 180.0, "deg", "direction of positive thrust in b (90: to starboard)")
+
+
+class MainPropeller(ThrusterBase):
+    type: Literal["propeller"]
+    rudder: Rudder | None = None          # a rudder in the propeller's slipstream (E.6)-(E.7)
+
+
+class AzimuthThruster(ThrusterBase):
+    type: Literal["azimuth"]
+    slew_rate_deg: float = F(12.0, 0.1, 360.0, "deg/s", "azimuth slew-rate limit [A]")
+    forbidden_zones_deg: list[tuple[float, float]] = Field(
+        default_factory=list, max_length=8,
+        description="thrust-direction sectors [from, to] in deg, counted clockwise from ahead, that the unit "
+                    "must not point into (its jet would hit the hull or another thruster)")
+    retractable: bool = False
+
+
+ThrusterSpec = Annotated[Union[TunnelThruster, MainPropeller, AzimuthThruster], Field(discriminator="type")]
+
+
+def _cybership_layout() -> list:
+    """Cybership II's three actuators (App. E): two stern propellers with Becker rudders, r_t1 and r_t2
+    (E.9)-(E.10), and the bow tunnel at x = 0.466 m (not the printed 1.14 m of (E.11), docs/decisions.md)."""
+    main, rudder = Propeller(), Rudder()
+    bow = Propeller(k_tp=1.84e-4, k_tn=1.88e-4, omega_max=60.0, time_constant=0.1, diameter=0.03, k_q=0.025)
+    return [MainPropeller(type="propeller", name="port", position=(-0.54, -0.075), rudder=rudder, **main.model_dump()),
+            MainPropeller(type="propeller", name="starboard", position=(-0.54, 0.075), rudder=rudder,
+                          **main.model_dump()),
+            TunnelThruster(type="tunnel", name="bow", position=(0.466, 0.0), **bow.model_dump())]
+
+
+class Actuators(BaseModel):
+    """Cybership II's layout as the 3-DOF plant and its allocators read it: two identical propellers with
+    identical rudders (port, starboard) and one tunnel thrusting to starboard. A read-only view of
+    `Vessel.thrusters` (see `Vessel.actuators`)."""
+    model_config = ConfigDict(frozen=True)
+    main: Propeller
+    bow: Propeller
+    rudder: Rudder
+    port_xy: Vec2
+    starboard_xy: Vec2
+    bow_x: float
+
+
+def _propeller_part(t: ThrusterBase) -> Propeller:
+    return Propeller(**{k: getattr(t, k) for k in Propeller.model_fields})
+
+
+def cybership_actuators(thrusters: list, source: str = "vessel") -> Actuators:
+    """The three-actuator view of a layout, or a ConfigError saying why the layout is not of that kind."""
+    props = sorted((t for t in thrusters if t.type == "propeller"), key=lambda t: t.position[1])
+    tunnels = [t for t in thrusters if t.type == "tunnel"]
+    shape = (f"{len(props)} propeller(s), {len(tunnels)} tunnel(s), "
+             f"{sum(t.type == 'azimuth' for t in thrusters)} azimuth(s)")
+    if len(thrusters) != 3 or len(props) != 2 or len(tunnels) != 1:
+        raise ConfigError(f"{source}: thrusters: the 3-DOF plant and its allocators handle Cybership II's layout "
+                          f"(two propellers with rudders and one tunnel); this one has {shape}")
+    port, stbd = props
+    bow = tunnels[0]
+    if port.rudder is None or stbd.rudder is None or port.rudder != stbd.rudder \
+            or _propeller_part(port) != _propeller_part(stbd):
+        raise ConfigError(f"{source}: thrusters: the two propellers must be identical, each with the same rudder")
+    if not (port.position[1] < 0.0 < stbd.position[1]):
+        raise ConfigError(f"{source}: thrusters: one propeller to port (y < 0) and one to starboard (y > 0)")
+    if bow.position[1] != 0.0 or bow.direction_deg != 90.0:
+        raise ConfigError(f"{source}: thrusters.{bow.name}: the tunnel must sit on the centre line (y = 0) and "
+                          "thrust to starboard (direction_deg = 90)")
+    return Actuators(main=_propeller_part(port), bow=_propeller_part(bow), rudder=port.rudder,
+                     port_xy=tuple(port.position), starboard_xy=tuple(stbd.position), bow_x=bow.position[0])
 
 
 class Sensors(Strict):
@@ -138,13 +214,28 @@ class Vessel(Strict):
     scale: float = F(70.0, 1.0, 1000.0, "-", "Froude scale factor λ of the model")
     rho: float = F(1000.0, 900, 1100, "kg/m^3", "water density (fresh water in the basin)")
     g: float = F(9.81, 9.7, 9.9, "m/s^2", "gravity")
+    hydro: str | None = Field(None, pattern=r"^[A-Za-z0-9_.-]+\.npz$",
+                              description="hydrodynamic data beside the vessel file (config/vessels/*.npz) for "
+                                          "the 6-DOF unified model of Fossen (2005); none: the 3-DOF model only")
     hull: Hull = Hull()
     rigid_body: RigidBody = RigidBody()
     added_mass: AddedMass = AddedMass()
     damping: Damping = Damping()
     hydrostatics: Hydrostatics = Hydrostatics()
-    actuators: Actuators = Actuators()
+    thrusters: list[ThrusterSpec] = Field(default_factory=_cybership_layout, min_length=1, max_length=16)
     sensors: Sensors = Sensors()
+
+    _view: tuple = PrivateAttr(default=(None, None))
+
+    @property
+    def actuators(self) -> Actuators:
+        """Cybership II's three-actuator view of `thrusters` (ConfigError for any other layout), built once
+        per layout: the units are frozen, so only an assignment to `thrusters` changes it."""
+        layout, view = self._view
+        if layout is not self.thrusters:
+            view = cybership_actuators(self.thrusters, self.name)
+            self._view = (self.thrusters, view)
+        return view
 
 
 # --------------------------------------------------------------------------- scenario
@@ -371,6 +462,8 @@ def load_vessel(name_or_path: str | Path = "cybership2") -> Vessel:
         path = VESSEL_DIR / f"{name_or_path}.toml"
     vessel = validate(Vessel, _read_toml(path), str(path))
     check_vessel(vessel, str(path))
+    if vessel.hydro is not None and not (path.parent / vessel.hydro).is_file():
+        raise ConfigError(f"{path}: hydro: no file '{vessel.hydro}' beside the vessel file (in {path.parent})")
     return vessel
 
 
@@ -379,6 +472,7 @@ def check_vessel(v: Vessel, source: str = "") -> None:
     (M = Mᵀ > 0, Fossen (2005) eq. (138)), or ν̇ = M⁻¹(...) has no meaning. Surge is m − X_u̇ > 0 by the
     field ranges; the sway-yaw block [[m − Y_v̇, m x_G − Y_ṙ], [m x_G − N_v̇, I_z − N_ṙ]] is checked here
     (its symmetric part, since Y_ṙ and N_v̇ are given separately)."""
+    check_layout(v, source)
     m, a = v.rigid_body, v.added_mass
     m22 = m.mass - a.y_vdot
     m23 = 0.5 * ((m.mass * m.xg - a.y_rdot) + (m.mass * m.xg - a.n_vdot))
@@ -388,6 +482,43 @@ def check_vessel(v: Vessel, source: str = "") -> None:
         raise ConfigError(f"{source}: added_mass: the mass matrix is not positive definite (sway-yaw determinant "
                           f"(m - Y_vdot)(I_z - N_rdot) - (m x_G - Y_rdot)^2 = {det:g} kg^2 m^2, must be > 0); "
                           "check rigid_body.xg, added_mass.y_rdot and added_mass.n_vdot")
+
+
+def with_thruster(v: Vessel, name: str, **changes: Any) -> Vessel:
+    """A copy of `v` whose thruster `name` has `changes`, validated (a dict merges into a nested table, e.g.
+    `rudder={"delta_max_deg": 60}`). The units are frozen; this is how a layout is edited."""
+    if name not in {t.name for t in v.thrusters}:
+        raise ConfigError(f"thrusters: no thruster named '{name}' (allowed: {', '.join(t.name for t in v.thrusters)})")
+    units = []
+    for t in v.thrusters:
+        if t.name == name:
+            data = t.model_dump()
+            for key, value in changes.items():
+                nested = isinstance(value, dict) and isinstance(data.get(key), dict)
+                data[key] = {**data[key], **value} if nested else value
+            t = validate(type(t), data, f"thrusters.{name}")
+        units.append(t)
+    return v.model_copy(update={"thrusters": units})
+
+
+def check_layout(v: Vessel, source: str = "") -> None:
+    """The thruster layout: unique names, each unit on the hull (within 0.6 L and 0.6 B of the origin, a
+    margin for overhangs), forbidden zones that are sectors of less than a full turn."""
+    seen: set[str] = set()
+    for i, t in enumerate(v.thrusters):
+        where = f"{source}: thrusters.{i}"
+        if t.name in seen:
+            raise ConfigError(f"{where}.name: '{t.name}' is used twice; thruster names must be unique")
+        seen.add(t.name)
+        lx, ly = 0.6 * v.hull.length, 0.6 * v.hull.beam
+        x, y = t.position
+        if abs(x) > lx or abs(y) > ly:
+            raise ConfigError(f"{where}.position: ({x:g}, {y:g}) m is off the hull (allowed range |x| <= {lx:g} m, "
+                              f"|y| <= {ly:g} m: 0.6 L and 0.6 B)")
+        for j, (lo, hi) in enumerate(getattr(t, "forbidden_zones_deg", ())):
+            if not (-360.0 <= lo < hi <= 360.0 and hi - lo < 360.0):
+                raise ConfigError(f"{where}.forbidden_zones_deg.{j}: [{lo:g}, {hi:g}] deg is not a sector "
+                                  "(allowed: -360 <= from < to <= 360, to - from < 360)")
 
 
 def scenario_names() -> list[str]:

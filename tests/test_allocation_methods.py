@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from sim.config import load_vessel
+from sim.config import load_vessel, with_thruster
 from sim.dp.allocation import METHODS, make_allocator
 from sim.dp.allocation.base import configuration_matrix
 from sim.dp.allocation.inverse import ActuatorModel, inverse_main
@@ -75,9 +75,9 @@ def test_taus_needing_a_rudder_are_met(method):
 
 
 def unlimited(vessel):
-    v = vessel.model_copy(deep=True)
-    v.actuators.main.omega_max = v.actuators.bow.omega_max = 1e4
-    v.actuators.rudder.delta_max_deg = 60.0
+    v = with_thruster(vessel, "bow", omega_max=1e4)
+    for side in ("port", "starboard"):
+        v = with_thruster(v, side, omega_max=1e4, rudder={"delta_max_deg": 60.0})
     return v
 
 

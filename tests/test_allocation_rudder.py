@@ -6,7 +6,7 @@ import daqp
 import numpy as np
 import pytest
 
-from sim.config import load_vessel
+from sim.config import load_vessel, with_thruster
 from sim.dp.allocation import make_allocator
 from sim.dp.allocation.base import configuration_matrix
 from sim.dp.allocation.rudder import SectorAllocator
@@ -307,8 +307,7 @@ def test_before_the_sector_step():
 
 
 def test_printed_bow_position():
-    v = V.model_copy(deep=True)
-    v.actuators.bow_x = 1.14
+    v = with_thruster(V, "bow", position=(1.14, 0.0))
     r0 = make_allocator("rudder", v, alpha_max_deg=0.0, inverse="c")
     c0 = r0.allocate(TAU_STEP)
     assert r0.last_forces == pytest.approx([-1.824, 0, 1.824, 0, 0.24], abs=1e-3)

@@ -273,6 +273,16 @@ def test_vessel_layout_from_the_config(http):
     assert http.get("/api/vessel").json() == v                    # the default scenario's vessel
     r = http.get("/api/vessel", params={"scenario": "atlantis"})
     assert r.status_code == 404 and r.json()["detail"].startswith("scenario:")
+    # any vessel file by name: the supply vessel's five thrusters, each with its type's fields
+    s = http.get("/api/vessel", params={"name": "supply"}).json()
+    assert [(a["name"], a["type"]) for a in s["actuators"]] == [
+        ("port_main", "propeller"), ("stbd_main", "propeller"), ("bow_1", "tunnel"), ("bow_2", "tunnel"),
+        ("azimuth", "azimuth")]
+    az, tunnel = s["actuators"][4], s["actuators"][2]
+    assert az["slew_rate_deg"] == 12.0 and az["forbidden_zones_deg"] == [[150.0, 210.0]]
+    assert tunnel["direction_deg"] == 90.0 and az["direction_deg"] is None and s["scale"] == 1.0
+    r = http.get("/api/vessel", params={"name": "atlantis"})
+    assert r.status_code == 404 and r.json()["detail"].startswith("name:") and "supply" in r.json()["detail"]
 
 
 def test_session_limit_answers_429_with_a_reason(srv, http):

@@ -1,6 +1,8 @@
 """The server itself: readiness, the vessel drawn by the console, the 3D view's address, metrics."""
 from __future__ import annotations
 
+import math
+
 from typing import Annotated
 
 from fastapi import APIRouter, Query, Request
@@ -47,12 +49,18 @@ class Hull(BaseModel):
 
 class Actuator(BaseModel):
     name: str
-    kind: str = Field(description="main (stern propeller with a rudder) or tunnel (bow thruster)")
+    type: str = Field(description="tunnel, propeller (a main propeller, with or without a rudder) or azimuth")
+    kind: str = Field(description="main (a propeller), tunnel or azimuth: what the console draws")
     x: float = Field(description="position in the body frame, forward of midships [m]")
     y: float = Field(description="position in the body frame, to starboard [m]")
     omega_max: float = Field(description="shaft-speed limit [rev/s]")
     thrust_max: float = Field(description="thrust ahead at omega_max, k_Tp ω_max² [N]")
+    power_max: float = Field(description="shaft power at omega_max, 2π K_Q ρ d⁵ ω_max³ [W]")
     rudder: bool
+    direction_deg: float | None = Field(None, description="a tunnel's direction of positive thrust in b [deg]")
+    slew_rate_deg: float | None = Field(None, description="an azimuth's slew-rate limit [deg/s]")
+    forbidden_zones_deg: list[tuple[float, float]] = Field(
+        default_factory=list, description="an azimuth's forbidden thrust-direction sectors [from, to] [deg]")
 
 
 class Rudder(BaseModel):
@@ -62,10 +70,28 @@ class Rudder(BaseModel):
 
 class VesselLayout(BaseModel):
     name: str
-    scale: float = Field(description="Froude scale factor λ of the model")
+    scale: float = Field(description="Froude scale factor λ of the model (1: full scale)")
     hull: Hull
-    actuators: list[Actuator]
-    rudder: Rudder
+    actuators: list[Actuator] = Field(description="the thrusters, in the vessel file's order (the order of ω)")
+    rudder: Rudder | None = Field(description="the limits of the first rudder (none: the vessel has no rudder)")
+
+
+def layout(v) -> VesselLayout:
+    """The console's view of a vessel file's hull and [[thrusters]]."""
+    units, rudders = [], []
+    for t in v.thrusters:
+        rudder = getattr(t, "rudder", None)
+        if rudder is not None:
+            rudders.append(rudder)
+        units.append(Actuator(
+            name=t.name, type=t.type, kind="main" if t.type == "propeller" else t.type,
+            x=t.position[0], y=t.position[1], omega_max=t.omega_max, thrust_max=t.k_tp * t.omega_max ** 2,
+            power_max=2.0 * math.pi * t.k_q * v.rho * t.diameter ** 5 * t.omega_max ** 3, rudder=rudder is not None,
+            direction_deg=getattr(t, "direction_deg", None), slew_rate_deg=getattr(t, "slew_rate_deg", None),
+            forbidden_zones_deg=list(getattr(t, "forbidden_zones_deg", ()))))
+    r = rudders[0] if rudders else None
+    return VesselLayout(name=v.name, scale=v.scale, hull=Hull(**v.hull.model_dump()), actuators=units,
+                        rudder=Rudder(delta_max_deg=r.delta_max_deg, rate_max_deg=r.rate_max_deg) if r else None)
 
 
 class ViserInfo(BaseModel):
@@ -97,22 +123,19 @@ async def health(svc: ServicesDep) -> Health:
 
 
 @router.get("/api/vessel", responses=responses(404, 422))
-async def vessel(svc: ServicesDep, scenario: Annotated[str | None, Query(max_length=200)] = None) -> VesselLayout:
-    """Geometry and thruster layout of the vessel of a scenario (the server's default scenario when
-    omitted), from its config/vessels/*.toml: what the console draws."""
-    name = scenario or svc.settings.scenario
+async def vessel(svc: ServicesDep, scenario: Annotated[str | None, Query(max_length=200)] = None,
+                 name: Annotated[str | None, Query(max_length=200)] = None) -> VesselLayout:
+    """Geometry and thruster layout of a vessel, from its config/vessels/*.toml: what the console draws. The
+    vessel is `name`, or the vessel of `scenario`, or that of the server's default scenario."""
     cat = catalog()
-    if name not in cat.scenarios:
-        raise CommandError(404, f"scenario: unknown scenario {name!r} (allowed: {', '.join(cat.scenarios)})")
-    v = cat.vessels[cat.scenarios[name].vessel]
-    a = v.actuators
-    mains = [Actuator(name=n, kind="main", x=xy[0], y=xy[1], omega_max=a.main.omega_max,
-                      thrust_max=a.main.k_tp * a.main.omega_max ** 2, rudder=True)
-             for n, xy in (("port", a.port_xy), ("starboard", a.starboard_xy))]
-    bow = Actuator(name="bow", kind="tunnel", x=a.bow_x, y=0.0, omega_max=a.bow.omega_max,
-                   thrust_max=a.bow.k_tp * a.bow.omega_max ** 2, rudder=False)
-    return VesselLayout(name=v.name, scale=v.scale, hull=Hull(**v.hull.model_dump()), actuators=[*mains, bow],
-                        rudder=Rudder(delta_max_deg=a.rudder.delta_max_deg, rate_max_deg=a.rudder.rate_max_deg))
+    if name is not None:
+        if name not in cat.vessels:
+            raise CommandError(404, f"name: unknown vessel {name!r} (allowed: {', '.join(cat.vessels)})")
+        return layout(cat.vessels[name])
+    scen = scenario or svc.settings.scenario
+    if scen not in cat.scenarios:
+        raise CommandError(404, f"scenario: unknown scenario {scen!r} (allowed: {', '.join(cat.scenarios)})")
+    return layout(cat.vessels[cat.scenarios[scen].vessel])
 
 
 @router.get("/api/viser", responses={404: {"model": ErrorDetail, "description": "the 3D view is off (--no-viser)"}})

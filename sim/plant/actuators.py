@@ -117,7 +117,7 @@ class ActuatorDynamics:
     """
 
     def __init__(self, vessel: Vessel, dt: float, ideal: bool = False):
-        a = vessel.actuators
+        a = self._a = vessel.actuators     # the layout's view, read every step
         self.vessel = vessel
         self.xy = Geometry.of(vessel).xy
         self._xy = self.xy.tolist()
@@ -180,10 +180,10 @@ class ActuatorDynamics:
 
     def forces(self) -> tuple:
         """(F_x, F_y) per actuator as plain floats, for the actual (ω, δ)."""
-        return _unit_forces(self.vessel.actuators, *self._w, *self._d)
+        return _unit_forces(self._a, *self._w, *self._d)
 
     def tau(self) -> tuple[float, float, float]:
-        return _forces_to_tau(self._xy, _unit_forces(self.vessel.actuators, *self._w, *self._d))
+        return _forces_to_tau(self._xy, _unit_forces(self._a, *self._w, *self._d))
 
     def power(self) -> tuple[float, float, float]:
         c, w = self._pc, self._w
