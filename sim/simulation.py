@@ -277,7 +277,7 @@ class Simulation:
         elif target in RUDDERS:
             if mode not in fault_modes_of(target):
                 raise ValueError(f"fault mode for {target}: must be 'none' or 'stuck', got {mode!r}")
-            self.actuators.rudder_stuck[RUDDERS.index(target)] = mode == "stuck"
+            self.actuators.set_rudder_stuck(RUDDERS.index(target), mode == "stuck")
         else:
             self.sensors.by_name(target).set_fault(mode, magnitude, self.t)
 
@@ -305,8 +305,8 @@ class Simulation:
             meas = self.sensors.measurements(self.t)
             a = self.actuators
             # thruster feedback: shaft speeds, rudder angles, ready signals (sim/dp/thrusters.py)
-            meas.omega_fb, meas.delta_fb = tuple(a._w), tuple(a._d)
-            meas.ready = (not a.tripped[0], not a.tripped[1], not a.tripped[2])
+            meas.omega_fb, meas.delta_fb = a.feedback
+            meas.ready = a.ready
             cmd = self.gnc.update(meas, self.control_period)
             if cmd is not None:
                 self._ideal_tau = None
@@ -376,7 +376,7 @@ class Simulation:
     def snapshot(self) -> dict:
         """The full state as a plain JSON-serialisable dict."""
         a = self.actuators.state
-        forces = self.actuators.forces()
+        forces = self.actuators.forces().tolist()
         actuators = {}
         for i, name in enumerate(NAMES):
             d = {"omega": float(a.omega[i]), "omega_cmd": float(a.omega_cmd[i]),

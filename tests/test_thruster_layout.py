@@ -10,7 +10,7 @@ import pytest
 
 from sim.config import VESSEL_DIR, ConfigError, Vessel, load_vessel, with_thruster
 from sim.hydro.data import HydroData
-from sim.plant.actuators import actuator_forces, power_coefficients
+from sim.plant.actuators import ActuatorDynamics, actuator_forces, power_coefficients
 from sim.plant.unified import viscous_low_frequency
 from server.routes.system import layout
 
@@ -110,3 +110,50 @@ def test_azimuth_forbidden_zones_and_the_hydro_file_are_checked(tmp_path: Path):
 
 def test_default_vessel_is_cybership_ii():
     assert Vessel().actuators.bow_x == 0.466 and len(Vessel().thrusters) == 3
+
+
+def test_plant_steps_any_layout_to_hand_forces():
+    """The supply vessel, ideal actuators (no lag, no slew limit): full ahead everywhere, the azimuth at 90°."""
+    dyn = ActuatorDynamics(SUPPLY, dt=0.1, ideal=True)
+    n = [t.omega_max for t in SUPPLY.thrusters]
+    dyn.command(n, [0.0, 0.0], [math.pi / 2])
+    X, Y, N = dyn.step()
+    main = 47940.0 * 2.55 ** 2                     # k_Tp n² (E.5); δ = 0: no rudder drag
+    tunnel, azimuth = 6560.0 * 16.0, 7380.0 * 16.0
+    f = dyn.forces()
+    assert f[0] == pytest.approx([main, 0.0]) and f[2] == pytest.approx([0.0, tunnel])
+    assert f[4] == pytest.approx([0.0, azimuth], abs=1e-9 * azimuth)
+    assert (X, Y) == pytest.approx((2 * main, 2 * tunnel + azimuth), rel=1e-12)
+    # (7.5): the mains' moments cancel (y = ∓4.5 m); the bow units turn her to starboard
+    assert N == pytest.approx(33.0 * tunnel + 29.5 * tunnel + 24.0 * azimuth, rel=1e-9)
+    p = dyn.power()
+    assert p[0] == pytest.approx(2 * math.pi * 0.045 * 1025 * 3.4 ** 5 * 2.55 ** 3, rel=1e-12)
+    assert dyn.state.alpha == pytest.approx([math.pi / 2])
+
+
+def test_azimuth_slews_at_its_rate_the_shorter_way_round():
+    dyn = ActuatorDynamics(SUPPLY, dt=0.02)
+    dyn.command([0.0] * 5, [0.0, 0.0], [math.radians(90.0)])
+    for _ in range(50):
+        dyn.step()
+    assert math.degrees(dyn.state.alpha[0]) == pytest.approx(12.0)          # 12°/s for 1 s
+    for _ in range(350):
+        dyn.step()
+    assert math.degrees(dyn.state.alpha[0]) == pytest.approx(90.0)          # there after 7.5 s, and stays
+    dyn.command([0.0] * 5, [0.0, 0.0], [math.radians(-100.0)])              # 190° one way, 170° the other
+    for _ in range(50):
+        dyn.step()
+    assert math.degrees(dyn.state.alpha[0]) == pytest.approx(102.0)         # through 180°, not back through 0°
+
+
+def test_tunnel_direction_and_a_propeller_without_rudder():
+    v = with_thruster(CS2, "bow", direction_deg=45.0)
+    v = v.model_copy(update={"thrusters": [v.thrusters[0].model_copy(update={"rudder": None}), *v.thrusters[1:]]})
+    dyn = ActuatorDynamics(v, dt=0.02, ideal=True)
+    dyn.command([10.0, 0.0, 20.0], [0.3])          # one rudder left: the starboard one
+    dyn.step()
+    t = 1.84e-4 * 400.0
+    f = dyn.forces()
+    assert f[2] == pytest.approx([t / math.sqrt(2), t / math.sqrt(2)])
+    assert f[0] == pytest.approx([3.74e-3 * 100.0, 0.0])                    # no lift without a rudder
+    assert dyn.rudders == (1,) and dyn.state.delta == pytest.approx([0.3])

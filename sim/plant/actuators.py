@@ -1,7 +1,13 @@
-"""Cybership II actuators: two stern propellers with Becker rudders and a bow tunnel thruster.
+"""The thrusters of a vessel's layout (its [[thrusters]] tables) as the plant sees them.
 
-Order everywhere: omega = [port, starboard, bow] in rev/s, delta = [port, starboard] in rad.
-Forward model (E.5)-(E.8), generalised force (7.5), power ∝ |ω|³ (Sec. 7.4.2).
+`ActuatorDynamics` steps any layout: tunnels, main propellers with or without a rudder, azimuths. Each
+physics step is one compiled kernel (`_step`) over the units: shaft-speed lag, rudder rate and azimuth slew
+limits, then each unit's force, the generalised force τ (7.5) and the shaft power ∝ |ω|³ (Sec. 7.4.2).
+Order everywhere: ω in the layout's order [rev/s]; δ over the units that have a rudder, in that order [rad];
+α over the azimuths [rad]. Forward model (E.5)-(E.8).
+
+The functions above the class are Cybership II's three-actuator maps (`Vessel.actuators`), which the
+allocators and the inverse map use.
 """
 from __future__ import annotations
 
@@ -9,6 +15,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from sim.config import Vessel
 
@@ -101,90 +108,181 @@ def delta_limit(vessel: Vessel) -> float:
 
 @dataclass
 class ActuatorState:
-    """Actual shaft speeds and rudder angles, with their commands."""
-    omega: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    delta: np.ndarray = field(default_factory=lambda: np.zeros(2))
-    omega_cmd: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    delta_cmd: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    """Actual shaft speeds, rudder angles and azimuth angles, with their commands (copies)."""
+    omega: np.ndarray
+    delta: np.ndarray
+    omega_cmd: np.ndarray
+    delta_cmd: np.ndarray
+    alpha: np.ndarray
+    alpha_cmd: np.ndarray
+
+
+# Columns of the kernel's parameter table P (one row per unit) and state table S.
+(KTP, KTN, DECAY, DIRX, DIRY, PX, PY, PWR, HAS_RUDDER, KLW, KLD1, KLD2, KDW, KDD1, KDD2, RUDDER_STEP,
+ IS_AZIMUTH, SLEW_STEP) = range(18)
+W, W_CMD, D, D_CMD, ALPHA, ALPHA_CMD, TRIPPED, SHARE, RUNAWAY, STUCK = range(10)
+
+
+@njit(cache=True)
+def _wrap(a):
+    """a in [−π, π)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@njit(cache=True)
+def _step(P, S, out):
+    """One physics step of every unit, in place: S (state) advances, out[i] = (F_x, F_y, P_shaft).
+    Returns τ = Σ [F_x, F_y, l_x F_y − l_y F_x] (7.5)."""
+    X = Y = N = 0.0
+    for i in range(P.shape[0]):
+        # shaft: first-order lag toward the command, exact over the step (ZOH); faults mask the target
+        target = 0.0 if S[i, TRIPPED] != 0.0 else S[i, W_CMD]
+        if S[i, RUNAWAY] != 0.0:
+            target = S[i, RUNAWAY]
+        elif S[i, SHARE] != 1.0:
+            target *= S[i, SHARE]
+        w = target + (S[i, W] - target) * P[i, DECAY]
+        S[i, W] = w
+        t = (P[i, KTP] if w >= 0.0 else P[i, KTN]) * abs(w) * w          # (E.5)
+        if P[i, HAS_RUDDER] != 0.0:
+            if S[i, STUCK] == 0.0:
+                lim = P[i, RUDDER_STEP]
+                S[i, D] += min(max(S[i, D_CMD] - S[i, D], -lim), lim)
+            d = S[i, D]
+            lift = drag = 0.0
+            if w >= 0.0:                                                  # (E.6)-(E.7); none astern
+                ad = abs(d)
+                lift = t * (1.0 + P[i, KLW] * w) * (P[i, KLD1] + P[i, KLD2] * ad) * d
+                drag = t * (1.0 + P[i, KDW] * w) * (P[i, KDD1] * ad + P[i, KDD2] * d * d)
+            fx, fy = t - drag, lift
+        elif P[i, IS_AZIMUTH] != 0.0:
+            err = _wrap(S[i, ALPHA_CMD] - S[i, ALPHA])      # the shorter way round
+            lim = P[i, SLEW_STEP]
+            a = _wrap(S[i, ALPHA] + min(max(err, -lim), lim))
+            S[i, ALPHA] = a
+            fx, fy = t * math.cos(a), t * math.sin(a)
+        else:
+            fx, fy = t * P[i, DIRX], t * P[i, DIRY]
+        out[i, 0], out[i, 1], out[i, 2] = fx, fy, P[i, PWR] * abs(w) ** 3.0
+        X += fx
+        Y += fy
+        N += P[i, PX] * fy - P[i, PY] * fx
+    return X, Y, N
+
+
+def _direction(deg: float) -> tuple[float, float]:
+    """(cos, sin) of a tunnel's direction, exact at multiples of 90° (a 90° tunnel gives no surge force)."""
+    quarter = deg / 90.0
+    if quarter == round(quarter):
+        return ((1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0))[int(round(quarter)) % 4]
+    return math.cos(math.radians(deg)), math.sin(math.radians(deg))
 
 
 class ActuatorDynamics:
-    """First-order shaft-speed lag and rate-limited rudders, integrated exactly over one step (ZOH).
+    """First-order shaft-speed lags, rate-limited rudders and slew-limited azimuths, stepped exactly (ZOH).
 
-    Commands are clamped to the shaft-speed and rudder-angle limits; faults (trip, thrust loss, runaway,
-    stuck rudder) are masks applied on top: the lag still applies, so a runaway spins up with the shaft's time
-    constant.
+    Commands are clamped to each unit's shaft-speed and rudder-angle limits; faults (trip, thrust loss,
+    runaway, stuck rudder) are masks applied on top: the lag still applies, so a runaway spins up with the
+    shaft's time constant.
     """
 
     def __init__(self, vessel: Vessel, dt: float, ideal: bool = False):
-        a = self._a = vessel.actuators     # the layout's view, read every step
+        units = vessel.thrusters
         self.vessel = vessel
-        self.xy = Geometry.of(vessel).xy
-        self._xy = self.xy.tolist()
-        self._pc = power_coefficients(vessel)
-        self.omega_max = omega_limits(vessel)
-        self.delta_max = delta_limit(vessel)
-        tc = np.array([a.main.time_constant, a.main.time_constant, a.bow.time_constant])
-        self.decay = np.where((tc > 0) & (not ideal), np.exp(-dt / np.maximum(tc, 1e-12)), 0.0)
-        rate = math.radians(a.rudder.rate_max_deg)
-        self.max_step = rate * dt if (rate > 0 and not ideal) else math.inf
-        self._decay = self.decay.tolist()
-        self.state = ActuatorState()
-        self._cmd = ([0.0] * 3, [0.0] * 2)
-        self._w, self._d = [0.0] * 3, [0.0] * 2
-        self.tripped = np.zeros(3, dtype=bool)     # fault hook: thruster trip -> ω command 0
-        self.rudder_stuck = np.zeros(2, dtype=bool)  # fault hook: rudder holds its angle
-        self.fault_mode = ["none"] * 3               # per thruster: none | trip | loss | runaway
-        self._speed_share = [1.0] * 3                # loss: ω reaches this share of its command
-        self._runaway = [0.0] * 3                    # runaway: ω goes to ±ω_max whatever the command
+        self.names = tuple(t.name for t in units)
+        self.rudders = tuple(i for i, t in enumerate(units) if getattr(t, "rudder", None) is not None)
+        self.azimuths = tuple(i for i, t in enumerate(units) if t.type == "azimuth")
+        n = len(units)
+        P = np.zeros((n, 18))
+        for i, t in enumerate(units):
+            P[i, KTP], P[i, KTN] = t.k_tp, t.k_tn
+            P[i, DECAY] = math.exp(-dt / t.time_constant) if (t.time_constant > 0 and not ideal) else 0.0
+            P[i, DIRX], P[i, DIRY] = _direction(getattr(t, "direction_deg", 0.0))
+            P[i, PX], P[i, PY] = t.position
+            P[i, PWR] = 2.0 * math.pi * vessel.rho * t.k_q * t.diameter ** 5
+            r = getattr(t, "rudder", None)
+            if r is not None:
+                rate = math.radians(r.rate_max_deg)
+                P[i, HAS_RUDDER] = 1.0
+                P[i, KLW:KDD2 + 1] = r.k_lw, r.k_ld1, r.k_ld2, r.k_dw, r.k_dd1, r.k_dd2
+                P[i, RUDDER_STEP] = rate * dt if (rate > 0 and not ideal) else math.inf
+            if t.type == "azimuth":
+                P[i, IS_AZIMUTH] = 1.0
+                P[i, SLEW_STEP] = math.inf if ideal else math.radians(t.slew_rate_deg) * dt
+        self.P = P
+        self.S = np.zeros((n, 10))
+        self.S[:, SHARE] = 1.0
+        self.out = np.zeros((n, 3))
+        self.omega_max = np.array([t.omega_max for t in units])
+        self.delta_max = np.array([math.radians(units[i].rudder.delta_max_deg) for i in self.rudders])
+        self.fault_mode = ["none"] * n               # per thruster: none | trip | loss | runaway
+        self._tau = (0.0, 0.0, 0.0)
+
+    # ------------------------------------------------------------------ faults
+    @property
+    def tripped(self) -> np.ndarray:
+        return self.S[:, TRIPPED] != 0.0
+
+    @property
+    def ready(self) -> tuple[bool, ...]:
+        """Each drive's ready signal: not tripped."""
+        return tuple((self.S[:, TRIPPED] == 0.0).tolist())
+
+    @property
+    def rudder_stuck(self) -> np.ndarray:
+        return self.S[list(self.rudders), STUCK] != 0.0
+
+    def set_rudder_stuck(self, j: int, stuck: bool) -> None:
+        """Rudder j (of the units with rudders) holds its angle, or follows its command again."""
+        self.S[self.rudders[j], STUCK] = float(stuck)
 
     def set_fault(self, i: int, mode: str, magnitude: float = 0.0) -> None:
         """Thruster i: "trip" (stops; the drive reports it), "loss" (a share `magnitude` of the thrust lost: the
         shaft reaches √(1 − magnitude) of its commanded speed, thrust ∝ ω² (E.5)), "runaway" (full speed ahead,
         or astern for a negative magnitude), "none"."""
         self.fault_mode[i] = mode
-        self.tripped[i] = mode == "trip"
-        self._speed_share[i] = math.sqrt(max(0.0, 1.0 - magnitude)) if mode == "loss" else 1.0
-        self._runaway[i] = (math.copysign(1.0, magnitude) if magnitude else 1.0) * float(self.omega_max[i]) \
+        self.S[i, TRIPPED] = float(mode == "trip")
+        self.S[i, SHARE] = math.sqrt(max(0.0, 1.0 - magnitude)) if mode == "loss" else 1.0
+        self.S[i, RUNAWAY] = (math.copysign(1.0, magnitude) if magnitude else 1.0) * float(self.omega_max[i]) \
             if mode == "runaway" else 0.0
 
-    def command(self, omega, delta) -> None:
-        # On floats, once per control period (np.clip costs several µs on 3 elements); min(max(x, lo), hi)
-        # gives np.clip's values, NaN included.
-        s = self.state
-        w, d = np.asarray(omega, dtype=float).tolist(), np.asarray(delta, dtype=float).tolist()
-        wm, dm = self.omega_max.tolist(), float(self.delta_max)
-        w = [min(max(x, -m), m) for x, m in zip(w, wm)]
-        d = [min(max(x, -dm), dm) for x in d]
-        s.omega_cmd, s.delta_cmd = np.array(w), np.array(d)
-        self._cmd = (w, d)
+    # ------------------------------------------------------------------ loop
+    def command(self, omega, delta, alpha=()) -> None:
+        """Shaft speeds (every unit), rudder angles (every rudder) and azimuth angles (every azimuth),
+        clamped to the limits. NaN passes the clamp as in np.clip and is refused upstream."""
+        w = np.asarray(omega, dtype=float)
+        d = np.asarray(delta, dtype=float)
+        S = self.S
+        S[:, W_CMD] = np.minimum(np.maximum(w, -self.omega_max), self.omega_max)
+        if self.rudders:
+            S[list(self.rudders), D_CMD] = np.minimum(np.maximum(d, -self.delta_max), self.delta_max)
+        if self.azimuths and len(alpha):
+            S[list(self.azimuths), ALPHA_CMD] = np.asarray(alpha, dtype=float)
 
-    def step(self) -> None:
-        # Scalar loop: runs every physics step, several times faster than numpy on 3 elements.
-        s = self.state
-        w_cmd, d_cmd = self._cmd
-        w, d = s.omega.tolist(), s.delta.tolist()
-        for i in range(3):
-            target = 0.0 if self.tripped[i] else w_cmd[i]
-            if self._runaway[i]:
-                target = self._runaway[i]
-            elif self._speed_share[i] != 1.0:
-                target *= self._speed_share[i]
-            w[i] = target + (w[i] - target) * self._decay[i]
-        lim = self.max_step
-        for i in range(2):
-            if not self.rudder_stuck[i]:
-                d[i] += min(max(d_cmd[i] - d[i], -lim), lim)
-        self._w, self._d = w, d
-        s.omega, s.delta = np.array(w), np.array(d)   # arrays for readers; the loop uses the lists
-
-    def forces(self) -> tuple:
-        """(F_x, F_y) per actuator as plain floats, for the actual (ω, δ)."""
-        return _unit_forces(self._a, *self._w, *self._d)
+    def step(self) -> tuple[float, float, float]:
+        """Advance one physics step; returns τ of the new state (also `tau()`)."""
+        self._tau = _step(self.P, self.S, self.out)
+        return self._tau
 
     def tau(self) -> tuple[float, float, float]:
-        return _forces_to_tau(self._xy, _unit_forces(self._a, *self._w, *self._d))
+        return self._tau
 
-    def power(self) -> tuple[float, float, float]:
-        c, w = self._pc, self._w
-        return c[0] * abs(w[0]) ** 3, c[1] * abs(w[1]) ** 3, c[2] * abs(w[2]) ** 3
+    def forces(self) -> np.ndarray:
+        """(F_x, F_y) per unit [N], for the actual state after the last step."""
+        return self.out[:, :2].copy()
+
+    def power(self) -> tuple:
+        """Shaft power per unit [W] after the last step."""
+        return tuple(self.out[:, 2].tolist())
+
+    @property
+    def state(self) -> ActuatorState:
+        S, r, z = self.S, list(self.rudders), list(self.azimuths)
+        return ActuatorState(S[:, W].copy(), S[r, D].copy(), S[:, W_CMD].copy(), S[r, D_CMD].copy(),
+                             S[z, ALPHA].copy(), S[z, ALPHA_CMD].copy())
+
+    @property
+    def feedback(self) -> tuple[tuple, tuple]:
+        """(ω, δ) as the drives report them."""
+        S = self.S
+        return tuple(S[:, W].tolist()), tuple(S[list(self.rudders), D].tolist())
