@@ -36,6 +36,8 @@ RUN if [ -f web/package.json ]; then \
 COPY config ./config
 COPY sim ./sim
 COPY server ./server
+# the plant's numba kernels compiled into their cache beside the code (read by user dp at run time)
+RUN python -m sim.warm
 
 USER dp
 EXPOSE 8000 8080

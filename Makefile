@@ -14,6 +14,7 @@ $(VENV)/.installed: pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PIP) install -q --upgrade pip
 	$(PIP) install -q -e .
+	$(PY) -m sim.warm
 	touch $@
 
 $(VENV)/.installed-test: $(VENV)/.installed pyproject.toml

@@ -125,7 +125,7 @@ W, W_CMD, D, D_CMD, ALPHA, ALPHA_CMD, TRIPPED, SHARE, RUNAWAY, STUCK = range(10)
 
 @njit(cache=True)
 def _wrap(a):
-    """a in [−π, π)."""
+    """a in [−π, π), the convention of sim.frames.wrap, compiled."""
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
