@@ -9,7 +9,7 @@ import os
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated, Any, Literal, Union
+from typing import Annotated, Any, Literal
 
 import annotated_types
 from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError
@@ -127,7 +127,8 @@ class ThrusterBase(Propeller):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
     name: str = Field(..., min_length=1, max_length=32, pattern=r"^[a-z][a-z0-9_]*$",
                       description="unique name, lower case (used in commands, faults and the console)")
-    position: Vec2 = Field(..., description="(x, y) of the thrust's point of action in b [m], x forward, y to starboard")
+    position: Vec2 = Field(..., description="(x, y) of the thrust's point of action in b [m], x forward, "
+                                            "y to starboard")
 
 
 class TunnelThruster(ThrusterBase):
@@ -150,7 +151,7 @@ class AzimuthThruster(ThrusterBase):
     retractable: bool = False
 
 
-ThrusterSpec = Annotated[Union[TunnelThruster, MainPropeller, AzimuthThruster], Field(discriminator="type")]
+ThrusterSpec = Annotated[TunnelThruster | MainPropeller | AzimuthThruster, Field(discriminator="type")]
 
 
 def _cybership_layout() -> list:
@@ -271,8 +272,12 @@ class Wind(Strict):
     cn: float = F(0.1, 0.0, 1.0, "-", "C_r peak [A]: C_r(γ) = cn sin 2γ")
 
 
+HS_MAX = 16.0   # m, the highest sea state at full scale (a survival storm); HS_MAX/λ for a model
+
+
 class Waves(Strict):
-    hs: float = F(0.0, 0.0, 0.5, "m", "significant wave height H_1/3 (model scale)")
+    hs: float = F(0.0, 0.0, HS_MAX, "m", "significant wave height H_1/3 at the vessel's scale (at most "
+                  f"{HS_MAX:g} m at full scale: {HS_MAX:g} m/λ on a model, check_environment)")
     tp: float = F(0.75, 0.2, 30.0, "s", "peak period T_p (the thesis' T_s)")
     gamma: float = F(3.3, 1.0, 10.0, "-", "JONSWAP peakedness γ")
     direction_deg: float = F(180.0, -360, 360, "deg", "direction the waves travel toward; 180 = head seas at ψ = 0")
@@ -501,6 +506,14 @@ def with_thruster(v: Vessel, name: str, **changes: Any) -> Vessel:
     return v.model_copy(update={"thrusters": units})
 
 
+def check_environment(env: Environment, vessel: Vessel, source: str = "environment") -> None:
+    """Ranges that follow the vessel's scale: H_s at most HS_MAX at full scale, HS_MAX/λ on a model."""
+    hs_max = HS_MAX / vessel.scale
+    if env.waves.hs > hs_max * (1.0 + 1e-12):
+        raise ConfigError(f"{source}: waves.hs: {env.waves.hs:g} m is outside the allowed range [0, {hs_max:.4g}] m "
+                          f"for {vessel.name} ({HS_MAX:g} m at full scale, λ = {vessel.scale:g})")
+
+
 def check_layout(v: Vessel, source: str = "") -> None:
     """The thruster layout: unique names, each unit on the hull (within 0.6 L and 0.6 B of the origin, a
     margin for overhangs), forbidden zones that are sectors of less than a full turn."""
@@ -549,6 +562,11 @@ def check_scenario(scen: Scenario, source: str = "") -> None:
     if not (VESSEL_DIR / f"{scen.vessel}.toml").exists():
         raise ConfigError(f"{source}: vessel: unknown vessel '{scen.vessel}' "
                           f"(allowed: {', '.join(sorted(p.stem for p in VESSEL_DIR.glob('*.toml')))})")
+    try:
+        vessel = load_vessel(scen.vessel)
+    except ConfigError as err:
+        raise ConfigError(f"{source}: vessel: '{scen.vessel}' is invalid: {err}") from None
+    check_environment(scen.environment, vessel, f"{source}: environment")
 
 
 # --------------------------------------------------------------------------- the catalogue

@@ -49,10 +49,11 @@ class Measurements:
 
 @dataclass
 class ActuatorCommand:
-    omega: np.ndarray                                   # (3,) rev/s: port, starboard, bow
-    delta: np.ndarray                                   # (2,) rad: port, starboard
+    omega: np.ndarray       # rev/s, one per thruster in the layout's order (Cybership II: port, starboard, bow)
+    delta: np.ndarray       # rad, one per rudder (Cybership II: port, starboard)
     saturated: np.ndarray = field(default_factory=lambda: np.zeros(3, dtype=bool))
     tau: np.ndarray = field(default_factory=lambda: np.zeros(3))   # steady-state τ of this command
+    alpha: np.ndarray = field(default_factory=lambda: np.zeros(0))  # rad, one per azimuth
 
 
 class GNC(Protocol):

@@ -23,17 +23,20 @@ from typing import Any
 
 import numpy as np
 
-from sim.config import Environment, Scenario, check_scenario, load_scenario, load_vessel, validate
+from sim.config import Environment, Scenario, check_environment, check_scenario, load_scenario, load_vessel, validate
 from sim.frames import wrap
 from sim.interfaces import ActuatorCommand
-from sim.names import FAULT_TARGETS, RUDDERS, THRUSTERS, fault_modes_of
-from sim.plant.actuators import NAMES, ActuatorDynamics, omega_limits
+from sim.names import FAULT_TARGETS, RUDDER_FAULT_MODES, RUDDERS, THRUSTER_FAULT_MODES, THRUSTERS, fault_modes_of
+from sim.plant.actuators import ActuatorDynamics
 from sim.plant.attitude import Attitude
 from sim.plant.environment.current import Current
 from sim.plant.environment.waves import Waves
 from sim.plant.environment.wind import Wind
+from sim.plant.seaway import SeawayHull, SeawayWaves, check_peak_period, hydro_data
 from sim.plant.sensors import Sensors
 from sim.plant.vessel import VesselModel
+
+SENSOR_TARGETS = tuple(t for t in FAULT_TARGETS if t not in THRUSTERS + RUDDERS)   # the sensors and the IMU
 
 # Independent random streams, spawned from the seed in this fixed order.
 # Appending a stream leaves the earlier ones unchanged (SeedSequence children are per index).
@@ -72,12 +75,19 @@ class Simulation:
         self.control_period = self.control_every * self.dt
         rngs = dict(zip(STREAMS, (np.random.Generator(np.random.PCG64(ss))
                                   for ss in np.random.SeedSequence(self.seed).spawn(len(STREAMS)))))
-        self.model = VesselModel(self.vessel, s.coriolis, s.nonlinear_damping, scenario.environment.current.model)
         self.actuators = ActuatorDynamics(self.vessel, self.dt, ideal=s.ideal_actuators)
-        self.attitude = Attitude(self.vessel, self.dt)
         env = scenario.environment
         self.environment = env
-        self.waves = Waves(env.waves, rngs["waves"])
+        # a vessel with hydrodynamic data runs on the 6-DOF unified model (sim/plant/seaway.py)
+        self.seaway = self.vessel.hydro is not None
+        if self.seaway:
+            self.waves = SeawayWaves(env.waves, rngs["waves"], hydro_data(self.vessel))
+            self.model = SeawayHull(self.vessel, self.waves)
+            self.attitude = self.model.attitude
+        else:
+            self.model = VesselModel(self.vessel, s.coriolis, s.nonlinear_damping, env.current.model)
+            self.attitude = Attitude(self.vessel, self.dt)
+            self.waves = Waves(env.waves, rngs["waves"])
         self.current = Current(env.current, self.dt, rngs["current"])
         self.wind = Wind(env.wind, self.dt, rngs["wind"], self.vessel.hull.length)
         sensor_rngs = [rngs["position"], rngs["heading"], rngs["imu"], rngs["anemometer"]]
@@ -86,17 +96,20 @@ class Simulation:
                                self.vessel.g, self.vessel.sensors.imu_xyz, extra)
         self.step_count = 0
         self.x = tuple(float(v) for v in (*scenario.initial.eta, *scenario.initial.nu))
+        if self.seaway:
+            self.model.set_horizontal(self.x)
         self.nu_dot = (0.0, 0.0, 0.0)
         self.tau_thr = (0.0, 0.0, 0.0)
         self.tau_env = (0.0, 0.0, 0.0)
         self._ideal_tau: np.ndarray | None = None
         self.last_command: ActuatorCommand | None = None
         self.gnc: Any = None
-        self.energy = [0.0, 0.0, 0.0]   # J per actuator since the start
-        self.power = (0.0, 0.0, 0.0)    # W per actuator
+        n = len(self.actuators.names)
+        self.energy = [0.0] * n         # J per thruster since the start
+        self.power = (0.0,) * n         # W per thruster
         self._events = sorted(scenario.events, key=lambda e: e.t)
         self._next_event = 0
-        self._omega_max = omega_limits(self.vessel)
+        self._omega_max = self.actuators.omega_max
         self._gravity_leak = scenario.sensors.imu.gravity_leak
         self._ramps: dict[str, tuple] = {}   # part -> (start step, steps, start config, target config)
         self.timeline: list[tuple] = []      # (step, order, item), sorted: the items not fired yet
@@ -130,14 +143,23 @@ class Simulation:
         return np.array(self.x[3:])
 
     # ------------------------------------------------------------------ commands
-    def set_actuators(self, omega, delta) -> None:
-        """Direct set-points (Init/Standby): rev/s and rad, through the actuator dynamics."""
-        omega = np.asarray(omega, dtype=float).reshape(3)
-        delta = np.asarray(delta, dtype=float).reshape(2)
-        if not (np.all(np.isfinite(omega)) and np.all(np.isfinite(delta))):
-            raise ValueError("actuators: omega and delta must be finite numbers")
+    def set_actuators(self, omega, delta, alpha=()) -> None:
+        """Direct set-points (Init/Standby), through the actuator dynamics: shaft speeds [rev/s] of every
+        thruster, angles [rad] of every rudder and of every azimuth, in the layout's order."""
+        a = self.actuators
+        omega = np.asarray(omega, dtype=float).reshape(len(a.names))
+        delta = np.asarray(delta, dtype=float).reshape(len(a.rudders))
+        alpha = np.asarray(alpha, dtype=float).reshape(len(a.azimuths) if len(alpha) else 0)
+        if not (np.all(np.isfinite(omega)) and np.all(np.isfinite(delta)) and np.all(np.isfinite(alpha))):
+            raise ValueError("actuators: omega, delta and alpha must be finite numbers")
         self._ideal_tau = None
-        self.actuators.command(omega, delta)
+        a.command(omega, delta, alpha)
+
+    @property
+    def rudder_names(self) -> tuple[str, ...]:
+        """The rudders as fault targets: "<thruster>_rudder" (Cybership II: sim.names.RUDDERS)."""
+        a = self.actuators
+        return tuple(f"{a.names[i]}_rudder" for i in a.rudders)
 
     def set_tau(self, tau) -> None:
         """Ideal generalised force [N, N, N m], bypassing the actuators (None to release)."""
@@ -157,7 +179,7 @@ class Simulation:
         a new ramp of a part that is still ramping starts from where it has got to."""
         if not (isinstance(ramp_s, int | float) and math.isfinite(ramp_s) and 0.0 <= ramp_s <= MAX_RAMP_S):
             raise ValueError(f"ramp_s: must be a number of seconds (allowed range [0, {MAX_RAMP_S:g}] s)")
-        env = validate(Environment, _merge(self.environment.model_dump(), changes), "environment")
+        env = self._checked(validate(Environment, _merge(self.environment.model_dump(), changes), "environment"))
         n = int(round(ramp_s / self.dt))
         if n >= 1:
             parts = [p for p in ("current", "wind", "waves") if p in changes]
@@ -187,6 +209,13 @@ class Simulation:
             self.waves.configure(env.waves)
             self.waves.update(self.t)
         self.environment = env
+        return env
+
+    def _checked(self, env: Environment) -> Environment:
+        """The ranges that depend on the vessel: its scale, and the frequencies of its wave data."""
+        check_environment(env, self.vessel)
+        if self.seaway and env.waves.hs > 0.0:
+            check_peak_period(env.waves.tp, self.waves.data)
         return env
 
     @property
@@ -267,17 +296,18 @@ class Simulation:
         thrust (magnitude: its sign, ahead or astern); a rudder sticks."""
         if not math.isfinite(magnitude):
             raise ValueError("fault magnitude: must be a finite number")
-        if target in THRUSTERS:
-            if mode not in fault_modes_of(target):
-                raise ValueError(f"fault mode for {target}: must be one of {', '.join(fault_modes_of(target))}, "
+        names, rudders = self.actuators.names, self.rudder_names
+        if target in names:
+            if mode not in THRUSTER_FAULT_MODES:
+                raise ValueError(f"fault mode for {target}: must be one of {', '.join(THRUSTER_FAULT_MODES)}, "
                                  f"got {mode!r}")
             if mode == "loss":
                 check_loss(magnitude, "fault magnitude")
-            self.actuators.set_fault(THRUSTERS.index(target), mode, magnitude)
-        elif target in RUDDERS:
-            if mode not in fault_modes_of(target):
+            self.actuators.set_fault(names.index(target), mode, magnitude)
+        elif target in rudders:
+            if mode not in RUDDER_FAULT_MODES:
                 raise ValueError(f"fault mode for {target}: must be 'none' or 'stuck', got {mode!r}")
-            self.actuators.set_rudder_stuck(RUDDERS.index(target), mode == "stuck")
+            self.actuators.set_rudder_stuck(rudders.index(target), mode == "stuck")
         else:
             self.sensors.by_name(target).set_fault(mode, magnitude, self.t)
 
@@ -311,7 +341,7 @@ class Simulation:
             if cmd is not None:
                 self._ideal_tau = None
                 self.last_command = cmd
-                self.actuators.command(cmd.omega, cmd.delta)
+                self.actuators.command(cmd.omega, cmd.delta, cmd.alpha)
         self.actuators.step()
         tau_thr = self.actuators.tau() if self._ideal_tau is None else tuple(self._ideal_tau.tolist())
         x = self.x
@@ -321,8 +351,10 @@ class Simulation:
         wx, wy, wn = self.wind.load(psi, x[3], x[4])
         tau_env = (c * fx + s * fy + wx, -s * fx + c * fy + wy, wn)
         tau = (tau_thr[0] + tau_env[0], tau_thr[1] + tau_env[1], tau_thr[2] + tau_env[2])
-        self.x, _ = self.model.step(x, tau, self.current.velocity_n, self.dt)
-        self.nu_dot = self.model.nu_dot(self.x[2], self.x[3], self.x[4], self.x[5], tau, self.current.velocity_n)
+        self.x, nu_dot = self.model.step(x, tau, self.current.velocity_n, self.dt)
+        # the 3-DOF step returns ν̇ at its start; the IMU reads it at the new state
+        self.nu_dot = nu_dot if self.seaway else \
+            self.model.nu_dot(self.x[2], self.x[3], self.x[4], self.x[5], tau, self.current.velocity_n)
         self.tau_thr = tau_thr
         self.tau_env = tau_env
         self.step_count += 1
@@ -337,9 +369,9 @@ class Simulation:
             self.waves.advance(self.dt)
         self.eta_wf, self.nu_wf, self.acc_wf = self.waves.wf_motion(self.x[2])
         self.attitude.step(self.tau_thr, self.waves.elevation, self.waves.slope, self.waves.direction - self.x[2])
-        p = self.actuators.power() if self._ideal_tau is None else (0.0, 0.0, 0.0)
+        p = self.actuators.power() if self._ideal_tau is None else (0.0,) * len(self.power)
         h, e, q = 0.5 * self.dt, self.energy, self.power
-        self.energy = [e[0] + h * (q[0] + p[0]), e[1] + h * (q[1] + p[1]), e[2] + h * (q[2] + p[2])]  # trapezoid
+        self.energy = [ei + h * (qi + pi) for ei, qi, pi in zip(e, q, p)]  # trapezoid
         self.power = p
         self._sample_sensors()
 
@@ -375,10 +407,11 @@ class Simulation:
     # ------------------------------------------------------------------ output
     def snapshot(self) -> dict:
         """The full state as a plain JSON-serialisable dict."""
-        a = self.actuators.state
-        forces = self.actuators.forces().tolist()
+        dyn = self.actuators
+        a = dyn.state
+        forces = dyn.forces().tolist()
         actuators = {}
-        for i, name in enumerate(NAMES):
+        for i, name in enumerate(dyn.names):
             d = {"omega": float(a.omega[i]), "omega_cmd": float(a.omega_cmd[i]),
                  "force": list(forces[i]),
                  "thrust": math.hypot(*forces[i]),
@@ -386,9 +419,13 @@ class Simulation:
                  "utilisation": float(abs(a.omega[i]) / self._omega_max[i]),
                  "tripped": bool(self.actuators.tripped[i]),
                  "fault": self.actuators.fault_mode[i]}
-            if i < 2:
-                d.update(delta=float(a.delta[i]), delta_cmd=float(a.delta_cmd[i]),
-                         rudder_stuck=bool(self.actuators.rudder_stuck[i]))
+            if i in dyn.rudders:
+                j = dyn.rudders.index(i)
+                d.update(delta=float(a.delta[j]), delta_cmd=float(a.delta_cmd[j]),
+                         rudder_stuck=bool(dyn.rudder_stuck[j]))
+            if i in dyn.azimuths:
+                j = dyn.azimuths.index(i)
+                d.update(alpha=float(a.alpha[j]), alpha_cmd=float(a.alpha_cmd[j]))
             actuators[name] = d
         env = self.environment
         snap = {
@@ -403,8 +440,7 @@ class Simulation:
             "eta_wf": [float(v) for v in self.eta_wf],
             "actuators": actuators,
             "power_total": float(sum(self.power)),
-            "energy": {"port": self.energy[0], "starboard": self.energy[1],
-                       "bow": self.energy[2], "total": float(sum(self.energy))},
+            "energy": {**dict(zip(dyn.names, self.energy)), "total": float(sum(self.energy))},
             "tau_thr": [float(v) for v in self.tau_thr],
             "tau_env": [float(v) for v in self.tau_env],
             "environment": {
@@ -446,24 +482,28 @@ def _check_item(sim: Simulation, kind: str, p: dict) -> dict:
     """A timeline item's payload, checked and with its defaults: what fires later cannot fail then."""
     if kind == "fault":
         target, mode = p.get("target"), p.get("mode")
-        if target not in FAULT_TARGETS:
-            raise ValueError(f"target: must be one of {', '.join(FAULT_TARGETS)}, got {target!r}")
-        if mode not in fault_modes_of(target):
-            modes = ", ".join(fault_modes_of(target))
+        units, rudders = sim.actuators.names, sim.rudder_names
+        targets = (*SENSOR_TARGETS, *units, *rudders)
+        if target not in targets:
+            raise ValueError(f"target: must be one of {', '.join(targets)}, got {target!r}")
+        kinds = THRUSTER_FAULT_MODES if target in units else RUDDER_FAULT_MODES if target in rudders else \
+            fault_modes_of(target)
+        if mode not in kinds:
+            modes = ", ".join(kinds)
             raise ValueError(f"mode: {mode!r} is not a fault of {target} (allowed: {modes})")
         mag = p.get("magnitude", 0.0)
         if not (isinstance(mag, int | float) and math.isfinite(mag) and -1e3 <= mag <= 1e3):
             raise ValueError("magnitude: must be a number (allowed range [-1000, 1000])")
         if mode == "loss":
             check_loss(mag, "magnitude")
-        if target not in THRUSTERS + RUDDERS:
+        if target not in units + rudders:
             sim.sensors.by_name(target)          # NotFitted (409) for a sensor this vessel does not have
         return {"target": target, "mode": mode, "magnitude": float(mag)}
     if kind == "environment":
         changes, ramp = p.get("changes") or {}, p.get("ramp_s", 0.0)
         if not isinstance(changes, dict) or not changes or set(changes) - {"current", "wind", "waves"}:
             raise ValueError("changes: give one or more of current, wind, waves")
-        validate(Environment, _merge(sim.environment.model_dump(), changes), "environment")
+        sim._checked(validate(Environment, _merge(sim.environment.model_dump(), changes), "environment"))
         if not (isinstance(ramp, int | float) and math.isfinite(ramp) and 0.0 <= ramp <= MAX_RAMP_S):
             raise ValueError(f"ramp_s: must be a number of seconds (allowed range [0, {MAX_RAMP_S:g}] s)")
         return {"changes": changes, "ramp_s": float(ramp)}

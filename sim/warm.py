@@ -14,9 +14,14 @@ def warm() -> float:
     t0 = time.perf_counter()
     from sim.config import load_vessel
     from sim.plant.actuators import ActuatorDynamics
+    from sim.plant.seaway import hydro_data
+    from sim.plant.unified import UnifiedPlant
     for name in ("cybership2", "supply"):
         dyn = ActuatorDynamics(load_vessel(name), dt=0.02)
         dyn.step()
+    plant = UnifiedPlant.from_hydro(hydro_data(load_vessel("supply")))
+    plant.step([0.0] * 6, [0.0] * 6, 0.05)
+    plant.rhs(plant.x, plant.c0)
     return time.perf_counter() - t0
 
 

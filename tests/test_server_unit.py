@@ -55,7 +55,8 @@ def test_apply_checks_vessel_limits_and_environment_ranges():
     assert e.value.message.startswith("omega.0:") and "[-30, 30] rev/s" in e.value.message
     with pytest.raises(CommandError) as e:
         apply_command(sim, dp, parse_command("environment", {"waves": {"hs": 3.0}}))
-    assert "waves.hs" in e.value.message and "[0, 0.5] m" in e.value.message
+    # 16 m at full scale, 16/70 = 0.2286 m on the 1:70 model
+    assert "waves.hs" in e.value.message and "[0, 0.2286] m" in e.value.message and "λ = 70" in e.value.message
     with pytest.raises(CommandError) as e:
         apply_command(sim, dp, parse_command("gains", {"group": "controller", "values": {"omega_x": 10.0}}))
     assert "omega_x" in e.value.message and "3" in e.value.message

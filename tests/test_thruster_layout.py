@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from server.routes.system import layout
 from sim.config import VESSEL_DIR, ConfigError, Vessel, load_vessel, with_thruster
 from sim.hydro.data import HydroData
 from sim.plant.actuators import ActuatorDynamics, actuator_forces, power_coefficients
 from sim.plant.unified import viscous_low_frequency
-from server.routes.system import layout
 
 CS2 = load_vessel("cybership2")
 SUPPLY = load_vessel("supply")
@@ -37,7 +37,7 @@ def test_the_view_is_read_only_and_follows_an_edited_layout():
     wider = with_thruster(CS2, "port", rudder={"delta_max_deg": 30.0})
     assert wider.thrusters[0].rudder.delta_max_deg == 30.0 and wider.thrusters[0].rudder.k_ld1 == 0.927
     with pytest.raises(ConfigError, match="two propellers must be identical"):
-        wider.actuators                          # the 3-DOF allocators need both rudders alike
+        _ = wider.actuators                        # the 3-DOF allocators need both rudders alike
     with pytest.raises(ConfigError, match=r"thrusters\.bow.*omega_max.*0\.1"):
         with_thruster(CS2, "bow", omega_max=-1.0)
     with pytest.raises(ConfigError, match="no thruster named 'stern'.*port, starboard, bow"):
@@ -56,7 +56,7 @@ def test_supply_vessel_layout_and_sizing():
     assert sum(u.power_max for u in units.values()) == pytest.approx(6.74e6, rel=1e-2)
     assert power_coefficients(CS2)[0] == pytest.approx(2 * math.pi * 0.03 * 1000 * 0.06 ** 5)
     with pytest.raises(ConfigError, match=r"Supply vessel: thrusters: .*2 propeller\(s\), 2 tunnel\(s\), 1 azimuth"):
-        SUPPLY.actuators
+        _ = SUPPLY.actuators
 
 
 def test_supply_vessel_3dof_matrices_come_from_its_hydro_data():
@@ -74,7 +74,7 @@ def test_supply_vessel_3dof_matrices_come_from_its_hydro_data():
 
 
 BAD = [
-    ('type = "tunnel"', 'type = "waterjet"', r"thrusters\.2: .*'waterjet'.*expected tags: 'tunnel', 'propeller', 'azimuth'"),
+    ('type = "tunnel"', 'type = "waterjet"', r"thrusters\.2: .*'waterjet'.*tags: 'tunnel', 'propeller', 'azimuth'"),
     ('name = "bow"', 'name = "port"', r"thrusters\.2\.name: 'port' is used twice"),
     ("position = [0.466, 0.0]", "position = [1.14, 0.0]", r"thrusters\.2\.position: \(1\.14, 0\) m is off the hull"),
     ("position = [0.466, 0.0]", "position = [0.466, nan]", r"thrusters\.2.*position"),

@@ -170,14 +170,22 @@ class UnifiedPlant:
             _singular(x[4])
         return xd
 
-    def step(self, tau, tau_env, dt: float) -> None:
-        """One RK4 step with τ and τ_env held (zero-order hold)."""
+    def step(self, tau, tau_env, dt: float, nu_c=None) -> None:
+        """One RK4 step with τ and τ_env held (zero-order hold). A current ν_c (body axes, held) drives the
+        fluid memory with the relative velocity ν − ν_c: a hull drifting with the water radiates no waves."""
         x = self.x.copy()
         tau = np.asarray(tau, dtype=float) + np.asarray(tau_env, dtype=float)
-        if not _rk4(x, tau, self.F, self.c0, self.Minv, self.pm.M_RB, self.nonlinear, dt):
+        c0 = self.c0 if nu_c is None else self.drive(nu_c)
+        if not _rk4(x, tau, self.F, c0, self.Minv, self.pm.M_RB, self.nonlinear, dt):
             _singular(x[4])
         self.x = x
         self.t += dt
+
+    def drive(self, nu_c) -> np.ndarray:
+        """The constant part of ẋ for a current ν_c: χ driven by ν − ν̄ − ν_c."""
+        c = self.c0.copy()
+        c[6:] -= self.pm.Br @ np.asarray(nu_c, dtype=float)
+        return c
 
     def energy(self) -> float:
         """½νᵀMν + ½ηᵀGη (Fossen (2005) eq. (139) plus the hydrostatic potential)."""
