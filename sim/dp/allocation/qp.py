@@ -12,7 +12,8 @@ the force direction reachable with δ_max at ω → 0 (where it is smallest, see
 docs/theory/vessel-and-environment.md §2.2) and its outer edge is a set of chords of the
 ω = ω_max boundary, pushed inward until the boundary lies outside them.
 
-W: "power" weights each force by (k_Tp,main / k_Tp,i)^1.5, since P ∝ |ω|³ = (T/k_Tp)^1.5 (Sec. 7.4.2);
+W: "power" weights each force by its power per N^1.5, (c_i/c_main)(k_Tp,main/k_Tp,i)^1.5, since
+P = c|ω|³ = c (T/k_Tp)^1.5 (Sec. 7.4.2; c = 2π K_Q ρ d⁵);
 "norm" is the thesis' ‖u‖² (F_u = I).
 """
 from __future__ import annotations
@@ -26,6 +27,7 @@ import numpy as np
 from sim.dp.allocation.base import Allocator
 from sim.dp.allocation.inverse import main_forces
 from sim.dp.allocation.rudder import sector_bounds
+from sim.plant.actuators import power_coefficients
 
 INF = 1e30
 EQ, INEQ = 5, 0
@@ -62,7 +64,8 @@ class QPAllocator(Allocator):
     def _rebuild(self) -> None:
         m, p = self.model, self.params
         k_bow = m.bow_tp
-        w_bow = (m.k_tp / k_bow) ** 1.5 if p.qp_cost == "power" else 1.0
+        c = power_coefficients(self.vessel)           # P = c |n|³ = c (T/k_T)^1.5: power per N^1.5
+        w_bow = (c[2] / c[0]) * (m.k_tp / k_bow) ** 1.5 if p.qp_cost == "power" else 1.0
         self.w = np.array([1.0, 1.0, 1.0, 1.0, w_bow])
         wm, wb = m.omega_max[0], m.omega_max[2]
         t_ahead, t_astern = m.k_tp * wm * wm, m.k_tn * wm * wm
