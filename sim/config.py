@@ -36,6 +36,10 @@ class ConfigError(ValueError):
     """A configuration file or object is malformed or out of range."""
 
 
+class NotForVessel(ConfigError):
+    """Valid on its own, outside what this vessel allows (its scale, its wave data): the server answers 409."""
+
+
 class Strict(BaseModel):
     # Unknown keys are typos; non-finite numbers never enter the simulation.
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=False)
@@ -489,6 +493,15 @@ def check_vessel(v: Vessel, source: str = "") -> None:
                           "check rigid_body.xg, added_mass.y_rdot and added_mass.n_vdot")
 
 
+def is_cybership_layout(v: Vessel) -> bool:
+    """Whether the layout has Cybership II's shape (`Vessel.actuators` exists for it)."""
+    try:
+        _ = v.actuators
+    except ConfigError:
+        return False
+    return True
+
+
 def with_thruster(v: Vessel, name: str, **changes: Any) -> Vessel:
     """A copy of `v` whose thruster `name` has `changes`, validated (a dict merges into a nested table, e.g.
     `rudder={"delta_max_deg": 60}`). The units are frozen; this is how a layout is edited."""
@@ -510,7 +523,7 @@ def check_environment(env: Environment, vessel: Vessel, source: str = "environme
     """Ranges that follow the vessel's scale: H_s at most HS_MAX at full scale, HS_MAX/λ on a model."""
     hs_max = HS_MAX / vessel.scale
     if env.waves.hs > hs_max * (1.0 + 1e-12):
-        raise ConfigError(f"{source}: waves.hs: {env.waves.hs:g} m is outside the allowed range [0, {hs_max:.4g}] m "
+        raise NotForVessel(f"{source}: waves.hs: {env.waves.hs:g} m is outside the allowed range [0, {hs_max:.4g}] m "
                           f"for {vessel.name} ({HS_MAX:g} m at full scale, λ = {vessel.scale:g})")
 
 

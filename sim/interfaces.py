@@ -44,6 +44,7 @@ class Measurements:
     # Thruster feedback (sim/dp/thrusters.py): actual shaft speeds [rev/s], rudder angles [rad], ready signals.
     omega_fb: tuple | None = None
     delta_fb: tuple | None = None
+    alpha_fb: tuple | None = None     # azimuth angles [rad], the drives' feedback
     ready: tuple | None = None
 
 

@@ -27,7 +27,7 @@ from sim.config import Environment, Scenario, check_environment, check_scenario,
 from sim.frames import wrap
 from sim.interfaces import ActuatorCommand
 from sim.names import FAULT_TARGETS, RUDDER_FAULT_MODES, RUDDERS, THRUSTER_FAULT_MODES, THRUSTERS, fault_modes_of
-from sim.plant.actuators import ActuatorDynamics
+from sim.plant.actuators import ALPHA, ActuatorDynamics
 from sim.plant.attitude import Attitude
 from sim.plant.environment.current import Current
 from sim.plant.environment.waves import Waves
@@ -336,6 +336,8 @@ class Simulation:
             a = self.actuators
             # thruster feedback: shaft speeds, rudder angles, ready signals (sim/dp/thrusters.py)
             meas.omega_fb, meas.delta_fb = a.feedback
+            if a.azimuths:
+                meas.alpha_fb = tuple(a.S[list(a.azimuths), ALPHA].tolist())
             meas.ready = a.ready
             cmd = self.gnc.update(meas, self.control_period)
             if cmd is not None:

@@ -126,6 +126,17 @@ def test_dp_entry_takes_over_the_joystick_force():
     assert np.abs(blend).max() < 0.02
 
 
+@pytest.mark.parametrize("target", ["joystick_heading", "auto_heading", "auto_position"])
+def test_entered_at_rest_the_setpoint_is_where_she_is(target):
+    # nearly at rest (|r̂| ~ 1e-4 rad/s) the vessel stops while the braking still ramps in; the stopping point
+    # once went negative there and put the heading setpoint 24° away, so Auto heading turned her
+    sim, dp, _, _ = run("calm", 5.2, events=[(0.0, mode("joystick")), (5.0, mode(target))])
+    sp, est = np.array(dp.snapshot()["setpoint"]), dp.estimate.eta
+    assert abs(math.degrees(sp[2] - est[2])) < 0.2
+    if target == "auto_position":
+        assert math.hypot(sp[0] - est[0], sp[1] - est[1]) < 0.01
+
+
 def test_refused_transitions_say_why():
     sim = Simulation.from_scenario("calm", seed=1)
     dp = DPSystem(sim.vessel, sim.scenario)

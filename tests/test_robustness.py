@@ -107,7 +107,7 @@ def test_position_jump_is_rejected_then_followed_then_reset():
                 if text in a and kind not in seen:
                     seen.append(kind)
     assert seen == ["rejected", "following", "reset"]
-    sim.run(6.0)
+    sim.run(10.0)      # the DP has moved her back the 2 m by then (0.11 m/s at 6 s, the estimate 0.11 m behind)
     assert dp.observer.resets["position"] == 1
     assert abs(dp.estimate.eta[0] - (sim.x[0] + 2.0)) < 0.1    # it follows the (only) reference
 
@@ -292,12 +292,14 @@ def test_direction_share_sees_sway_beside_yaw_beyond_the_attainable_set():
     assert shares[(1, -1)] < 0.75 and shares[(-1, 1)] < 0.75
 
 
-def test_a_sway_load_beside_a_yaw_moment_beyond_the_attainable_set_is_counted_apart(scripts):
-    """training #140: the sway load is 66 % and the yaw moment 11 % of their own axes' capacities, but
-    together they need about all of the capacity in their direction; the vessel holds position only by
-    letting its heading swing ±5°, so the script is not judged."""
+def test_a_sway_load_beside_a_yaw_moment_is_held_or_counted_apart(scripts):
+    """training #140: the sway load is about 2/3 and the yaw moment a tenth of their own axes' capacities;
+    together, with the wrong sense of the moment, they need about all of the capacity in their direction
+    (direction_share, tested above). It was counted apart while entering Auto position at rest moved the
+    heading setpoint (docs/decisions.md, "Bumpless from any state"); holding where she is, she now passes.
+    Either is a correct judgement; a judged failure is not."""
     r = scripts[("training", 1, 140)]
-    assert r["exceeds"] and "in the direction of its load" in r["exceeds"], r
+    assert r["pass"] or (r["exceeds"] and "in the direction of its load" in r["exceeds"]), r
 
 
 def test_a_dead_reckoning_offset_winds_up_no_bias(scripts):

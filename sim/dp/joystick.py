@@ -30,7 +30,7 @@ class JoystickGains(BaseModel):
         "rate", description="'rate': the yaw axis commands a rate of turn; 'moment': a share of the yaw capacity")
     rot_limit_deg: float = F(10.0, 0.5, 90.0, "deg/s", "rate of turn at full yaw deflection (model scale)")
     rate_bandwidth: float = F(1.0, 0.1, 5.0, "rad/s", "bandwidth ω_b of the rate-of-turn loop")
-    rot_accel_deg: float = F(20.0, 0.5, 360.0, "deg/s^2", "how fast the commanded rate of turn may change")
+    rot_accel_deg: float = F(20.0, 0.05, 360.0, "deg/s^2", "how fast the commanded rate of turn may change")
 
 
 class RateOfTurn:

@@ -18,7 +18,7 @@ import math
 import numpy as np
 from pydantic import BaseModel, ValidationError
 
-from sim.config import ControlSettings, Scenario, Vessel, format_validation_error
+from sim.config import ControlSettings, Scenario, Vessel, format_validation_error, is_cybership_layout
 from sim.config import Wind as WindConfig
 from sim.dp.allocation import METHODS, make_allocator
 from sim.dp.control import PRESETS, Controller, ControllerGains, preset
@@ -27,6 +27,7 @@ from sim.dp.joystick import JoystickGains, RateOfTurn
 from sim.dp.observer import ObserverGains, make_observer, position_only_gains, rot
 from sim.dp.reference import ReferenceGains, ReferenceModel, wrap
 from sim.dp.references import References
+from sim.dp.sizing import capped_reference, froude_ratio, scaled
 from sim.dp.thrusters import ThrusterMonitor
 from sim.interfaces import ActuatorCommand, Measurements
 from sim.names import GAIN_GROUPS, MODES
@@ -66,6 +67,8 @@ def _finite(eta: np.ndarray, nu: np.ndarray) -> bool:
 def axis_capacity(allocator) -> np.ndarray:
     """Force each axis can get on its own [N, N, N m]: the allocator's answer to a large pure demand
     (smaller of the two directions)."""
+    if hasattr(allocator, "capacity"):        # any layout: its own relaxed QP (azimuths free to turn)
+        return allocator.capacity()
     cap = np.zeros(3)
     for j in range(3):
         vals = []
@@ -84,6 +87,8 @@ class DPSystem:
         ctl = scenario.control if scenario is not None else ControlSettings()
         self.vessel = vessel
         self.M, self.D = vessel_matrices(vessel)
+        self.k = froude_ratio(vessel)              # sized by Froude similarity from Cybership II (sim/dp/sizing.py)
+        self.layout = not is_cybership_layout(vessel)
         self.h = scenario.simulation.control_period if scenario is not None else 0.04
         self.transfer_time = float(transfer_time)
         # observer tuned to the scenario's sea state when it has one (T_p is what an operator enters)
@@ -93,9 +98,13 @@ class DPSystem:
         if not ctl.observer_rate_assist:
             og["rate_assist"] = 0.0
         self.observer_kind = ctl.observer
-        gains = position_only_gains(**og) if ctl.observer == "position_only" else ObserverGains(**og)
+        if self.k == 1.0:
+            gains = position_only_gains(**og) if ctl.observer == "position_only" else ObserverGains(**og)
+        else:
+            base = position_only_gains() if ctl.observer == "position_only" else ObserverGains()
+            gains = scaled(base, self.k).model_copy(update=og)
         self.observer = make_observer(ctl.observer, vessel, gains)
-        self.reference = ReferenceModel(ReferenceGains(enabled=ctl.reference_model))
+        self.reference = ReferenceModel(scaled(ReferenceGains(enabled=ctl.reference_model), self.k))
         self.allocation_method = ctl.allocation
         self.allocator = make_allocator(ctl.allocation, vessel, ctl.alpha_max_deg)
         # redundant sensors pooled before the observer; thrusters the allocation may use, and their feedback
@@ -103,18 +112,21 @@ class DPSystem:
         self.thrusters = ThrusterMonitor(vessel, scenario.simulation.ideal_actuators if scenario is not None else False)
         self.capacity = axis_capacity(self.allocator)
         self.preset_name = ctl.controller_preset
-        gains = preset(ctl.controller_preset).model_copy(update={"wind_feedforward": ctl.wind_feedforward})
+        gains = self._preset(ctl.controller_preset).model_copy(update={"wind_feedforward": ctl.wind_feedforward})
         self.controller = Controller(self.M, self.D, gains, self.capacity, self.h)
         wind_model = scenario.environment.wind if scenario is not None else WindConfig()
         self.wind_ff = WindFeedforward(wind_model, vessel.hull.length)
         self.tau_wind_ff = np.zeros(3)
-        self.rot = RateOfTurn(self.M[2, 2], self.D[2, 2])
+        self.rot = RateOfTurn(self.M[2, 2], self.D[2, 2], scaled(JoystickGains(), self.k))
         self._sync_capacity()
+        if self.k != 1.0:
+            self.reference.gains = capped_reference(self.reference.gains, self.M, self.capacity)
         self.mode = "standby"
         self._pending = (ctl.mode, tuple(ctl.setpoint)) if ctl.mode != "standby" else None
         self.joystick = np.zeros(3)
-        self.direct_omega = np.zeros(3)
-        self.direct_delta = np.zeros(2)
+        self.direct_omega = np.zeros(len(vessel.thrusters))
+        self.direct_delta = np.zeros(len(self.thrusters.rudder_of))
+        self.direct_alpha = np.zeros(sum(t.type == "azimuth" for t in vessel.thrusters))
         self.tau_cmd = np.zeros(3)          # what was sent to the allocation
         self.tau_achieved = np.zeros(3)     # what the allocated command gives (steady state)
         self.tau_ctrl = np.zeros(3)         # the controller's own τ̂
@@ -190,16 +202,32 @@ class DPSystem:
             raise ValueError("joystick: surge, sway and yaw must each be in [-1, 1]")
         self.joystick = j
 
-    def set_direct(self, omega, delta) -> None:
-        omega = np.asarray(omega, dtype=float).reshape(3)
-        delta = np.asarray(delta, dtype=float).reshape(2)
+    def _preset(self, name: str) -> ControllerGains:
+        """A controller preset, sized to the vessel (Cybership II: as tuned)."""
+        return scaled(preset(name), self.k)
+
+    def set_direct(self, omega, delta, alpha=None) -> None:
+        """Standby set-points: ω per thruster, δ per rudder, and α per azimuth (None: where they point)."""
+        mon = self.thrusters
+        omega = np.asarray(omega, dtype=float).reshape(len(mon.names))
+        delta = np.asarray(delta, dtype=float).reshape(len(mon.rudder_of))
         if not (np.all(np.isfinite(omega)) and np.all(np.isfinite(delta))):
             raise ValueError("direct: omega and delta must be finite numbers")
-        wl, dl = omega_limits(self.vessel), delta_limit(self.vessel)
+        if self.layout:
+            wl, dl = np.array(mon.omega_max), max(mon.delta_max, default=0.0)
+        else:
+            wl, dl = omega_limits(self.vessel), delta_limit(self.vessel)
         if np.any(np.abs(omega) > wl + 1e-9):
-            raise ValueError(f"direct.omega: must be within ±{wl.tolist()} rev/s (port, starboard, bow)")
+            raise ValueError(f"direct.omega: must be within ±{wl.tolist()} rev/s ({', '.join(mon.names)})")
         if np.any(np.abs(delta) > dl + 1e-9):
             raise ValueError(f"direct.delta: must be within ±{dl:.4f} rad")
+        if alpha is not None:
+            alpha = np.asarray(alpha, dtype=float).reshape(len(self.direct_alpha))
+            if not np.all(np.isfinite(alpha)):
+                raise ValueError("direct.alpha: must be finite numbers")
+            self.direct_alpha = alpha
+        elif self.layout and self.meas is not None and self.meas.alpha_fb is not None:
+            self.direct_alpha = np.array(self.meas.alpha_fb, dtype=float)
         self.direct_omega, self.direct_delta = omega, delta
 
     def set_allocator(self, method: str, alpha_max_deg: float | None = None) -> None:
@@ -249,7 +277,7 @@ class DPSystem:
             name = values.pop("preset", None)
             base = self.controller.gains
             if name is not None:      # a preset sets the gains; the feedforward switch stays as it is
-                base = preset(name).model_copy(update={"wind_feedforward": base.wind_feedforward})
+                base = self._preset(name).model_copy(update={"wind_feedforward": base.wind_feedforward})
             g = _validated(ControllerGains, base, values)
             psi = float(self.estimate.eta[2]) if self.estimate is not None else 0.0
             self.controller.set_gains(g.model_dump(), psi)
@@ -317,6 +345,8 @@ class DPSystem:
         # the drives' ready signals and feedback: a trip leaves the allocation in this control period
         self.thrusters.update(meas.omega_fb, meas.delta_fb, meas.ready, dt)
         self._sync_available()
+        if self.layout and meas.alpha_fb is not None:
+            self.allocator.set_feedback(meas.alpha_fb)     # the azimuths' cones start where they point
         self.meas = meas
         self.controller.set_rate(dt)
         est = self.observer.update(meas, self.tau_achieved, dt)
@@ -520,7 +550,11 @@ class DPSystem:
         tau = np.maximum(1.0 / ref.gains.omega, np.diag(self.M) * a * self.h / (RAMP_SHARE * self.capacity))
         ref.brake_ramp = tuple(float(x) for x in tau)
         v_after = np.maximum(v - a * tau / 2, 0.0)
-        d = np.sign(vel) * (v * tau - a * tau ** 2 / 6 + v_after ** 2 / (2 * a))
+        ramping = v * tau - a * tau ** 2 / 6 + v_after ** 2 / (2 * a)
+        # slow enough to stop while the deceleration still ramps in (v < a τ/2): a(t) = a t/τ gives rest at
+        # t_s = √(2vτ/a) after (2/3) v t_s; the formula above would go negative and turn her back
+        within = (2.0 / 3.0) * v * np.sqrt(2.0 * v * tau / a)
+        d = np.sign(vel) * np.where(v < a * tau / 2, within, ramping)
         d[2] = float(np.clip(d[2], -math.pi + 0.2, math.pi - 0.2))
         return np.array([est.eta[0] + d[0], est.eta[1] + d[1], wrap(est.eta[2] + d[2])]), brake
 
@@ -547,8 +581,12 @@ class DPSystem:
 
     def _standby_command(self) -> ActuatorCommand:
         om, de = self.direct_omega, self.direct_delta
-        tau = actuator_forces(self.vessel, om, de)
-        return ActuatorCommand(omega=om.copy(), delta=de.copy(), saturated=np.zeros(3, dtype=bool), tau=tau)
+        if self.layout:
+            tau = np.array(self.allocator.forward(om.tolist(), de.tolist(), self.direct_alpha.tolist()))
+        else:
+            tau = actuator_forces(self.vessel, om, de)
+        return ActuatorCommand(omega=om.copy(), delta=de.copy(), saturated=np.zeros(len(om), dtype=bool), tau=tau,
+                               alpha=self.direct_alpha.copy())
 
     def _alarms(self, meas: Measurements, est) -> None:
         a = []

@@ -125,7 +125,7 @@ class ObserverGains(BaseModel):
                                                          "lower cuts the WF tail)")
     accel_filter_order: int = F(1, 1, 2, "-", "order of the accelerometer filter a_f: 1 = (4.76), 2 = two cascaded "
                                                "stages")
-    lf_bandwidth: float = F(0.1, 0.02, 2.0, "rad/s", "bandwidth ω_o of the LF velocity/bias loop (sets K61, K31)")
+    lf_bandwidth: float = F(0.1, 0.005, 2.0, "rad/s", "bandwidth ω_o of the LF velocity/bias loop (sets K61, K31)")
     bias_inv_time: float = F(0.0, 0.0, 1.0, "1/s", "T_b⁻¹ of the bias model; 0 = pure integral action")
     accel_weight: float = F(0.95, 0.0, 0.95, "-", "K_a: 0 = model only, → 1 = accelerometer at LF (4.80); 1 leaves "
                                                    "the bias unobservable")

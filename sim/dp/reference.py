@@ -34,7 +34,7 @@ class ReferenceGains(BaseModel):
     r_max_deg: float = _f(10.0, 0.1, 90.0, "deg/s", "yaw-rate limit")
     a_max_x: float = _f(0.05, 0.001, 5.0, "m/s^2", "North acceleration limit")
     a_max_y: float = _f(0.05, 0.001, 5.0, "m/s^2", "East acceleration limit")
-    rdot_max_deg: float = _f(5.0, 0.1, 90.0, "deg/s^2", "yaw-acceleration limit")
+    rdot_max_deg: float = _f(5.0, 0.01, 90.0, "deg/s^2", "yaw-acceleration limit")
     cor_x: float = _f(0.0, -100.0, 100.0, "m", "centre of rotation x_br in b (5.8)")
     cor_y: float = _f(0.0, -100.0, 100.0, "m", "centre of rotation y_br in b (5.8)")
 

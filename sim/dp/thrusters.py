@@ -15,52 +15,54 @@ from __future__ import annotations
 
 import math
 
-from sim.names import THRUSTERS
-
 PERSIST = 1.0               # [s] a mismatch must last this long before the alarm
 OMEGA_TOL = (0.05, 0.10)    # shaft-speed tolerance: share of ω_max + share of the expected speed
 DELTA_TOL = math.radians(3.0)
 
 
 class ThrusterMonitor:
+    """One per DP system, for the vessel's layout: ω per thruster, δ per rudder (in the layout's order)."""
+
     def __init__(self, vessel, ideal: bool = False):
-        a = vessel.actuators
-        self.omega_max = (a.main.omega_max, a.main.omega_max, a.bow.omega_max)
-        self.delta_max = math.radians(a.rudder.delta_max_deg)
-        self.tc = (0.0, 0.0, 0.0) if ideal else (a.main.time_constant, a.main.time_constant, a.bow.time_constant)
-        rate = math.radians(a.rudder.rate_max_deg)
-        self.rate = math.inf if (ideal or rate <= 0) else rate
-        self.enabled = [True, True, True]        # the operator's choice
-        self.ready = [True, True, True]          # the drives' ready signals
-        self._w = [0.0, 0.0, 0.0]                # expected shaft speeds [rev/s]
-        self._d = [0.0, 0.0]                     # expected rudder angles [rad]
+        units = vessel.thrusters
+        self.names = tuple(t.name for t in units)
+        n = len(units)
+        self.rudder_of = tuple(i for i, t in enumerate(units) if getattr(t, "rudder", None) is not None)
+        rudders = [units[i].rudder for i in self.rudder_of]
+        self.omega_max = tuple(t.omega_max for t in units)
+        self.delta_max = tuple(math.radians(r.delta_max_deg) for r in rudders)
+        self.tc = (0.0,) * n if ideal else tuple(t.time_constant for t in units)
+        self.rate = tuple(math.inf if (ideal or r.rate_max_deg <= 0) else math.radians(r.rate_max_deg)
+                          for r in rudders)
+        m = len(rudders)
+        self.enabled = [True] * n                # the operator's choice
+        self.ready = [True] * n                  # the drives' ready signals
+        self._w = [0.0] * n                      # expected shaft speeds [rev/s]
+        self._d = [0.0] * m                      # expected rudder angles [rad]
         self._cmd: tuple | None = None           # the last command: (ω, δ), clamped as the drives clamp it
-        self._bad_w = [0.0, 0.0, 0.0]            # time each feedback has been off [s]
-        self._bad_d = [0.0, 0.0]
-        self.faults: list[str | None] = [None, None, None]     # detected cause per thruster (the alarm)
-        self.details: list[str | None] = [None, None, None]    # its numbers
-        self.rudder_faults: list[str | None] = [None, None]
-        self.rudder_details: list[str | None] = [None, None]
+        self._bad_w = [0.0] * n                  # time each feedback has been off [s]
+        self._bad_d = [0.0] * m
+        self.faults: list[str | None] = [None] * n      # detected cause per thruster (the alarm)
+        self.details: list[str | None] = [None] * n     # its numbers
+        self.rudder_faults: list[str | None] = [None] * m
+        self.rudder_details: list[str | None] = [None] * m
         self.alarms: list[str] = []
-        self._k, self._k_for = [0.0, 0.0, 0.0], None
+        self._k, self._k_for = [0.0] * n, None
 
     @property
-    def available(self) -> tuple[bool, bool, bool]:
-        e, r = self.enabled, self.ready        # read every control period: no generator
-        return (e[0] and r[0], e[1] and r[1], e[2] and r[2])
+    def available(self) -> tuple[bool, ...]:
+        return tuple(e and r for e, r in zip(self.enabled, self.ready))
 
     def set_enabled(self, name: str, enabled: bool) -> None:
-        if name not in THRUSTERS:
-            raise ValueError(f"thruster: unknown thruster {name!r} (allowed: {', '.join(THRUSTERS)})")
-        self.enabled[THRUSTERS.index(name)] = bool(enabled)
+        if name not in self.names:
+            raise ValueError(f"thruster: unknown thruster {name!r} (allowed: {', '.join(self.names)})")
+        self.enabled[self.names.index(name)] = bool(enabled)
 
     def commanded(self, omega, delta) -> None:
         """The command sent to the drives this control period (held until the next)."""
         w, d = _floats(omega), _floats(delta)
-        m0, m1, m2 = self.omega_max
-        dm = self.delta_max
-        self._cmd = ((max(-m0, min(m0, w[0])), max(-m1, min(m1, w[1])), max(-m2, min(m2, w[2]))),
-                     (max(-dm, min(dm, d[0])), max(-dm, min(dm, d[1]))))
+        self._cmd = (tuple(max(-m, min(m, x)) for x, m in zip(w, self.omega_max)),
+                     tuple(max(-m, min(m, x)) for x, m in zip(d, self.delta_max)))
 
     def update(self, omega_fb, delta_fb, ready, h: float) -> None:
         """Advance the expectation over the period just ended (under the last command) and compare."""
@@ -75,11 +77,11 @@ class ThrusterMonitor:
                 self._k_for = h
             for i, k in enumerate(self._k):
                 self._w[i] = w_cmd[i] + (self._w[i] - w_cmd[i]) * k
-            step = self.rate * h
-            for i in range(2):
-                self._d[i] += max(-step, min(step, d_cmd[i] - self._d[i]))
-        for i in range(3):
-            fb, exp, m = float(omega_fb[i]), self._w[i], self.omega_max[i]
+            for j, rate in enumerate(self.rate):
+                step = rate * h
+                self._d[j] += max(-step, min(step, d_cmd[j] - self._d[j]))
+        for i, m in enumerate(self.omega_max):
+            fb, exp = float(omega_fb[i]), self._w[i]
             if not self.ready[i]:            # a trip is reported: expect what it does (it stops)
                 self._w[i], self._bad_w[i], self.faults[i], self.details[i] = fb, 0.0, None, None
                 continue
@@ -89,20 +91,20 @@ class ThrusterMonitor:
                 self.faults[i], self.details[i] = self._cause(i, fb, exp)
             elif not off:
                 self.faults[i] = self.details[i] = None
-        for i in range(2):
-            fb, exp = float(delta_fb[i]), self._d[i]
+        for j, unit in enumerate(self.rudder_of):
+            fb, exp = float(delta_fb[j]), self._d[j]
             off = abs(fb - exp) > DELTA_TOL
-            self._bad_d[i] = self._bad_d[i] + h if off else 0.0
-            if self._bad_d[i] >= PERSIST:
-                self.rudder_faults[i] = f"{THRUSTERS[i]} rudder not following its command: stuck rudder"
-                self.rudder_details[i] = f"at {math.degrees(fb):.1f}° for {math.degrees(exp):.1f}°"
+            self._bad_d[j] = self._bad_d[j] + h if off else 0.0
+            if self._bad_d[j] >= PERSIST:
+                self.rudder_faults[j] = f"{self.names[unit]} rudder not following its command: stuck rudder"
+                self.rudder_details[j] = f"at {math.degrees(fb):.1f}° for {math.degrees(exp):.1f}°"
             elif not off:
-                self.rudder_faults[i] = self.rudder_details[i] = None
+                self.rudder_faults[j] = self.rudder_details[j] = None
         self.alarms = self._alarms()
 
     def _cause(self, i: int, fb: float, exp: float) -> tuple[str, str]:
         """(the alarm, a steady text; the detail with the numbers)."""
-        name, m = THRUSTERS[i], self.omega_max[i]
+        name, m = self.names[i], self.omega_max[i]
         numbers = f"{fb:.1f} rev/s for {exp:.1f}"
         if abs(fb) >= 0.9 * m and (fb * exp < 0.0 or abs(fb) > abs(exp)):
             return (f"{name} thruster at full thrust {'ahead' if fb > 0 else 'astern'} against its command: runaway",
@@ -116,7 +118,7 @@ class ThrusterMonitor:
         if all(self.ready) and all(self.enabled) and not any(self.faults) and not any(self.rudder_faults):
             return []                        # the usual case, every control period: nothing to say
         out = []
-        for i, name in enumerate(THRUSTERS):
+        for i, name in enumerate(self.names):
             if not self.ready[i]:
                 out.append(f"{name} thruster tripped: out of the allocation")
             elif not self.enabled[i]:
@@ -127,10 +129,15 @@ class ThrusterMonitor:
         return out
 
     def snapshot(self) -> list[dict]:
-        return [{"name": n, "enabled": self.enabled[i], "ready": self.ready[i], "available": self.available[i],
-                 "fault": self.faults[i], "detail": self.details[i],
-                 **({"rudder_fault": self.rudder_faults[i], "rudder_detail": self.rudder_details[i]} if i < 2 else {})}
-                for i, n in enumerate(THRUSTERS)]
+        out = []
+        for i, n in enumerate(self.names):
+            d = {"name": n, "enabled": self.enabled[i], "ready": self.ready[i], "available": self.available[i],
+                 "fault": self.faults[i], "detail": self.details[i]}
+            if i in self.rudder_of:
+                j = self.rudder_of.index(i)
+                d.update(rudder_fault=self.rudder_faults[j], rudder_detail=self.rudder_details[j])
+            out.append(d)
+        return out
 
 
 def _floats(v) -> list:

@@ -21,10 +21,11 @@ import math
 
 import numpy as np
 
-from sim.config import VESSEL_DIR, Vessel
+from sim.config import VESSEL_DIR, NotForVessel, Vessel
 from sim.config import Waves as WavesConfig
 from sim.hydro.data import HydroData
 from sim.plant.environment.wave_loads import WaveLoads
+from sim.plant.environment.waves import blend_weights
 from sim.plant.unified import UnifiedPlant
 
 _DATA: dict[str, HydroData] = {}
@@ -42,7 +43,7 @@ def check_peak_period(tp: float, data: HydroData) -> None:
     """The spectrum's band 0.4-4 ω_p must overlap the data's frequencies (WaveLoads.jonswap_sea)."""
     lo, hi = 2 * math.pi * 0.4 / data.freqs[-1], 2 * math.pi * 4.0 / data.freqs[0]
     if not lo < tp < hi:
-        raise ValueError(f"waves.tp: {tp:g} s is outside the allowed range ({lo:.3g}, {hi:.4g}) s for this vessel's "
+        raise NotForVessel(f"waves.tp: {tp:g} s is outside the allowed range ({lo:.3g}, {hi:.4g}) s for this vessel's "
                          f"wave data ({data.freqs[0]:.3g}-{data.freqs[-1]:.3g} rad/s)")
 
 
@@ -112,10 +113,7 @@ class SeawayWaves:
     def blend(self, f: float, cfg: WavesConfig) -> None:
         if self._next is None:
             return
-        h0, h1 = self.cfg.hs, self._next.cfg.hs
-        den = math.sqrt(((1.0 - f) * h0) ** 2 + (f * h1) ** 2)
-        k = cfg.hs / den if den > 0.0 else 0.0
-        self._alpha, self._beta = (1.0 - f) * k, f * k
+        self._alpha, self._beta = blend_weights(f, self.cfg.hs, self._next.cfg.hs, cfg.hs)
         self.direction = math.radians(cfg.direction_deg)
 
     def finish_blend(self) -> None:

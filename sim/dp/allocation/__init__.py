@@ -6,14 +6,21 @@
 """
 from __future__ import annotations
 
-from sim.config import Vessel
+from sim.config import Vessel, is_cybership_layout
 from sim.dp.allocation.base import Allocator
 from sim.dp.allocation.params import AllocationParams, load_params
 from sim.names import ALLOCATION_METHODS as METHODS
 
 
 def make_allocator(method: str, vessel: Vessel, alpha_max_deg: float = 32.0, **params) -> Allocator:
-    """An allocator of `method` with defaults from config/allocation.toml, overridden by params."""
+    """An allocator of `method` with defaults from config/allocation.toml, overridden by params. A layout other
+    than Cybership II's gets the layout QP (sim/dp/allocation/layout.py) for every method: "pinv" there keeps
+    the rudders at zero, "rudder" and "qp" use them."""
+    if not is_cybership_layout(vessel):
+        from sim.dp.allocation.layout import LayoutAllocator
+        if method not in METHODS:
+            raise ValueError(f"method: unknown allocation method {method!r} (allowed: {', '.join(METHODS)})")
+        return LayoutAllocator(vessel, load_params(alpha_max_deg=alpha_max_deg, **params), method=method)
     from sim.dp.allocation.pinv import PinvAllocator
     from sim.dp.allocation.qp import QPAllocator
     from sim.dp.allocation.rudder import RudderAllocator

@@ -36,6 +36,9 @@ EQ, INEQ = 5, 0
 MAX_HALF_CONE = math.radians(80.0)   # an azimuth's cone stays convex and well inside a half-plane
 CIRCLE_CHORDS = 4                    # chords inscribing |F| = T_max over an azimuth's cone
 FREE_CHORDS = 12                     # and over the whole circle, in the relaxed problem
+# When τ cannot be met, the yaw moment is kept first: a heading lost costs more than a metre (the moment row
+# is in units of force × hull length; 10⁴ keeps N to about 1 % of the relative error of X and Y).
+SLACK_PRIORITY = (1.0, 1.0, 1e4)
 
 
 @dataclass
@@ -140,10 +143,10 @@ def units_of(vessel: Vessel) -> list[Unit]:
 
 class LayoutAllocator:
     """`allocate(tau) -> ActuatorCommand` (ω per unit, δ per rudder, α per azimuth) for any layout."""
-    method = "layout"
 
-    def __init__(self, vessel: Vessel, params: AllocationParams, horizon: float = 1.0):
+    def __init__(self, vessel: Vessel, params: AllocationParams, horizon: float = 1.0, method: str = "qp"):
         self.vessel = vessel
+        self.method = method              # "pinv": rudders held at zero; "qp", "rudder": used
         self.params = params
         self.horizon = horizon
         self.units = units_of(vessel)
@@ -204,7 +207,7 @@ class LayoutAllocator:
             u = self.units[i]
             line = ((-u.t_astern / ts, u.t_ahead / ts), (0.0, 0.0), [])
             beta = min(self.alpha_max, reachable_angle(u.model, u.model.delta_max) - 1e-9)
-            if not self.available[i] or beta <= 1e-9:
+            if not self.available[i] or beta <= 1e-9 or self.method == "pinv":
                 self.pieces.append([line])
                 continue
             rows = [(-math.sin(beta), math.cos(beta), 0.0), (-math.sin(beta), -math.cos(beta), 0.0)]
@@ -265,7 +268,7 @@ class LayoutAllocator:
         turn = (target - alpha + math.pi) % (2.0 * math.pi) - math.pi
         return (max(lo, alpha - back), hi) if turn >= 0.0 else (lo, min(hi, alpha + back))
 
-    def _solve(self, tau_s: np.ndarray, combo, free: bool = False):
+    def _solve(self, tau_s: np.ndarray, combo, free: bool = False, slack=SLACK_PRIORITY):
         lb, ub, rows = self._bounds_and_rows(combo, free)
         n, m = self.n, len(rows)
         G = np.zeros((m, n))
@@ -275,7 +278,7 @@ class LayoutAllocator:
         Bs = self.B.copy()
         Bs[2] /= self.l_scale
         rho = self.params.qp_slack_weight
-        H = np.diag(np.concatenate([2.0 * self.w, [2.0 * rho] * 3]))
+        H = np.diag(np.concatenate([2.0 * self.w, 2.0 * rho * np.array(slack)]))
         A = np.vstack([np.hstack([Bs, np.eye(3)]), np.hstack([G, np.zeros((m, 3))])])
         bu = np.concatenate([ub, [INF] * 3, tau_s, gd])
         bl = np.concatenate([lb, [-INF] * 3, tau_s, [-INF] * m])
@@ -283,10 +286,10 @@ class LayoutAllocator:
         x, fval, flag, _ = daqp.solve(H, np.zeros(n + 3), A, bu, bl, sense)
         return (fval, np.array(x)) if flag >= 1 else None
 
-    def _best(self, tau_s: np.ndarray, free: bool):
+    def _best(self, tau_s: np.ndarray, free: bool, slack=SLACK_PRIORITY):
         best = None
         for combo in itertools.product(*self.pieces):
-            sol = self._solve(tau_s, combo, free)
+            sol = self._solve(tau_s, combo, free, slack)
             if sol is not None and (best is None or sol[0] < best[0]):
                 best = sol
         return best
@@ -312,7 +315,28 @@ class LayoutAllocator:
             return self.last_forces.copy()
         x = best[1]
         self.attainable = bool(np.max(np.abs(x[self.n:])) < 1e-6)
-        return x[:self.n] * self.t_scale
+        f = x[:self.n] * self.t_scale
+        for k, u in enumerate(self.units):
+            if not self.available[k]:
+                f[list(u.cols)] = 0.0        # exactly: the solver leaves ~1e-16 on a variable bounded at zero
+        return f
+
+    def capacity(self) -> np.ndarray:
+        """Force each axis can get on its own [N, N, N m] with the other two at zero, the azimuths free to turn
+        (the relaxed problem)."""
+        big = 10.0 * sum(max(u.t_ahead, u.t_astern) for u in self.units)
+        cap = np.zeros(3)
+        for j in range(3):
+            vals = []
+            for sgn in (1.0, -1.0):
+                tau = np.zeros(3)
+                tau[j] = sgn * big * (self.l_scale if j == 2 else 1.0)
+                tau_s = np.array([tau[0], tau[1], tau[2] / self.l_scale]) / self.t_scale
+                sol = self._best(tau_s, True, tuple(1.0 if i == j else 1e6 for i in range(3)))
+                f = sol[1][:self.n] * self.t_scale if sol is not None else np.zeros(self.n)
+                vals.append(abs(float((self.B @ f)[j])))
+            cap[j] = max(min(vals), 1e-6)
+        return cap
 
     def allocate(self, tau) -> ActuatorCommand:
         f = self.allocate_forces(check_tau(tau))

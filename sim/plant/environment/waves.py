@@ -49,6 +49,13 @@ def components(cfg: WavesConfig, rng: np.random.Generator) -> tuple[np.ndarray, 
     return omega, amp, phase
 
 
+def blend_weights(f: float, h0: float, h1: float, hs: float) -> tuple[float, float]:
+    """Weights (1 − f)k and f k of two independent seas of H_s h0 and h1 so that 4·std(ζ) = hs."""
+    den = math.sqrt(((1.0 - f) * h0) ** 2 + (f * h1) ** 2)
+    k = hs / den if den > 0.0 else 0.0
+    return (1.0 - f) * k, f * k
+
+
 class Waves:
     """Wave state at time t: elevation, WF motion (body axes) and drift force (Earth axes)."""
 
@@ -108,10 +115,7 @@ class Waves:
         """The ramp's weights at fraction f: 4·std(ζ) = cfg.hs (the interpolated Hs)."""
         if self._next is None:
             return
-        h0, h1 = self.cfg.hs, self._next.cfg.hs
-        den = math.sqrt(((1.0 - f) * h0) ** 2 + (f * h1) ** 2)
-        k = cfg.hs / den if den > 0.0 else 0.0
-        self._alpha, self._beta = (1.0 - f) * k, f * k
+        self._alpha, self._beta = blend_weights(f, self.cfg.hs, self._next.cfg.hs, cfg.hs)
         self.direction = math.radians(cfg.direction_deg)
 
     def finish_blend(self) -> None:
