@@ -74,6 +74,7 @@ experiments: install
 	$(PY) -m sim.experiments.wind_feedforward --seed 1 --json out/wind_feedforward.json
 	$(PY) -m sim.experiments.operator_stress --scenarios calm current training --scripts 200 --seed 1 --json out/operator_stress.json
 	$(PY) -m sim.experiments.unified_model --vessel s175 --duration 1800 --seed 1
+	$(PY) -m sim.experiments.station_keeping --scenario supply-north-sea --minutes 30 --seeds 1 2 3 --json out/station_keeping.json
 
 bench: install-test
 	$(PY) bench/step.py

@@ -60,7 +60,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                     use_dp=settings.dp, log_level=settings.log_level.upper(), command_rate=settings.command_rate)
     helper = Helper()
     scenarios = [{"name": n, "description": s.description, "default": n == settings.scenario, "valid": True,
-                  "kind": "scenario"} for n, s in cat.scenarios.items()]
+                  "kind": "scenario", "vessel": s.vessel, "vessel_name": cat.vessels[s.vessel].name}
+                 for n, s in cat.scenarios.items()]
     scenarios += [{"name": b["name"], "description": "", "default": False, "valid": False, "kind": b["kind"],
                    "file": b["file"], "error": b["error"]} for b in cat.invalid]
     recorder = None
@@ -191,11 +192,15 @@ def honest_openapi(spec: dict, gain_schema: dict | None = None, vessels: list | 
         create["exercise"]["anyOf"] = [{"type": "string", "enum": exercises}] * bool(exercises) + [{"type": "null"}]
     act = schemas.get("ActuatorsCmd", {}).get("properties", {})
     if vessels and "omega" in act:
-        main = max(v.actuators.main.omega_max for v in vessels)
-        bow = max(v.actuators.bow.omega_max for v in vessels)
-        rudder = max(v.actuators.rudder.delta_max_deg for v in vessels)
-        act["omega"]["prefixItems"] = [{"type": "number", "minimum": -w, "maximum": w} for w in (main, main, bow)]
-        act["delta_deg"]["prefixItems"] = [{"type": "number", "minimum": -rudder, "maximum": rudder}] * 2
+        # per position in ω, the largest limit of any vessel with a thruster there; δ within the largest δ_max
+        n = max(len(v.thrusters) for v in vessels)
+        lim = [max(v.thrusters[i].omega_max for v in vessels if len(v.thrusters) > i) for i in range(n)]
+        rudder = max((t.rudder.delta_max_deg for v in vessels for t in v.thrusters
+                      if getattr(t, "rudder", None) is not None), default=0.0)
+        act["omega"]["prefixItems"] = [{"type": "number", "minimum": -w, "maximum": w} for w in lim]
+        for s in act["delta_deg"].get("anyOf", [act["delta_deg"]]):
+            if s.get("type") == "array":
+                s["items"] = {"type": "number", "minimum": -rudder, "maximum": rudder}
         act["omega"]["description"] += " (each within the vessel's limit: 422 beyond it)"
     if gain_schema:
         groups = {g: {**sch, "minProperties": 1} for g, sch in gain_schema.items()}

@@ -33,7 +33,6 @@ from sim.names import (
     GainGroup,
     Mode,
     SensorName,
-    Thruster,
     fault_modes_of,
 )
 from sim.simulation import LOSS_RANGE, MAX_RAMP_S
@@ -110,10 +109,15 @@ Delta = Annotated[float, Field(ge=-90.0, le=90.0)]
 
 class ActuatorsCmd(Cmd):
     """Direct actuator set-points (standby): shaft speeds and rudder angles."""
-    omega: list[Omega] = Field(min_length=3, max_length=3, json_schema_extra={"unit": "rev/s"},
-                               description="shaft speeds: port, starboard, bow (the vessel's limits checked on apply)")
-    delta_deg: list[Delta] = Field([0.0, 0.0], min_length=2, max_length=2, json_schema_extra={"unit": "deg"},
-                                   description="rudder angles: port, starboard")
+    omega: list[Omega] = Field(min_length=1, max_length=16, json_schema_extra={"unit": "rev/s"},
+                               description="shaft speeds, one per thruster in the vessel's order (Cybership II: "
+                                           "port, starboard, bow); the count and each limit are the vessel's, checked "
+                                           "on apply")
+    delta_deg: list[Delta] | None = Field(None, max_length=16, json_schema_extra={"unit": "deg"},
+                                          description="rudder angles, one per rudder (Cybership II: port, starboard); "
+                                                      "omitted: all 0")
+    alpha_deg: list[float] | None = Field(None, max_length=16, json_schema_extra={"unit": "deg"},
+                                          description="azimuth angles, one per azimuth thruster; omitted: as they are")
 
 
 def _partial(model: type[BaseModel]) -> type[Cmd]:
@@ -246,7 +250,8 @@ class SensorCmd(Cmd):
 
 class ThrusterCmd(Cmd):
     """Enable or disable a thruster for DP: the allocation drops it (or takes it back) in the next control period."""
-    name: Thruster
+    name: str = Field(min_length=1, max_length=32, description="a thruster of the session's vessel "
+                                                               "(Cybership II: port, starboard, bow)")
     enabled: bool
 
 

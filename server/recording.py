@@ -566,10 +566,11 @@ class DebriefRun:
             if self.progress is not None and dp_a is not None:
                 self.progress.after_step(t, sim_a.x, sp, mode)
             acts = sim_a.actuators
+            tripped, stuck = acts.tripped, acts.rudder_stuck
             for i, name in enumerate(self.names):
-                if acts.tripped[i]:
+                if tripped[i]:
                     current[f"trip-{name}"] = ("alarm", f"{name.capitalize()} thruster tripped")
-                if i < 2 and acts.rudder_stuck[i]:
+                if i in acts.rudders and stuck[acts.rudders.index(i)]:
                     current[f"stuck-{name}"] = ("alarm", f"{name.capitalize()} rudder stuck")
             for a in (getattr(dp_a, "alarms", None) or []):
                 current[f"gnc:{a}"] = ("warning", a)

@@ -17,7 +17,7 @@ import numpy as np
 from server.commands import NEEDS_DP, NOT_SIMULATION
 from server.errors import CommandError
 from server.presets import check_gain_set
-from sim.config import ConfigError
+from sim.config import ConfigError, NotForVessel
 from sim.plant.sensors import NotFitted
 from sim.simulation import RampBusy, Simulation
 
@@ -63,14 +63,24 @@ def new_simulation(scenario: str, seed: int, use_dp: bool = True,
     return sim, dp, ""
 
 
-def _check_limits(sim: Simulation, omega, delta_deg) -> None:
-    a = sim.vessel.actuators
-    lim = (a.main.omega_max, a.main.omega_max, a.bow.omega_max)
-    for i, (w, m) in enumerate(zip(omega, lim)):
+def _check_limits(sim: Simulation, omega, delta_deg, alpha_deg=None) -> None:
+    """The counts and the limits of the session's vessel (its [[thrusters]])."""
+    units = sim.vessel.thrusters
+    a = sim.actuators
+    names = ", ".join(a.names)
+    if len(omega) != len(units):
+        raise CommandError(409, f"omega: give {len(units)} shaft speeds, one per thruster ({names}), got {len(omega)}")
+    if len(delta_deg) != len(a.rudders):
+        raise CommandError(409, f"delta_deg: give {len(a.rudders)} rudder angles "
+                                f"({', '.join(sim.rudder_names) or 'no rudders'}), got {len(delta_deg)}")
+    if alpha_deg is not None and len(alpha_deg) != len(a.azimuths):
+        raise CommandError(409, f"alpha_deg: give {len(a.azimuths)} azimuth angles, got {len(alpha_deg)}")
+    for i, (w, t) in enumerate(zip(omega, units)):
+        m = t.omega_max
         if abs(w) > m:
             raise CommandError(422, f"omega.{i}: {w:g} rev/s is outside the allowed range [{-m:g}, {m:g}] rev/s")
-    dm = a.rudder.delta_max_deg
-    for i, d in enumerate(delta_deg):
+    for i, (d, j) in enumerate(zip(delta_deg, a.rudders)):
+        dm = units[j].rudder.delta_max_deg
         if abs(d) > dm:
             raise CommandError(422, f"delta_deg.{i}: {d:g} deg is outside the allowed range [{-dm:g}, {dm:g}] deg")
 
@@ -102,6 +112,8 @@ def apply_command(sim: Simulation, dp: Any, cmd: dict, dp_reason: str = "") -> A
         return _jsonable(_apply(sim, dp, kind, cmd))
     except CommandError:
         raise
+    except NotForVessel as err:     # valid, but not for this session's vessel
+        raise CommandError(409, str(err)) from None
     except ConfigError as err:
         raise CommandError(422, str(err)) from None
     except RampBusy as err:         # valid, but not in this state of the session
@@ -146,13 +158,19 @@ def _apply(sim: Simulation, dp: Any, kind: str, c: dict) -> Any:
         sim.set_tau(tau)
         return {"tau": tau, "note": "no DP system: ideal force, bypassing the actuators"}
     if kind == "actuators":
-        _check_limits(sim, c["omega"], c["delta_deg"])
-        delta = [math.radians(d) for d in c["delta_deg"]]
+        a = sim.actuators
+        delta_deg = c.get("delta_deg")
+        delta_deg = [0.0] * len(a.rudders) if delta_deg is None else delta_deg
+        alpha_deg = c.get("alpha_deg")
+        _check_limits(sim, c["omega"], delta_deg, alpha_deg)
+        delta = [math.radians(d) for d in delta_deg]
+        alpha = [math.radians(d) for d in alpha_deg] if alpha_deg is not None else None
         if dp is not None:
-            dp.set_direct(c["omega"], delta)
+            dp.set_direct(c["omega"], delta, alpha)
         else:
-            sim.set_actuators(c["omega"], delta)
-        return {"omega": list(c["omega"]), "delta_deg": list(c["delta_deg"])}
+            sim.set_actuators(c["omega"], delta, alpha if alpha is not None else sim.actuators.state.alpha)
+        out = {"omega": list(c["omega"]), "delta_deg": list(delta_deg)}
+        return out if alpha_deg is None else {**out, "alpha_deg": list(alpha_deg)}
     if kind == "environment":
         changes = {k: c[k] for k in ("current", "wind", "waves") if c.get(k) is not None}
         ramp = c.get("ramp_s", 0.0)
@@ -169,7 +187,10 @@ def _apply(sim: Simulation, dp: Any, kind: str, c: dict) -> Any:
         except ValueError as err:       # a valid name, not fitted on this vessel
             raise CommandError(409, str(err)) from None
     if kind == "thruster":
-        return dp.set_thruster(c["name"], c["enabled"])
+        try:
+            return dp.set_thruster(c["name"], c["enabled"])
+        except ValueError as err:       # a name, not a thruster of this vessel
+            raise CommandError(409, str(err)) from None
     if kind == "fault":
         try:
             if c.get("at") is not None:

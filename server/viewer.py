@@ -225,7 +225,9 @@ class HullView:
         """Move one client's scene to one state frame."""
         pos, q = vessel_pose(frame)
         acts = frame["actuators"]
-        forces = np.array([acts[n]["force"] for n in ("port", "starboard", "bow")])
+        # the arrows and rudders of the viewer's vessel; a session of another layout moves the hull only
+        drawn = all(n in acts for n in ("port", "starboard", "bow"))
+        forces = np.array([acts[n]["force"] for n in ("port", "starboard", "bow")]) if drawn else np.zeros((3, 2))
         waves = frame.get("environment", {}).get("waves", {})
         gnc = frame.get("gnc") or {}
         sp = gnc.get("setpoint")
@@ -234,7 +236,7 @@ class HullView:
             cs.vessel_frame.position = (0.0, 0.0, pos[2])
             cs.vessel_frame.wxyz = q
             for stock, name in zip(cs.rudders, ("port", "starboard")):
-                stock.wxyz = quat_from_euler(0.0, 0.0, acts[name].get("delta", 0.0))
+                stock.wxyz = quat_from_euler(0.0, 0.0, acts.get(name, {}).get("delta", 0.0))
             cs.arrows.points = self._arrow_points(forces)
             cs.sea.position = (0.0, 0.0, -float(waves.get("elevation", 0.0)))
             if sp is not None and frame.get("mode") in ("auto_position", "auto_heading"):

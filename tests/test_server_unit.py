@@ -57,6 +57,11 @@ def test_apply_checks_vessel_limits_and_environment_ranges():
         apply_command(sim, dp, parse_command("environment", {"waves": {"hs": 3.0}}))
     # 16 m at full scale, 16/70 = 0.2286 m on the 1:70 model
     assert "waves.hs" in e.value.message and "[0, 0.2286] m" in e.value.message and "λ = 70" in e.value.message
+    assert e.value.status == 409                     # valid (the field's range is 0-16 m), not for this vessel
+    with pytest.raises(CommandError) as e:
+        apply_command(sim, dp, parse_command("actuators", {"omega": [1.0, 1.0, 0.0, 0.0, 0.0]}))
+    assert e.value.status == 409 and e.value.message.startswith("omega: give 3 shaft speeds") \
+        and "(port, starboard, bow)" in e.value.message
     with pytest.raises(CommandError) as e:
         apply_command(sim, dp, parse_command("gains", {"group": "controller", "values": {"omega_x": 10.0}}))
     assert "omega_x" in e.value.message and "3" in e.value.message

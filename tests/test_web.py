@@ -297,6 +297,11 @@ def test_scenario_picker_starts_a_session(page, srv):
     # nothing has been tried yet: the lamp says so, and there is no red "disconnected" banner
     assert page.inner_text("#conn") == "NO SESSION"
     assert not page.locator("#disconnected").is_visible()
+    # grouped by vessel: Cybership II's scenarios, then the supply vessel's under its name
+    items = page.eval_on_selector_all("#pick-scenarios > *", "xs => xs.map((x) => x.dataset.scenario || x.textContent)")
+    assert items.index("Cybership II") < items.index("calm") < items.index("Supply vessel") < items.index("supply-calm")
+    assert items[items.index("Supply vessel") + 1:items.index("Supply vessel") + 4] == [
+        "supply-calm", "supply-north-sea", "supply-training"]
     page.locator("#pick-scenarios button[data-scenario=calm]").click()
     page.wait_for_function("window.dpLink && window.dpLink.connected")
     sid = page.evaluate("dpLink.id")
@@ -381,3 +386,30 @@ def test_deselect_a_reference_on_the_console_and_see_its_status(page, srv):
     assert ref["name"] == "position2" and ref["selected"] is False and ref["weight"] == 0.0
     chip.click()
     wait_until(lambda: chip.get_attribute("data-status") == "ok", what="DGNSS 2 back in use")
+
+
+def test_supply_vessel_console_draws_its_five_thrusters_in_kn_and_kw(page, srv):
+    sid = open_session(page, srv, "supply-north-sea")
+    page.wait_for_function("document.querySelectorAll('#thrusters .thr').length === 5", timeout=20000)
+    kinds = page.eval_on_selector_all("#thrusters .thr", "cards => cards.map((c) => [c.id, c.dataset.kind])")
+    assert kinds == [["thr-port_main", "main"], ["thr-stbd_main", "main"], ["thr-bow_1", "tunnel"],
+                     ["thr-bow_2", "tunnel"], ["thr-azimuth", "azimuth"]]
+    assert page.locator("#thr-port_main svg line").count() > 4            # the rudder dial
+    assert page.locator("#thr-bow_1 svg rect.tunnel").count() == 1
+    assert page.locator("#thr-azimuth svg path.zone").count() == 1        # its forbidden zone
+    # joystick: push to starboard, the bow tunnels answer; the numbers are full scale
+    page.click("[data-mode=joystick]")
+    page.wait_for_selector("[data-mode=joystick][aria-pressed=true]")
+    page.locator("#joy-pad").focus()
+    page.keyboard.down("ArrowRight")
+    wait_until(lambda: gnc(srv, sid)["tau_cmd"][1] > 50e3, what="a sway force of tens of kN")
+    wait_until(lambda: srv.state(sid)["actuators"]["bow_1"]["omega"] > 0.5, what="bow tunnel 1 turning")
+    page.keyboard.up("ArrowRight")
+    wait_until(lambda: page.inner_text("#thr-bow_1 dd:nth-of-type(2)").endswith("kN")
+               and page.inner_text("#thr-bow_1 dd:nth-of-type(4)").endswith("kW"), what="kN and kW")
+    assert page.inner_text("#thr-total").startswith("total") and "kWh" in page.inner_text("#thr-total")
+    page.screenshot(path="out/supply-console.png")
+    # Auto position holds her where she is
+    page.click("[data-mode=auto_position]")
+    page.wait_for_selector("[data-mode=auto_position][aria-pressed=true]")
+    wait_until(lambda: gnc(srv, sid)["mode"] == "auto_position", what="Auto position")

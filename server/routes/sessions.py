@@ -25,6 +25,8 @@ class ScenarioInfo(BaseModel):
     default: bool
     valid: bool = Field(True, description="false: the file was skipped at start (see error)")
     kind: str = Field("scenario", description="scenario, or vessel for an invalid vessel file")
+    vessel: str | None = Field(None, description="the vessel file the scenario runs (config/vessels/<vessel>.toml)")
+    vessel_name: str | None = Field(None, description="that vessel's name, for grouping the scenarios")
     file: str | None = None
     error: str | None = Field(None, description="why the file was skipped: file, field, allowed range")
 

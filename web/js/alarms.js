@@ -8,6 +8,7 @@
 // alarms acknowledged on every console that watches the session, the instructor's too.
 
 import { el, estimate, fmtTime, gnc, isNum, setpoint, DEG, wrapPi } from './util.js';
+import { vessel } from './vessel.js';
 
 const ORDER = { alarm: 0, warning: 1, caution: 2 };
 
@@ -64,7 +65,10 @@ export function checks(snap, { warn, alarm, headingWarn = 5, headingAlarm = 10 }
     else if (e > headingWarn) out.push({ key: 'hdg-dev', sev: 'warning', text: `Heading deviation over ${headingWarn}°` });
   }
   const e2 = estimate(snap);
-  if (e2 && Math.hypot(e2[0] - snap.eta[0], e2[1] - snap.eta[1]) > 0.5) out.push({ key: 'obs-div', sev: 'warning', text: 'Observer diverging: estimate > 0.5 m from the vessel' });
+  // 0.5 m on the 1.255 m model; Froude-scaled with the hull's length (33 m on the 82.8 m supply vessel)
+  const v = vessel();
+  const div = v ? Number((0.5 * v.hull.length / 1.255).toPrecision(2)) : 0.5;
+  if (e2 && Math.hypot(e2[0] - snap.eta[0], e2[1] - snap.eta[1]) > div) out.push({ key: 'obs-div', sev: 'warning', text: `Observer diverging: estimate > ${div} m from the vessel` });
   return out;
 }
 

@@ -50,8 +50,9 @@ async function openPicker(dlg, link) {
   if (!dlg.open) dlg.showModal();
   try {
     const [scenarios, sessions] = await Promise.all([get('/api/scenarios'), get('/api/sessions')]);
-    // Invalid configuration files are listed too (valid: false, with the reason): shown, not startable.
-    scen.replaceChildren(...scenarios.filter((s) => s.valid !== false).map((s) => el('button', {
+    // Grouped by vessel, each group under its vessel's name. Invalid configuration files are listed too
+    // (valid: false, with the reason): shown, not startable.
+    const scenarioButton = (s) => el('button', {
       'data-scenario': s.name,
       onclick: async () => {
         const seed = Number.parseInt(dlg.querySelector('#pick-seed').value, 10);
@@ -60,8 +61,12 @@ async function openPicker(dlg, link) {
           dlg.close();
         } catch (e) { err.textContent = e.detail || String(e); }
       },
-    }, el('b', { text: s.name }), el('small', { text: s.description || '' }))),
-    ...scenarios.filter((s) => s.valid === false).map((s) => el('button', {
+    }, el('b', { text: s.name }), el('small', { text: s.description || '' }));
+    const valid = scenarios.filter((s) => s.valid !== false);
+    const vessels = [...new Set(valid.map((s) => s.vessel_name || ''))];
+    const grouped = vessels.flatMap((v) => [el('h4', { class: 'pick-vessel', text: v || 'vessel' }),
+      ...valid.filter((s) => (s.vessel_name || '') === v).map(scenarioButton)]);
+    scen.replaceChildren(...grouped, ...scenarios.filter((s) => s.valid === false).map((s) => el('button', {
       disabled: true, title: s.error, 'data-invalid': s.name,
     }, el('b', { text: `${s.name} (invalid ${s.kind || 'scenario'} file)` }), el('small', { text: s.error || '' }))));
     sess.replaceChildren(...(sessions.length ? sessions.map((s) => el('button', {

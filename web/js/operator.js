@@ -12,6 +12,7 @@ import { Joystick } from './joystick.js';
 import { PositionPlot } from './posplot.js';
 import { SensorPanel, tabs } from './sensors.js';
 import { ThrusterPanel } from './thrusters.js';
+import { onVessel } from './vessel.js';
 import { Trend } from './trends.js';
 import { DEG, el, estimate, fmt, fmtSigned, fmtTime, isNum, parseNumber, setpoint, tauCmd, wrapPi, wrap360 } from './util.js';
 
@@ -20,7 +21,8 @@ const MODE_NAMES = {
   standby: 'Init', joystick: 'Joystick', joystick_heading: 'Joystick + auto heading',
   auto_heading: 'Auto heading', auto_position: 'Auto position',
 };
-const JOY_FULL = [4.0, 1.5, 1.0];   // N, N, N m: bar full scale for commanded/achieved τ
+let JOY_FULL = [4.0, 1.5, 1.0];     // N, N, N m: bar full scale for commanded/achieved τ (the vessel's below)
+let FULL_SCALE = false;             // a full-scale vessel: forces in kN
 
 // ?replay=ID: a recorded session, played from the server's recomputed frames (replay.js), read-only.
 const replayId = new URLSearchParams(location.search).get('replay');
@@ -65,6 +67,30 @@ $('ack-all').addEventListener('click', () => alarms.ackAll());
 // Acknowledgement is the server's: recorded in the session's log, shown on every console of the session.
 alarms.addEventListener('ack', (e) => {
   if (link.canControl && e.detail.key !== 'link') link.send('ack', { key: e.detail.key, text: e.detail.text.slice(0, 300) });
+});
+
+// A full-scale vessel gets full-scale plot ranges and position limits (the page's defaults are the model's).
+onVessel((v) => {
+  const full = v.scale === 1;
+  FULL_SCALE = full;
+  if (full) {      // half the summed thrust in surge, a third in sway, that at a quarter length in yaw
+    const t = v.actuators.reduce((s, a) => s + a.thrust_max, 0);
+    JOY_FULL = [t / 2, t / 3, t / 3 * v.hull.length / 4];
+  }
+  for (const [ax, unit] of [['x', 'X'], ['y', 'Y'], ['n', 'N']]) {
+    const label = $(`tau-${ax}`).previousSibling;
+    if (label) label.textContent = `${unit} ${full ? 'kN' : 'N'}${ax === 'n' ? '·m' : ''}`;
+  }
+  const sel = $('plot-range');
+  const opts = full ? [5, 10, 20, 50, 100] : [0.5, 1, 2, 5, 10];
+  const pick = full ? 20 : 2;
+  if ([...sel.options].map((o) => Number(o.value)).join() !== opts.join()) {
+    sel.replaceChildren(...opts.map((x) => el('option', { text: String(x), value: String(x), selected: x === pick })));
+    sel.value = String(pick);
+    $('lim-warn').value = full ? '3' : '0.15';
+    $('lim-alarm').value = full ? '5' : '0.3';
+    sel.dispatchEvent(new Event('change'));
+  }
 });
 
 function limits() {
@@ -175,7 +201,7 @@ function renderReadout(s, lim) {
     '<i style="background:var(--vessel)"></i>vessel (true, to scale)',
     '<i style="background:var(--estimate)"></i>estimate + &nbsp;<i style="background:var(--measured)"></i>measured ×',
     '<i style="background:var(--setpoint)"></i>setpoint &nbsp;<i style="background:var(--trail)"></i>trail 60 s',
-    `<i style="background:var(--thrust)"></i>thrust ${fmt(Math.hypot(t[0], t[1]), 2, 'N')}`,
+    `<i style="background:var(--thrust)"></i>thrust ${FULL_SCALE ? fmt(Math.hypot(t[0], t[1]) / 1e3, 0, 'kN') : fmt(Math.hypot(t[0], t[1]), 2, 'N')}`,
     `<i style="background:var(--wind)"></i>wind to ${fmt(wrap360((wind.direction ?? NaN) * DEG), 0, '°')} ${fmt(wind.speed, 1, 'm/s')}`,
     `<i style="background:var(--current)"></i>current to ${fmt(wrap360((cur.direction ?? NaN) * DEG), 0, '°')} ${fmt(cur.speed, 3, 'm/s')}`,
   ].join('<br>');
@@ -244,7 +270,8 @@ function renderJoyBars(s) {
     const bar = $(`bar-${ax}`);
     place(bar.querySelector('.cmd'), cmd[i] / JOY_FULL[i]);
     place(bar.querySelector('.ach'), ach[i] / JOY_FULL[i]);
-    $(`tau-${ax}`).textContent = `${fmt(cmd[i], 2)}/${fmt(ach[i], 2)}`;
+    $(`tau-${ax}`).textContent = FULL_SCALE ? `${fmt(cmd[i] / 1e3, 0)}/${fmt(ach[i] / 1e3, 0)}`
+      : `${fmt(cmd[i], 2)}/${fmt(ach[i], 2)}`;
   });
   // rate of turn: what the joystick (rate mode) or the reference model asks for, and the vessel's
   const rot = s.gnc && s.gnc.rot;

@@ -228,20 +228,25 @@ export class PositionPlot {
     const [n, e, psi] = snap.eta;
     const [x0, y0] = this.toXY(n, e);
     const R = Math.min(this.w, this.h) * 0.32;   // px for a full-scale arrow
-    // thrust: body force rotated to north-east; full scale 4 N (about the two mains ahead)
+    // thrust: body force rotated to north-east; full scale 4 N on the model (about the two mains ahead), half
+    // the summed thrust on a full-scale vessel; wind and current arrows full at 8 and 0.15 m/s (20, 1 m/s)
+    const v = vessel();
+    const full = v && v.scale === 1;
+    const fullThrust = full ? v.actuators.reduce((s, a) => s + a.thrust_max, 0) / 2 : 4;
+    const [fullWind, fullCurrent] = full ? [20, 1] : [8, 0.15];
     const t = snap.tau_thr || [0, 0, 0];
     const fn = t[0] * Math.cos(psi) - t[1] * Math.sin(psi);
     const fe = t[0] * Math.sin(psi) + t[1] * Math.cos(psi);
     const util = Math.max(0, ...Object.values(snap.actuators || {}).map((a) => a.utilisation || 0));
     const thrustColour = util > 0.8 ? c.alarm : util > 0.6 ? c.warn : c.thrust;
-    this.arrow(x0, y0, fn, fe, Math.min(1, Math.hypot(fn, fe) / 4) * R, thrustColour, 3);
+    this.arrow(x0, y0, fn, fe, Math.min(1, Math.hypot(fn, fe) / fullThrust) * R, thrustColour, 3);
     const env = snap.environment || {};
     const w = env.wind;
-    if (w && w.speed > 1e-3) this.arrow(x0, y0, Math.cos(w.direction), Math.sin(w.direction), Math.min(1, w.speed / 8) * R, c.wind, 2);
+    if (w && w.speed > 1e-3) this.arrow(x0, y0, Math.cos(w.direction), Math.sin(w.direction), Math.min(1, w.speed / fullWind) * R, c.wind, 2);
     const cur = env.current;
-    if (cur && cur.speed > 1e-4) this.arrow(x0, y0, Math.cos(cur.direction), Math.sin(cur.direction), Math.min(1, cur.speed / 0.15) * R, c.current, 2);
+    if (cur && cur.speed > 1e-4) this.arrow(x0, y0, Math.cos(cur.direction), Math.sin(cur.direction), Math.min(1, cur.speed / fullCurrent) * R, c.current, 2);
     // What the current arrow shows (its length in px, its direction): the browser tests read it.
-    this.currentArrow = cur && cur.speed > 1e-4 ? { len: Math.min(1, cur.speed / 0.15) * R, direction: cur.direction, speed: cur.speed } : null;
+    this.currentArrow = cur && cur.speed > 1e-4 ? { len: Math.min(1, cur.speed / fullCurrent) * R, direction: cur.direction, speed: cur.speed } : null;
   }
 
   // An arrow from (x0, y0) along north-east direction (dn, de), `len` px long.
