@@ -42,6 +42,7 @@ SNDBUF = 64 * 1024
 # SIGTERM: clients are told and their streams end at once; what is left gets this long, the workers 2 s
 # more (server/engine.py), so the process is gone within 5 s.
 SHUTDOWN_GRACE_S = 2
+NOTICE_FLUSH_S = 0.2   # the shutdown notice goes out before uvicorn starts closing sockets
 
 
 class RedactTokens(logging.Filter):
@@ -127,13 +128,21 @@ def main(argv: list[str] | None = None) -> int:
 
     def handle_exit(sig, frame):
         # SIGTERM/Ctrl-C: tell every websocket client first and end their streams, so uvicorn's graceful
-        # shutdown has no connection left to wait for; the workers stop in the lifespan's end.
-        if not server.should_exit and loop is not None:
-            loop.call_soon_threadsafe(app.state.services.engine.tell_clients,
-                                      {"type": "notice", "event": "shutdown",
-                                       "message": "server: shutting down; the console reconnects when it is back"},
-                                      True)
+        # shutdown has no connection left to wait for; the workers stop in the lifespan's end. uvicorn's exit
+        # follows NOTICE_FLUSH_S later: started at once, it could close a socket (1012) before its notice went.
+        if not server.should_exit and loop is not None and not told[0]:
+            told[0] = True
+
+            def tell_then_exit():
+                app.state.services.engine.tell_clients(
+                    {"type": "notice", "event": "shutdown",
+                     "message": "server: shutting down; the console reconnects when it is back"}, True)
+                loop.call_later(NOTICE_FLUSH_S, original_exit, sig, frame)
+            loop.call_soon_threadsafe(tell_then_exit)
+            return
         original_exit(sig, frame)
+
+    told = [False]
 
     loop = None
 

@@ -31,6 +31,7 @@ from server.thesis import ThesisRuns
 from server.twin_jobs import Helper
 from sim.config import catalog
 from sim.exercise import exercise_catalog
+from sim.names import RUDDERS, THRUSTERS
 
 log = logging.getLogger("server")
 # Paths the web console's static files never answer, so a wrong method on an API route is that route's
@@ -202,6 +203,16 @@ def honest_openapi(spec: dict, gain_schema: dict | None = None, vessels: list | 
             if s.get("type") == "array":
                 s["items"] = {"type": "number", "minimum": -rudder, "maximum": rudder}
         act["omega"]["description"] += " (each within the vessel's limit: 422 beyond it)"
+        # faults: every vessel's thrusters and rudders beside Cybership II's (a session takes its own: 409 else)
+        units = [n for n in dict.fromkeys(t.name for v in vessels for t in v.thrusters) if n not in THRUSTERS]
+        rudders = [f"{n}_rudder" for n in dict.fromkeys(t.name for v in vessels for t in v.thrusters
+                                                        if getattr(t, "rudder", None) is not None)]
+        for alt in schemas.get("FaultCmd", {}).get("oneOf", []):
+            enum = alt.get("properties", {}).get("target", {}).get("enum")
+            if enum and set(enum) & set(THRUSTERS):
+                enum.extend(u for u in units if u not in enum)
+            elif enum and set(enum) & set(RUDDERS):
+                enum.extend(r for r in rudders if r not in enum)
     if gain_schema:
         groups = {g: {**sch, "minProperties": 1} for g, sch in gain_schema.items()}
         preset = schemas.get("Preset", {}).get("properties", {})

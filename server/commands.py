@@ -29,7 +29,6 @@ from sim.names import (
     THRUSTERS,
     AllocationMethod,
     FaultMode,
-    FaultTarget,
     GainGroup,
     Mode,
     SensorName,
@@ -205,7 +204,9 @@ class FaultCmd(Cmd):
     noisy; thrusters trip, lose thrust (magnitude: the share lost, in (0, 1]) or run away to full thrust
     (magnitude < 0: astern); rudders stick."""
     model_config = ConfigDict(json_schema_extra=_fault_schema)
-    target: FaultTarget
+    target: str = Field(min_length=1, max_length=40, pattern=r"^[a-z][a-z0-9_]*$",
+                        description="a sensor, the IMU, a thruster of the session's vessel or its rudder "
+                                    "('<thruster>_rudder'); Cybership II: " + ", ".join(FAULT_TARGETS))
     mode: FaultMode
     magnitude: float = F(0.0, -1000.0, 1000.0, "", "jump offset / drift rate / noise factor")
     at: float | None = _at()
@@ -250,8 +251,8 @@ class SensorCmd(Cmd):
 
 class ThrusterCmd(Cmd):
     """Enable or disable a thruster for DP: the allocation drops it (or takes it back) in the next control period."""
-    name: str = Field(min_length=1, max_length=32, description="a thruster of the session's vessel "
-                                                               "(Cybership II: port, starboard, bow)")
+    name: str = Field(min_length=1, max_length=32, pattern=r"^[a-z][a-z0-9_]*$",
+                      description="a thruster of the session's vessel (Cybership II: port, starboard, bow)")
     enabled: bool
 
 

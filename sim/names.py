@@ -54,9 +54,10 @@ RUDDERS: tuple[str, ...] = ("port_rudder", "starboard_rudder")
 
 
 def fault_modes_of(target: str) -> tuple[str, ...]:
-    """The fault modes a target has (the fault catalogue: GET /api/faults, the instructor's panel)."""
-    if target in THRUSTERS:
-        return THRUSTER_FAULT_MODES
-    if target in RUDDERS:
+    """The fault modes a target has (the fault catalogue: GET /api/faults, the instructor's panel): a sensor's,
+    a rudder's ("<thruster>_rudder"), or else a thruster's (any layout's thruster names)."""
+    if target in SENSOR_NAMES or target == "imu":
+        return SENSOR_FAULT_MODES
+    if target in RUDDERS or target.endswith("_rudder"):
         return RUDDER_FAULT_MODES
-    return SENSOR_FAULT_MODES
+    return THRUSTER_FAULT_MODES

@@ -23,7 +23,16 @@ from typing import Any
 
 import numpy as np
 
-from sim.config import Environment, Scenario, check_environment, check_scenario, load_scenario, load_vessel, validate
+from sim.config import (
+    Environment,
+    NotForVessel,
+    Scenario,
+    check_environment,
+    check_scenario,
+    load_scenario,
+    load_vessel,
+    validate,
+)
 from sim.frames import wrap
 from sim.interfaces import ActuatorCommand
 from sim.names import FAULT_TARGETS, RUDDER_FAULT_MODES, RUDDERS, THRUSTER_FAULT_MODES, THRUSTERS, fault_modes_of
@@ -308,8 +317,11 @@ class Simulation:
             if mode not in RUDDER_FAULT_MODES:
                 raise ValueError(f"fault mode for {target}: must be 'none' or 'stuck', got {mode!r}")
             self.actuators.set_rudder_stuck(rudders.index(target), mode == "stuck")
-        else:
+        elif target in SENSOR_TARGETS:
             self.sensors.by_name(target).set_fault(mode, magnitude, self.t)
+        else:
+            raise NotForVessel(f"target: {target!r} is not a thruster or rudder of this vessel "
+                               f"(thrusters: {', '.join(names)}; rudders: {', '.join(rudders) or 'none'})")
 
     # ------------------------------------------------------------------ loop
     def _apply_events(self) -> None:
@@ -487,6 +499,9 @@ def _check_item(sim: Simulation, kind: str, p: dict) -> dict:
         units, rudders = sim.actuators.names, sim.rudder_names
         targets = (*SENSOR_TARGETS, *units, *rudders)
         if target not in targets:
+            if isinstance(target, str) and target not in SENSOR_TARGETS:   # a name, not this vessel's
+                raise NotForVessel(f"target: {target!r} is not a thruster or rudder of this vessel "
+                                   f"(allowed: {', '.join(targets)})")
             raise ValueError(f"target: must be one of {', '.join(targets)}, got {target!r}")
         kinds = THRUSTER_FAULT_MODES if target in units else RUDDER_FAULT_MODES if target in rudders else \
             fault_modes_of(target)

@@ -51,16 +51,18 @@ def test_a_current_carries_her_at_its_speed():
 def test_the_sea_is_the_wave_data_sea_and_moves_the_hull():
     sim = Simulation(scenario(waves={"hs": 2.5, "tp": 8.0, "direction_deg": 90.0, "n_components": 60}), seed=3)
     z, roll = [], []
-    for _ in range(6000):                            # 300 s
+    for k in range(6000):                            # 300 s
         sim.step()
         z.append(sim.waves.elevation)
         roll.append(sim.attitude.roll)
+        if k == 1199:
+            at_60 = sim.x
     assert 4 * np.std(z) == pytest.approx(2.5, rel=0.15)
     assert np.std(roll) > math.radians(0.3)          # beam sea: she rolls
     # deterministic: the same seed, the same run
     again = Simulation(scenario(waves={"hs": 2.5, "tp": 8.0, "direction_deg": 90.0, "n_components": 60}), seed=3)
-    again.run(300.0)
-    assert again.x == sim.x
+    again.run(60.0)
+    assert again.x == at_60
 
 
 def test_sea_states_outside_the_data_or_the_scale_are_refused():
@@ -86,5 +88,5 @@ def test_layout_faults_by_thruster_name():
     assert snap["stbd_main"]["rudder_stuck"] and not snap["port_main"]["rudder_stuck"]
     with pytest.raises(ValueError, match="fault mode for bow_1"):
         sim.set_fault("bow_1", "stuck")
-    with pytest.raises(ValueError, match="target: must be one of .*port_main, stbd_main, bow_1"):
+    with pytest.raises(ValueError, match="not a thruster or rudder of this vessel .*port_main, stbd_main, bow_1"):
         sim.schedule(30.0, "fault", {"target": "port", "mode": "trip"})

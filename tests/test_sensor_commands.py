@@ -17,11 +17,19 @@ def test_sensor_and_thruster_commands_are_validated():
                                                                            "enabled": True}
     for kind, body, field in (("sensor", {"name": "gps", "selected": True}, "name"),
                               ("sensor", {"name": "position", "selected": 1}, "selected"),
-                              ("thruster", {"name": "stern", "enabled": False}, "name"),
+                              ("thruster", {"name": "Stern!", "enabled": False}, "name"),
                               ("thruster", {"name": "bow"}, "enabled")):
         with pytest.raises(CommandError) as e:
             parse_command(kind, body)
         assert e.value.status == 422 and e.value.message.startswith(field), e.value.message
+    # a well-formed name that is no thruster of the session's vessel: refused by the session, 409 with the names
+    s = Session("x", "calm", 1)
+    with pytest.raises(CommandError) as e:
+        s.apply(parse_command("thruster", {"name": "stern", "enabled": False}))
+    assert e.value.status == 409 and "stern" in e.value.message and "port, starboard, bow" in e.value.message
+    with pytest.raises(CommandError) as e:
+        s.apply(parse_command("fault", {"target": "bow_1", "mode": "trip"}))
+    assert e.value.status == 409 and "not a thruster or rudder of this vessel" in e.value.message
     # the thruster faults the DP system is not told about: magnitude of a loss in (0, 1]
     assert parse_command("fault", {"target": "bow", "mode": "runaway", "magnitude": -1})["mode"] == "runaway"
     with pytest.raises(CommandError, match=r"magnitude: 999 is outside the allowed range \(0, 1\]"):

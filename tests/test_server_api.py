@@ -8,6 +8,7 @@ import sys
 import time
 
 import pytest
+from browser import wait_until
 from websockets.exceptions import InvalidStatus
 from websockets.sync.client import connect
 
@@ -283,6 +284,36 @@ def test_vessel_layout_from_the_config(http):
     assert tunnel["direction_deg"] == 90.0 and az["direction_deg"] is None and s["scale"] == 1.0
     r = http.get("/api/vessel", params={"name": "atlantis"})
     assert r.status_code == 404 and r.json()["detail"].startswith("name:") and "supply" in r.json()["detail"]
+
+
+def test_a_supply_vessel_session_takes_its_own_thrusters(http):
+    s = new_session(http, "supply-calm")
+    h, sid = token(s), s["id"]
+
+    def cmd(kind, body):
+        return http.post(f"/api/sessions/{sid}/commands/{kind}", json=body, headers=h)
+    try:
+        assert cmd("actuators", {"omega": [1.0, 1.0, 0.0, 0.0, 2.0], "alpha_deg": [90.0]}).status_code == 200
+        r = cmd("actuators", {"omega": [1.0, 1.0, 0.0]})          # Cybership II's three: not this vessel
+        assert r.status_code == 409 and "give 5 shaft speeds" in r.json()["detail"] and "bow_1" in r.json()["detail"]
+        assert cmd("fault", {"target": "bow_1", "mode": "trip"}).status_code == 200
+        assert cmd("fault", {"target": "stbd_main_rudder", "mode": "stuck"}).status_code == 200
+        r = cmd("fault", {"target": "port", "mode": "trip"})
+        assert r.status_code == 409 and "not a thruster or rudder of this vessel" in r.json()["detail"]
+        assert cmd("thruster", {"name": "azimuth", "enabled": False}).status_code == 200
+        assert cmd("thruster", {"name": "bow", "enabled": False}).status_code == 409
+        r = cmd("environment", {"waves": {"hs": 3.0, "tp": 0.5}})   # a period outside the vessel's wave data
+        assert r.status_code == 409 and r.json()["detail"].startswith("waves.tp")
+        wait_until(lambda: http.get(f"/api/sessions/{sid}/state").json()["actuators"]["bow_1"]["tripped"],
+                   what="bow_1 tripped")
+        st = http.get(f"/api/sessions/{sid}/state").json()
+        assert st["actuators"]["stbd_main"]["rudder_stuck"] and st["actuators"]["azimuth"]["alpha_cmd"] > 1.5
+    finally:
+        delete(http, s)
+    # the published schema lists every vessel's thrusters for a fault
+    spec = http.get("/openapi.json").json()["components"]["schemas"]["FaultCmd"]
+    targets = [t for alt in spec["oneOf"] for t in alt["properties"]["target"].get("enum", [])]
+    assert {"bow_1", "azimuth", "port", "stbd_main_rudder", "port_rudder"} <= set(targets)
 
 
 def test_session_limit_answers_429_with_a_reason(srv, http):

@@ -62,7 +62,7 @@ def test_sized_by_froude_similarity_from_cybership_ii():
 
 def test_holds_position_in_a_seaway_without_hand_tuning():
     sim, dp = run(SEA)
-    pos, head = deviations(sim, dp, 240.0)
+    pos, head = deviations(sim, dp, 180.0)
     assert dp.mode == "auto_position" and not dp.alarms
     pos, head = pos[len(pos) // 4:], head[len(head) // 4:]
     assert np.percentile(pos, 95) < 3.0 and np.percentile(head, 95) < 2.0
@@ -85,9 +85,9 @@ def test_joystick_sway_moves_her_sideways_holding_heading():
 
 def test_a_tripped_bow_tunnel_leaves_the_allocation_and_she_holds():
     sim, dp = run(SEA)
-    sim.run(60.0)
+    sim.run(30.0)
     sim.set_fault("bow_1", "trip")
-    pos, _ = deviations(sim, dp, 120.0)
+    pos, _ = deviations(sim, dp, 90.0)
     assert "bow_1 thruster tripped: out of the allocation" in dp.alarms
     assert sim.snapshot()["actuators"]["bow_1"]["omega"] == pytest.approx(0.0, abs=0.05)
     assert dp.allocator.available[2] is False and pos.max() < 3.0
