@@ -190,7 +190,10 @@ def env_load(sim: Simulation) -> np.ndarray:
     """Environmental force the thrusters must counter to hold still: wind and wave drift plus what the
     current does to a vessel at rest, the plant's hydrodynamic force at ν = 0 (M ν̇ with τ = 0: D_L ν_c,
     the quadratic drag when it is on, and the Munk moment of the added mass, which in a strong current
-    outweighs the yaw capacity long before the drag does)."""
+    outweighs the yaw capacity long before the drag does). On the 6-DOF seaway hull: the current through the
+    damping and the waves' loads (sim/plant/seaway.py)."""
+    if sim.seaway:
+        return np.asarray(sim.tau_env) + sim.model.load_at_rest(sim.current.velocity_n)
     at_rest = sim.model.nu_dot(sim.x[2], 0.0, 0.0, 0.0, (0.0, 0.0, 0.0), sim.current.velocity_n)
     return np.asarray(sim.tau_env) + sim.model.M @ np.asarray(at_rest)
 

@@ -84,15 +84,16 @@ class SeawayWaves:
             out = self._alpha * out + self._beta * f(self._next)
         return out
 
-    def tau(self, psi: float) -> np.ndarray:
-        """6-DOF wave load [N, N m] at the present time and heading ψ."""
+    def tau(self, psi: float, first_order: bool = True) -> np.ndarray:
+        """6-DOF wave load [N, N m] at the present time and heading ψ (first_order=False: the drift alone)."""
         if not self.active and self._next is None:
             return np.zeros(6)
         t = self.t
-        if self._next is None:
+        if self._next is None and first_order:
             return self.loads.tau(t, psi)
         a, b = self._alpha, self._beta      # first order ∝ amplitude, drift ∝ its square
-        return _cross_fade(self.loads, a, t, psi) + _cross_fade(self._next.loads, b, t, psi)
+        out = _cross_fade(self.loads, a, t, psi, first_order)
+        return out if self._next is None else out + _cross_fade(self._next.loads, b, t, psi, first_order)
 
     def wf_motion(self, psi: float):
         zero = (0.0, 0.0, 0.0)
@@ -125,10 +126,10 @@ class SeawayWaves:
         self.t, self._next, self._alpha, self._beta = t, None, 1.0, 0.0
 
 
-def _cross_fade(loads: WaveLoads, k: float, t: float, psi: float) -> np.ndarray:
+def _cross_fade(loads: WaveLoads, k: float, t: float, psi: float, first_order: bool = True) -> np.ndarray:
     loads._update_heading(psi)
     z = np.exp(1j * (loads.omega_e * t + loads.phase))
-    out = k * (loads._Fa @ z).real
+    out = k * (loads._Fa @ z).real if first_order else np.zeros(6)
     if loads.drift_on:
         out = out + k * k * ((loads._ds @ z) * np.conj(loads._dr @ z)).real
     return out
@@ -186,10 +187,21 @@ class SeawayHull:
         X, Y, N = tau
         return np.array([X, Y, 0.0, -self.z_t * Y, self.z_t * X, N]) + self.D @ nu_c + self.waves.tau(psi)
 
-    def step(self, x, tau, vc_n, h: float):
+    def current_body(self, vc_n) -> np.ndarray:
+        """ν_c = Rᵀ(ψ) v_c (2.70), as a 6-DOF velocity."""
         psi = float(self.plant.x[5])
         c, s = math.cos(psi), math.sin(psi)
-        nu_c = np.array([c * vc_n[0] + s * vc_n[1], -s * vc_n[0] + c * vc_n[1], 0.0, 0.0, 0.0, 0.0])   # (2.70)
+        return np.array([c * vc_n[0] + s * vc_n[1], -s * vc_n[0] + c * vc_n[1], 0.0, 0.0, 0.0, 0.0])
+
+    def load_at_rest(self, vc_n) -> np.ndarray:
+        """What the current and the waves' drift do to the hull held at rest: [X, Y, N] (the operator stress's
+        load; the first-order wave loads average out and the DP system does not fight them)."""
+        f = self.D @ self.current_body(vc_n) + self.waves.tau(float(self.plant.x[5]), first_order=False)
+        return f[[0, 1, 5]]
+
+    def step(self, x, tau, vc_n, h: float):
+        psi = float(self.plant.x[5])
+        nu_c = self.current_body(vc_n)
         f = self.forces(tau, nu_c, psi)
         self.plant.step(f, np.zeros(6), h, nu_c)
         p = self.plant

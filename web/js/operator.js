@@ -23,6 +23,7 @@ const MODE_NAMES = {
 };
 let JOY_FULL = [4.0, 1.5, 1.0];     // N, N, N m: bar full scale for commanded/achieved τ (the vessel's below)
 let FULL_SCALE = false;             // a full-scale vessel: forces in kN
+let TREND_UNITS = ['port', 'starboard', 'bow'];   // the thrusters in the thrust and power trends
 
 // ?replay=ID: a recorded session, played from the server's recomputed frames (replay.js), read-only.
 const replayId = new URLSearchParams(location.search).get('replay');
@@ -77,6 +78,16 @@ onVessel((v) => {
     const t = v.actuators.reduce((s, a) => s + a.thrust_max, 0);
     JOY_FULL = [t / 2, t / 3, t / 3 * v.hull.length / 4];
   }
+  const names = v.actuators.map((a) => a.name);
+  if (names.join() !== TREND_UNITS.join()) {       // another layout: one trace per thruster, its own units
+    TREND_UNITS = names;
+    const short = (n) => ({ starboard: 'stbd' })[n] || n.replace(/_/g, ' ');
+    const [f, p] = full ? ['kN', 'kW'] : ['N', 'W'];
+    trends[1].setSeries(names.map((n, i) => ({ label: `${short(n)} ${f}`, colour: `--s${(i % 6) + 1}` })),
+      { y: `thrust ${f}` }, { y: full ? 5 : 0.5 });
+    trends[2].setSeries([...names.map((n, i) => ({ label: `${short(n)} ${p}`, colour: `--s${(i % 6) + 1}` })),
+      { label: `total ${p}`, colour: '--fg2' }], { y: `power ${p}` }, { y: full ? 5 : 0.5 });
+  }
   for (const [ax, unit] of [['x', 'X'], ['y', 'Y'], ['n', 'N']]) {
     const label = $(`tau-${ax}`).previousSibling;
     if (label) label.textContent = `${unit} ${full ? 'kN' : 'N'}${ax === 'n' ? '·m' : ''}`;
@@ -112,8 +123,9 @@ link.addEventListener('state', (e) => {
   const err = sp ? [est[0] - sp[0], est[1] - sp[1], wrapPi(est[2] - sp[2]) * DEG] : [NaN, NaN, NaN];
   trends[0].push(s.t, err);
   const a = s.actuators || {};
-  trends[1].push(s.t, ['port', 'starboard', 'bow'].map((k) => signedThrust(a[k])));
-  trends[2].push(s.t, [a.port?.power, a.starboard?.power, a.bow?.power, s.power_total]);
+  const k = FULL_SCALE ? 1e-3 : 1;       // kN and kW on a full-scale vessel
+  trends[1].push(s.t, TREND_UNITS.map((n) => signedThrust(a[n]) * k));
+  trends[2].push(s.t, [...TREND_UNITS.map((n) => (a[n]?.power ?? NaN) * k), s.power_total * k]);
 });
 
 function signedThrust(a) {

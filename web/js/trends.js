@@ -24,6 +24,15 @@ export class Trend {
     document.addEventListener('palette', () => this.build());
   }
 
+  // Other series (another vessel's thrusters): the buffers start again.
+  setSeries(series, axes = this.axes, span = this.span) {
+    this.series = series;
+    this.axes = axes;
+    this.span = span;
+    this.cols = [[], ...series.map(() => [])];
+    this.build();
+  }
+
   build() {
     if (this.plot) this.plot.destroy();
     const fg = cssVar('--fg2');
