@@ -98,7 +98,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         commands.GAIN_SCHEMA.update(engine.gain_schema or {})
         if settings.viser:
             from server.viewer import HullView
-            svc.viewer = await asyncio.to_thread(HullView, engine, settings.host, settings.viser_port, settings.hdri)
+            default = catalog().scenarios.get(settings.scenario)      # a view on no session shows its vessel
+            svc.viewer = await asyncio.to_thread(HullView, engine, settings.host, settings.viser_port, settings.hdri,
+                                                 default.vessel if default is not None else "cybership2")
         reaper = spawn(engine.run_reaper(settings.idle_timeout), name="idle-reaper")
         try:
             yield

@@ -1,4 +1,4 @@
-"""Parametric geometry of the 3D view: the Cybership II hull from its main dimensions, and poses.
+"""Parametric geometry of the 3D view: a hull from a vessel file's main dimensions, its thrusters, and poses.
 
 Body frame b as in the simulation: x forward, y starboard, z down, origin at midships on the
 waterline. The view uses the NED world directly (viser's up direction set to −z).
@@ -6,8 +6,66 @@ waterline. The view uses the NED world directly (viser's up direction set to −
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
+
+# The vessel files give L, B and T ([hull]) but no depth. The view draws one flat deck at Cybership II's
+# 7 cm above its 0.11 m draft, the same fraction of T on every vessel (3.8 m on the 6 m supply vessel: between
+# a supply vessel's aft working deck, ~2 m, and its forecastle deck; docs/decisions.md) [A].
+FREEBOARD_PER_DRAFT = 0.07 / 0.11
+CS2_LENGTH = 1.255          # the view's proportions (arrows, rudder blades, camera) were drawn at this length
+
+
+@dataclass(frozen=True)
+class Unit:
+    """One thruster as the view draws it (body frame b: x forward, y starboard, z down)."""
+    name: str
+    type: str                 # tunnel, propeller, azimuth (sim/config.py)
+    x: float
+    y: float
+    diameter: float
+    capacity: float           # thrust ahead at ω_max, k_Tp ω_max² [N]: an arrow's full length
+    rudder: bool = False
+    direction: float = 0.0    # a tunnel's direction of positive thrust in b [rad]
+    depth: float = 0.0        # its centre below the waterline [m]
+    tube: float = 0.0         # a tunnel's length: the hull's local breadth at x [m]
+
+
+@dataclass(frozen=True)
+class VesselGeometry:
+    """What the 3D view draws of one vessel file: the hull's main dimensions and its [[thrusters]]."""
+    name: str
+    length: float
+    beam: float
+    draft: float
+    freeboard: float
+    units: tuple[Unit, ...]
+
+    @property
+    def k(self) -> float:
+        """Length ratio to Cybership II: the view's sizes that are not the vessel's own scale with it."""
+        return self.length / CS2_LENGTH
+
+
+def geometry(vessel) -> VesselGeometry:
+    """The view of a `sim.config.Vessel`: any layout of `Vessel.thrusters`."""
+    h = vessel.hull
+    units = []
+    for t in vessel.thrusters:
+        x, y = float(t.position[0]), float(t.position[1])
+        s = np.array([(x + h.length / 2) / h.length])
+        local_t = float(section_draft(np.clip(s, 0, 1), h.draft)[0])
+        common = dict(name=t.name, type=t.type, x=x, y=y, diameter=t.diameter, capacity=t.k_tp * t.omega_max ** 2)
+        if t.type == "tunnel":
+            depth = 0.6 * h.draft
+            units.append(Unit(**common, direction=math.radians(t.direction_deg), depth=depth,
+                              tube=2.0 * breadth_at(float(np.clip(s, 0, 1)[0]), depth, h.beam, h.draft)))
+        elif t.type == "propeller":
+            units.append(Unit(**common, rudder=t.rudder is not None, depth=0.7 * h.draft))
+        else:      # an azimuth: its pod hangs below the keel
+            units.append(Unit(**common, depth=local_t))
+    return VesselGeometry(vessel.name, h.length, h.beam, h.draft, FREEBOARD_PER_DRAFT * h.draft, tuple(units))
 
 
 def half_breadth(s: np.ndarray, beam: float) -> np.ndarray:
@@ -27,6 +85,20 @@ def section_draft(s: np.ndarray, draft: float) -> np.ndarray:
     t *= np.clip(0.55 + 0.45 * s / 0.2, 0.55, 1.0)
     t *= np.clip(1.0 - 0.6 * (s - 0.85) / 0.15, 0.4, 1.0)
     return t
+
+
+def breadth_at(s: float, depth: float, beam: float, draft: float) -> float:
+    """Half-breadth of hull_mesh's section at s, `depth` below the waterline: the point of its superellipse
+    bilge |y| = b |sin θ|^k, z = t |cos θ|^k at that z (0 below the keel). A tunnel's tube ends there."""
+    b = float(half_breadth(np.array([s]), beam)[0])
+    t = float(section_draft(np.array([s]), draft)[0])
+    if depth <= 0.0:
+        return b
+    if depth >= t:
+        return 0.0
+    k = 2.0 / 2.6
+    c = (depth / t) ** (1.0 / k)
+    return b * math.sqrt(1.0 - c * c) ** k
 
 
 def hull_mesh(length: float = 1.255, beam: float = 0.29, draft: float = 0.11, freeboard: float = 0.07,

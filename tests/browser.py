@@ -5,6 +5,7 @@
 - `wait_until(predicate)`: poll until something holds.
 
     python tests/browser.py docs/screenshots     # writes operator-day.png, operator-night.png, gains.png
+    python tests/browser.py /tmp/shots --supply  # supply-north-sea.png (console) and supply-3d.png (3D view)
 """
 from __future__ import annotations
 
@@ -84,5 +85,40 @@ def screenshots(out: Path) -> None:
         browser.close()
 
 
+def supply_screenshots(out: Path, size: tuple[int, int] = (1280, 800)) -> None:
+    """The supply vessel in Auto position in the North Sea: its console (supply-north-sea.png) and its 3D
+    view opened on its own (supply-3d.png)."""
+    from playwright.sync_api import sync_playwright
+
+    out.mkdir(parents=True, exist_ok=True)
+    with ServerProcess(["--workers", "1"]) as srv, sync_playwright() as p:
+        browser = launch(p)
+        page = browser.new_page(viewport={"width": size[0], "height": size[1]})
+        page.goto(f"{srv.url}/?scenario=supply-north-sea&palette=day")
+        page.wait_for_function("window.dpLink && window.dpLink.connected", timeout=20000)
+        page.click("[data-mode=auto_position]")
+        page.wait_for_selector("[data-mode=auto_position][aria-pressed=true]")
+        time.sleep(8)
+        close_viser_notice(page)
+        page.screenshot(path=str(out / "supply-north-sea.png"))
+        port = page.evaluate("fetch('/api/viser').then((r) => r.json()).then((v) => v.port)")
+        sid = page.evaluate("dpLink.id")
+        view = browser.new_page(viewport={"width": size[0], "height": size[1]})
+        view.goto(f"http://127.0.0.1:{port}/?websocket=ws://127.0.0.1:{port}/s/{sid}&hideViserLogo")
+        time.sleep(6)
+        view.evaluate("document.querySelectorAll('button.mantine-Notification-closeButton').forEach((b) => b.click())")
+        view.mouse.move(size[0] * 0.4, size[1] * 0.5)
+        for _ in range(4):                   # closer than the console panel's start pose
+            view.mouse.wheel(0, -200)
+            time.sleep(0.3)
+        time.sleep(3)
+        view.screenshot(path=str(out / "supply-3d.png"))
+        browser.close()
+
+
 if __name__ == "__main__":
-    screenshots(Path(sys.argv[1] if len(sys.argv) > 1 else ROOT / "docs" / "screenshots"))
+    target = Path(sys.argv[1] if len(sys.argv) > 1 else ROOT / "docs" / "screenshots")
+    if "--supply" in sys.argv:
+        supply_screenshots(target)
+    else:
+        screenshots(target)

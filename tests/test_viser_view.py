@@ -7,6 +7,7 @@ counts as connected once it has sent its first ViewerCameraMessage (msgpack, wit
 from __future__ import annotations
 
 import json
+import math
 import time
 
 import httpx
@@ -167,3 +168,124 @@ def test_two_3d_views_on_two_sessions_each_show_their_own_vessel(srv):
     for s in (a, b):
         http.delete(f"/api/sessions/{s['id']}", headers={"X-Control-Token": s["control_token"]})
     http.close()
+
+
+# ---------------------------------------------------------------------- the scene per vessel (no server)
+class Node:
+    """A scene node as a fake scene records it: its kind, name and the arguments it was made with."""
+    def __init__(self, kind, name, **kw):
+        self.kind, self.name = kind, name
+        self.__dict__.update(kw)
+
+
+class FakeScene:
+    """Stands in for viser's client.scene: records every node added (add_frame, add_mesh_simple, ...)."""
+    def __init__(self):
+        self.nodes, self.resets = {}, 0
+
+    def __getattr__(self, attr):
+        if not attr.startswith("add_"):
+            raise AttributeError(attr)
+
+        def add(name, *args, **kw):
+            node = self.nodes[name] = Node(attr[4:], name, args=args, **kw)
+            return node
+        return add
+
+    def reset(self):
+        self.nodes.clear()
+        self.resets += 1
+
+
+def built(vessel: str):
+    from server.hull import geometry
+    from server.viewer import ClientScene, build_scene
+    from sim.config import load_vessel
+    v = load_vessel(vessel)
+    sc, cs = FakeScene(), ClientScene(1, None)
+    build_scene(sc, geometry(v), cs)
+    return v, sc, cs
+
+
+@pytest.mark.parametrize("name", ["cybership2", "supply"])
+def test_the_scene_is_the_vessel_files_hull_and_thrusters(name):
+    v, sc, cs = built(name)
+    units = [n for n in sc.nodes if n.startswith("/vessel/thrusters/") and n.count("/") == 3]
+    assert units == [f"/vessel/thrusters/{t.name}" for t in v.thrusters]          # one node per thruster
+    for t in v.thrusters:
+        assert sc.nodes[f"/vessel/thrusters/{t.name}"].position == (t.position[0], t.position[1], 0.0)
+    hull = sc.nodes["/vessel/hull"].args[0]
+    assert np.ptp(hull[:, 0]) == pytest.approx(v.hull.length, rel=0.01)
+    assert np.ptp(hull[:, 1]) == pytest.approx(v.hull.beam, rel=0.01)
+    assert hull[:, 2].max() == pytest.approx(v.hull.draft, rel=0.01)              # keel at T (z down)
+    assert hull[:, 2].min() == pytest.approx(-0.07 / 0.11 * v.hull.draft, rel=0.01)   # deck: 0.64 T above
+    by_type = {k: [t.name for t in v.thrusters if t.type == k] for k in ("propeller", "tunnel", "azimuth")}
+    assert sorted(cs.rudders) == sorted(t.name for t in v.thrusters if getattr(t, "rudder", None) is not None)
+    assert sorted(cs.pods) == sorted(by_type["azimuth"])
+    assert all(f"/vessel/thrusters/{n}/tube" in sc.nodes for n in by_type["tunnel"])
+    assert all(f"/vessel/thrusters/{n}/prop" in sc.nodes for n in by_type["propeller"])
+    assert sc.nodes["/vessel/forces"].args[0].shape == (len(v.thrusters), 2, 3)
+    # Grid and camera scale with the length: Cybership II's 0.25 m cells, the supply vessel's 20 m.
+    assert sc.nodes["/world/grid"].cell_size == {"cybership2": 0.25, "supply": 20.0}[name]
+
+
+def test_a_frame_poses_the_hull_rudders_pods_and_arrows():
+    from server.viewer import ARROW_PER_LENGTH, pose_scene
+    v, sc, cs = built("supply")
+    cap = {t.name: t.k_tp * t.omega_max ** 2 for t in v.thrusters}
+    acts = {t.name: {"force": [0.0, 0.0]} for t in v.thrusters}
+    acts["port_main"].update(delta=0.2)
+    acts["azimuth"].update(alpha=math.pi / 2, force=[0.0, cap["azimuth"]])        # full thrust to starboard
+    acts["bow_1"].update(force=[0.0, -cap["bow_1"] / 2])                          # half thrust to port
+    frame = {"eta": [10.0, 5.0, 0.0], "attitude": {"heave": 0.3, "roll": 0.1, "pitch": 0.0}, "actuators": acts,
+             "mode": "standby", "environment": {"waves": {"elevation": 0.5}}}
+    pose_scene(cs, frame)
+    assert cs.vessel_frame.wxyz == pytest.approx((math.cos(0.05), math.sin(0.05), 0.0, 0.0), abs=1e-12)  # roll 0.1
+    assert cs.vessel_frame.position == (0.0, 0.0, 0.3) and cs.world.position == (-10.0, -5.0, 0.0)
+    assert cs.rudders["port_main"].wxyz == pytest.approx((math.cos(0.1), 0.0, 0.0, math.sin(0.1)))   # δ about z
+    assert cs.rudders["stbd_main"].wxyz == pytest.approx((1.0, 0.0, 0.0, 0.0))
+    assert cs.pods["azimuth"].wxyz == pytest.approx((math.cos(math.pi / 4), 0.0, 0.0, math.sin(math.pi / 4)))
+    pts = cs.arrows.points
+    names = [t.name for t in v.thrusters]
+    full = ARROW_PER_LENGTH * v.hull.length          # 23 m at a thruster's full thrust on the 82.8 m hull
+    assert pts[names.index("azimuth"), 1] - pts[names.index("azimuth"), 0] == pytest.approx([0, full, 0], abs=1e-3)
+    assert pts[names.index("bow_1"), 1] - pts[names.index("bow_1"), 0] == pytest.approx([0, -full / 2, 0], abs=1e-3)
+    assert cs.sea.position == (0.0, 0.0, -0.5) and cs.setpoint.visible is False
+
+
+def test_a_scene_is_rebuilt_when_its_session_runs_another_vessel():
+    import contextlib
+    import types
+
+    from server.viewer import CAMERA, ClientScene, HullView
+    view = HullView.__new__(HullView)          # its scene logic, without a viser server
+    view._geoms, view._lock, view.updates, view.default_vessel = {}, __import__("threading").Lock(), 0, "cybership2"
+    frame = {"eta": [1.0, 2.0, 0.3], "attitude": {"heave": 0.0, "roll": 0.0, "pitch": 0.0}, "actuators": {},
+             "mode": "standby"}
+    rec = types.SimpleNamespace(scenario="supply-calm", latest=json.dumps(frame))
+    view.engine = types.SimpleNamespace(sessions={"ab12": rec}, viewer_session=None)
+    client = types.SimpleNamespace(scene=FakeScene(), camera=types.SimpleNamespace(), client_id=7,
+                                   atomic=contextlib.nullcontext)
+    cs = ClientScene(7, "ab12")
+    view._build_client(client, cs, "cybership2")
+    view._scenes = {7: (cs, client)}
+    assert cs.vessel == "cybership2" and not hasattr(client.camera, "position")   # the shared start pose
+    view.tick()
+    assert cs.vessel == "supply" and cs.builds == 2 and client.scene.resets == 1
+    assert "/vessel/thrusters/azimuth" in client.scene.nodes and "/vessel/thrusters/bow" not in client.scene.nodes
+    assert client.camera.position == pytest.approx(tuple(c * 82.8 for c in CAMERA))
+    assert cs.pose == (1.0, 2.0, 0.3) and view.updates == 1
+    view.tick()                                  # the same frame: nothing to do
+    assert view.updates == 1 and cs.builds == 2
+
+
+def test_a_tunnel_tube_ends_on_the_hull_surface():
+    from server.hull import breadth_at, hull_mesh
+    verts, _ = hull_mesh(82.8, 19.2, 6.0, 3.8, n_x=41)
+    m = len(verts[:-2]) // 41
+    section = verts[20 * m:21 * m]                          # s = 0.5, midships
+    below = section[section[:, 2] > 0.0]
+    assert len(below) > 5
+    for _x, y, z in below:
+        assert abs(y) == pytest.approx(breadth_at(0.5, float(z), 19.2, 6.0), abs=1e-3)
+    assert breadth_at(0.5, 0.0, 19.2, 6.0) == pytest.approx(9.6) and breadth_at(0.5, 6.0, 19.2, 6.0) == 0.0
