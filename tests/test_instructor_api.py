@@ -131,6 +131,32 @@ def test_the_fault_catalogue_lists_every_target_with_its_modes(http):
     assert "freeze" in cat["heading"]["modes"] and cat["port_rudder"]["modes"] == ["none", "stuck"]
 
 
+def test_the_fault_catalogue_follows_the_sessions_vessel(http):
+    """?vessel= or ?session=: that vessel's thrusters and rudders by their layout names, each one a fault the
+    session takes."""
+    supply = [f for f in http.get("/api/faults", params={"vessel": "supply"}).json() if f["kind"] != "sensor"]
+    assert [f["target"] for f in supply] == ["port_main", "stbd_main", "bow_1", "bow_2", "azimuth",
+                                             "port_main_rudder", "stbd_main_rudder"]
+    assert supply[4]["modes"] == ["none", "trip", "loss", "runaway"] and supply[6]["modes"] == ["none", "stuck"]
+    s = new_session(http, scenario="supply-calm")
+    cmd(http, s, "pause")
+    by_session = http.get("/api/faults", params={"session": s["id"]}).json()
+    assert [f for f in by_session if f["kind"] != "sensor"] == supply
+    assert {f["target"] for f in by_session if f["kind"] == "sensor"} >= {"position", "heading", "imu", "wind"}
+    for f in supply:                                     # every listed target is one the session takes
+        assert cmd(http, s, "fault", {"target": f["target"], "mode": f["modes"][1], "magnitude": 0.5,
+                                      "at": 1e6}).status_code == 200, f
+    r = http.get("/api/faults", params={"vessel": "nope"})
+    assert r.status_code == 404 and r.json()["detail"].startswith("vessel: unknown vessel 'nope' (allowed: ")
+    r = http.get("/api/faults", params={"session": "0123abcd"})
+    assert r.status_code == 404 and r.json()["detail"].startswith("session: unknown session")
+    r = http.get("/api/faults", params={"vessel": "../etc"})
+    assert r.status_code == 422 and r.json()["detail"].startswith("vessel")
+    r = http.get("/api/faults", params={"vessel": "supply", "session": s["id"]})
+    assert r.status_code == 422 and r.json()["detail"].startswith("vessel: give a session or a vessel")
+    http.delete(f"/api/sessions/{s['id']}", headers={"X-Control-Token": s["control_token"]})
+
+
 def test_a_session_from_an_exercise_runs_its_timeline(http):
     listed = {e["name"]: e for e in http.get("/api/exercises").json()}
     assert {"drift-off", "dgnss-jump", "gyro-freeze", "wind-squall", "drive-off"} <= set(listed)

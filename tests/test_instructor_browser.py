@@ -48,6 +48,7 @@ def open_instructor(page, srv, sid: str) -> None:
                            f"dpInstructor.watches.get('{sid}').state", timeout=20000)
     page.click(f"#sessions tr[data-session='{sid}']")
     page.wait_for_function("!document.getElementById('env-apply').disabled")
+    page.wait_for_selector(f"#faults[data-session='{sid}'] tr[data-kind=thruster]", state="attached")   # its vessel's
 
 
 def open_trainee(page, srv, s: dict, view3d: bool = False) -> None:

@@ -3,13 +3,15 @@
 (server/routes/commands.py)."""
 from __future__ import annotations
 
-from fastapi import APIRouter
+from typing import Annotated
+
+from fastapi import APIRouter, Query
 from pydantic import BaseModel, Field
 
-from server.commands import FAULT_MODES_OF
 from server.deps import Instructor, ServicesDep
-from server.errors import responses
-from sim.names import RUDDERS, THRUSTERS
+from server.errors import CommandError, responses
+from sim.config import catalog
+from sim.names import FAULT_TARGETS, RUDDERS, SENSOR_NAMES, THRUSTER_FAULT_MODES, THRUSTERS, fault_modes_of
 
 router = APIRouter(tags=["instructor"])
 
@@ -20,7 +22,8 @@ MAGNITUDE = {"position": "jump: offset north [m]; drift: rate [m/s]; noisy: nois
              "wind": "jump/drift: speed offset [m/s] / rate; noisy: noise × factor"}
 MAGNITUDE |= {f"{base}{k}": MAGNITUDE[base] for base in ("position", "heading") for k in (2, 3)}
 MAGNITUDE["wind2"] = MAGNITUDE["wind"]
-MAGNITUDE |= {t: "loss: share of thrust lost, in (0, 1]; runaway: < 0 astern" for t in THRUSTERS}
+THRUSTER_MAGNITUDE = "loss: share of thrust lost, in (0, 1]; runaway: < 0 astern"
+MAGNITUDE |= {t: THRUSTER_MAGNITUDE for t in THRUSTERS}
 KIND_LABEL = {"thruster": "Thrusters", "rudder": "Rudders", "sensor": "Sensors"}
 
 
@@ -54,16 +57,40 @@ async def whoami(_: Instructor) -> InstructorInfo:
     return InstructorInfo()
 
 
-@router.get("/api/faults")
-async def faults() -> list[FaultEntry]:
-    """The fault catalogue: every target the simulation can fail and its modes (sim.names)."""
-    out = []
-    for targets, modes in FAULT_MODES_OF.items():
-        for t in targets:
-            kind = "thruster" if t in THRUSTERS else "rudder" if t in RUDDERS else "sensor"
-            out.append(FaultEntry(target=t, kind=kind, modes=list(modes), magnitude=MAGNITUDE.get(t)))
-    order = {"thruster": 0, "rudder": 1, "sensor": 2}
-    return sorted(out, key=lambda f: order[f.kind])
+NAME = r"^[A-Za-z0-9_-]+$"
+
+
+@router.get("/api/faults", responses=responses(404, 422))
+async def faults(svc: ServicesDep,
+                 session: Annotated[str | None, Query(max_length=32, pattern=NAME,
+                                                      description="a running session: its vessel's thrusters")] = None,
+                 vessel: Annotated[str | None, Query(max_length=64, pattern=NAME,
+                                                     description="a vessel file (config/vessels/*.toml)")] = None,
+                 ) -> list[FaultEntry]:
+    """The fault catalogue: every target the simulation can fail and its modes (sim.names). The thrusters and
+    rudders are those of the vessel of `session` or the vessel file `vessel`, by their layout names (a rudder
+    is "<thruster>_rudder"); without either, Cybership II's."""
+    if session is not None and vessel is not None:
+        raise CommandError(422, "vessel: give a session or a vessel, not both")
+    cat = catalog()
+    if session is not None:
+        rec = svc.engine.sessions.get(session)
+        if rec is None:
+            raise CommandError(404, f"session: unknown session {session!r}")
+        scen = cat.scenarios.get(rec.scenario)
+        vessel = scen.vessel if scen is not None else None
+    units: list[tuple[str, str]] = [(t, "thruster") for t in THRUSTERS] + [(r, "rudder") for r in RUDDERS]
+    if vessel is not None:
+        if vessel not in cat.vessels:
+            raise CommandError(404, f"vessel: unknown vessel {vessel!r} (allowed: {', '.join(cat.vessels)})")
+        layout = cat.vessels[vessel].thrusters
+        units = [(t.name, "thruster") for t in layout]
+        units += [(f"{t.name}_rudder", "rudder") for t in layout if getattr(t, "rudder", None) is not None]
+    out = [FaultEntry(target=t, kind=kind, modes=list(fault_modes_of(t) if kind == "rudder" else THRUSTER_FAULT_MODES),
+                      magnitude=None if kind == "rudder" else THRUSTER_MAGNITUDE) for t, kind in units]
+    for t in (t for t in FAULT_TARGETS if t in SENSOR_NAMES or t == "imu"):
+        out.append(FaultEntry(target=t, kind="sensor", modes=list(fault_modes_of(t)), magnitude=MAGNITUDE.get(t)))
+    return out
 
 
 @router.get("/api/exercises")

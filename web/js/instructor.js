@@ -174,6 +174,7 @@ function select(id) {
   const w = watches.get(id);
   for (const b of ['sel-control', 'env-apply', 'msg-send']) $(b).disabled = !w;
   for (const b of document.querySelectorAll('#faults button')) b.disabled = !w;
+  loadFaults(w ? id : null).then(() => { if (w && selected === id) renderSelected(w); });
   $('sel-alarms').replaceChildren(w ? w.alarms.root : el('div', { class: 'empty', text: '—' }));
   if (w) w.alarms.render(true);
   envFilled = null;
@@ -290,17 +291,31 @@ $('env-apply').addEventListener('click', async () => {
 });
 
 // ------------------------------------------------------------------ the fault panel (the server's catalogue)
-async function loadFaults() {
-  catalogue = await get('/api/faults');
+// The thrusters and rudders are those of the selected session's vessel, by their layout names (?session=).
+let faultsFor;
+async function loadFaults(id) {
+  if (faultsFor === id) return;
+  faultsFor = id;
+  let list;
+  try {
+    list = await get(`/api/faults${id ? `?session=${encodeURIComponent(id)}` : ''}`);
+  } catch (e) {
+    if (faultsFor === id) faultsFor = undefined;
+    $('fault-err').textContent = `faults: ${e.detail || e}`;
+    return;
+  }
+  if (faultsFor !== id) return;          // another session was selected meanwhile
+  catalogue = list;
   const rows = catalogue.map((f) => {
     const mode = el('select', { 'aria-label': `${f.target} fault mode` }, ...f.modes.map((m) => el('option', { value: m, text: m })));
     if (f.modes.length > 1) mode.value = f.modes[1];
     const mag = el('input', { class: 'num', inputmode: 'decimal', value: '0', title: f.magnitude || 'not used', 'aria-label': `${f.target} magnitude`, disabled: !f.magnitude });
     const at = el('input', { class: 'num', inputmode: 'decimal', placeholder: 'now', 'aria-label': `${f.target} at`, style: 'width:4.2em' });
     const go = el('button', { 'data-target': f.target, text: 'Inject', disabled: !selected, onclick: () => inject(f.target, mode.value, mag, at) });
-    return el('tr', { 'data-target': f.target, 'data-kind': f.kind }, el('td', { class: 'kind', text: f.kind }), el('td', { text: f.target.replace('_', ' ') }), el('td', {}, mode), el('td', {}, mag), el('td', {}, at), el('td', {}, go));
+    return el('tr', { 'data-target': f.target, 'data-kind': f.kind }, el('td', { class: 'kind', text: f.kind }), el('td', { text: f.target.replace(/_/g, ' ') }), el('td', {}, mode), el('td', {}, mag), el('td', {}, at), el('td', {}, go));
   });
   $('faults').tBodies[0].replaceChildren(...rows);
+  $('faults').dataset.session = id || '';
 }
 
 async function inject(target, mode, magEl, atEl) {
@@ -417,12 +432,12 @@ async function start() {
       $('token-in').addEventListener('keydown', (e) => { if (e.key === 'Enter') go(); });
     });
   }
-  await Promise.all([loadFaults(), loadExercises()]);
+  await Promise.all([loadFaults(selected), loadExercises()]);
   await poll();
   setInterval(poll, 1000);
   loadRecordings();
   setInterval(loadRecordings, 10000);
 }
 
-window.dpInstructor = { watches, select: (id) => select(id) };   // for tests and the browser console
+window.dpInstructor = { watches, select: (id) => select(id), faultsFor: () => faultsFor };   // for tests and the browser console
 start().catch((e) => message(`Instructor page: ${e.detail || e}`, 'error', 0));
