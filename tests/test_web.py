@@ -397,6 +397,21 @@ def test_supply_vessel_console_draws_its_five_thrusters_in_kn_and_kw(page, srv):
     assert page.locator("#thr-port_main svg line").count() > 4            # the rudder dial
     assert page.locator("#thr-bow_1 svg rect.tunnel").count() == 1
     assert page.locator("#thr-azimuth svg path.zone").count() == 1        # its forbidden zone
+    # Init set-points for this layout: a shaft speed per thruster, an angle where a rudder or an azimuth is
+    rows = page.eval_on_selector_all("#init-grid input", "ins => ins.map((i) => i.id)")
+    assert rows == ["in-w-port_main", "in-d-port_main", "in-w-stbd_main", "in-d-stbd_main", "in-w-bow_1",
+                    "in-w-bow_2", "in-w-azimuth", "in-a-azimuth"]
+    for sel, value in (("#in-w-bow_1", "1.5"), ("#in-d-port_main", "10"), ("#in-w-azimuth", "1"),
+                       ("#in-a-azimuth", "90")):
+        page.fill(sel, value)
+    page.click("#in-apply")
+    a = wait_until(lambda: (acts := srv.state(sid)["actuators"])["bow_1"]["omega_cmd"] == 1.5 and acts,
+                   what="the Init set-points applied")
+    assert a["port_main"]["delta_cmd"] == pytest.approx(0.17453, abs=1e-4) and a["stbd_main"]["delta_cmd"] == 0.0
+    assert a["azimuth"]["omega_cmd"] == 1.0 and a["azimuth"]["alpha_cmd"] == pytest.approx(1.5708, abs=1e-4)
+    assert page.inner_text("#in-err") == ""
+    page.click("#in-stop")
+    wait_until(lambda: srv.state(sid)["actuators"]["bow_1"]["omega_cmd"] == 0.0, what="All stop")
     # joystick: push to starboard, the bow tunnels answer; the numbers are full scale
     page.click("[data-mode=joystick]")
     page.wait_for_selector("[data-mode=joystick][aria-pressed=true]")

@@ -350,23 +350,58 @@ async function applySetpoint() {
 }
 
 // ------------------------------------------------------------------ Init: direct set-points
-const INIT = ['in-wp', 'in-ws', 'in-wb', 'in-dp', 'in-ds'];
-for (const id of INIT) $(id).addEventListener('keydown', (ev) => { if (ev.key === 'Enter') applyInit(); });
+// One row per thruster of the session's vessel (GET /api/vessel, in the order of ω): its shaft speed, and
+// its rudder angle δ or azimuth angle α where it has one. The command is ActuatorsCmd: omega in the thrusters'
+// order, delta_deg in the rudders' order, alpha_deg in the azimuths' (server/commands.py).
+let INIT_UNITS = [];
+function buildInit(v) {
+  const units = v.actuators;
+  const key = units.map((a) => `${a.name}:${a.kind}:${a.rudder}`).join();
+  if (key === INIT_UNITS.map((a) => `${a.name}:${a.kind}:${a.rudder}`).join()) return;
+  INIT_UNITS = units;
+  const grid = $('init-grid');
+  const input = (id, title) => {
+    const i = el('input', { class: 'num', id, value: '0', inputmode: 'decimal', title });
+    i.addEventListener('keydown', (ev) => { if (ev.key === 'Enter') applyInit(); });
+    return i;
+  };
+  const rows = [el('span'), el('span', { class: 'unit', text: 'shaft rev/s' }), el('span'),
+    el('span', { class: 'unit', text: 'angle' }), el('span')];
+  for (const a of units) {
+    const label = (a.name.charAt(0).toUpperCase() + a.name.slice(1)).replace(/_/g, ' ');
+    rows.push(el('label', { for: `in-w-${a.name}`, text: label === 'Starboard' ? 'Stbd' : label }),
+      input(`in-w-${a.name}`, `${label}: shaft speed, |ω| ≤ ${fmt(a.omega_max, 2)} rev/s (${fmt(a.thrust_max / (FULL_SCALE ? 1e3 : 1), FULL_SCALE ? 0 : 2, FULL_SCALE ? 'kN' : 'N')} ahead at the limit)`),
+      el('span', { class: 'unit', text: 'rev/s' }));
+    const angle = a.rudder ? ['d', `rudder angle δ, ±${v.rudder ? v.rudder.delta_max_deg : 45}°, > 0 to starboard`, '° δ']
+      : a.kind === 'azimuth' ? ['a', 'azimuth angle α: thrust direction, clockwise from ahead', '° α'] : null;
+    if (angle) rows.push(input(`in-${angle[0]}-${a.name}`, `${label}: ${angle[1]}`), el('span', { class: 'unit', text: angle[2] }));
+    else rows.push(el('span'), el('span'));
+  }
+  grid.replaceChildren(...rows);
+}
+onVessel(buildInit);
+function initInputs() { return [...document.querySelectorAll('#init-grid input')]; }
 $('in-apply').addEventListener('click', applyInit);
 $('in-stop').addEventListener('click', () => {
-  for (const id of INIT) $(id).value = '0';
+  for (const i of initInputs()) i.value = '0';
   applyInit();
 });
 async function applyInit() {
-  const v = INIT.map((id) => parseNumber($(id).value));
-  INIT.forEach((id, i) => $(id).classList.toggle('invalid', !isNum(v[i])));
   const err = $('in-err');
-  if (!v.every(isNum)) {
-    err.textContent = 'Set-points must be numbers';
+  const inputs = initInputs();
+  const vals = inputs.map((i) => parseNumber(i.value));
+  inputs.forEach((i, k) => i.classList.toggle('invalid', !isNum(vals[k])));
+  if (!inputs.length || !vals.every(isNum)) {
+    err.textContent = inputs.length ? 'Set-points must be numbers' : 'the vessel has not arrived yet';
     return;
   }
+  const value = (id) => parseNumber($(id).value);
+  const body = { omega: INIT_UNITS.map((a) => value(`in-w-${a.name}`)) };
+  body.delta_deg = INIT_UNITS.filter((a) => a.rudder).map((a) => value(`in-d-${a.name}`));
+  const az = INIT_UNITS.filter((a) => a.kind === 'azimuth');
+  if (az.length) body.alpha_deg = az.map((a) => value(`in-a-${a.name}`));
   try {
-    await link.command('actuators', { omega: [v[0], v[1], v[2]], delta_deg: [v[3], v[4]] });
+    await link.command('actuators', body);
     err.textContent = '';
   } catch (e) {
     err.textContent = `Refused: ${e.detail || e.message}`;
