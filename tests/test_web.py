@@ -56,6 +56,15 @@ def test_page_loads_and_numbers_move(page, srv):
     assert page.locator("#trend-err .uplot canvas").count() == 1
     # mode lamps: Init is lit at start
     assert page.get_attribute("[data-mode=standby]", "aria-pressed") == "true"
+    # the units switch of a model: full-scale equivalents (Froude, λ = 70) in the cards and readouts, and back
+    page.click("[data-units=full]")
+    wait_until(lambda: page.inner_text("#thr-port dd:nth-of-type(2)").endswith("kN"), what="kN at full scale")
+    assert page.inner_text("#thr-total").endswith("kWh") and "full scale" in page.inner_text("#plot-read")
+    n_model = float(page.input_value("#sp-n"))
+    state = srv.state(sid)
+    assert abs(n_model - 70 * state["gnc"]["setpoint"][0]) < 0.01 + 70 * 0.002
+    page.click("[data-units=model]")
+    wait_until(lambda: re.search(r"\d\s?N$", page.inner_text("#thr-port dd:nth-of-type(2)")), what="N at model scale")
 
 
 def test_auto_position_and_setpoint_move_the_vessel(page, srv):
@@ -410,6 +419,12 @@ def test_supply_vessel_console_draws_its_five_thrusters_in_kn_and_kw(page, srv):
     assert a["port_main"]["delta_cmd"] == pytest.approx(0.17453, abs=1e-4) and a["stbd_main"]["delta_cmd"] == 0.0
     assert a["azimuth"]["omega_cmd"] == 1.0 and a["azimuth"]["alpha_cmd"] == pytest.approx(1.5708, abs=1e-4)
     assert page.inner_text("#in-err") == ""
+    assert page.is_hidden("#units")                                      # already full scale: nothing to switch
+    froude = page.evaluate("""import('./js/units.js').then((u) => [['length', 'speed', 'time', 'rate', 'force',
+        'power', 'energy', 'angle'].map((q) => u.froude(q, 70)), (() => { try { u.froude('mass', 70); }
+        catch (e) { return e.message; } })()])""")
+    assert froude[0] == pytest.approx([70, 70 ** 0.5, 70 ** 0.5, 70 ** -0.5, 343000, 70 ** 3.5, 2.401e7, 1])
+    assert froude[1].startswith("froude: unknown quantity mass")
     page.click("#in-stop")
     wait_until(lambda: srv.state(sid)["actuators"]["bow_1"]["omega_cmd"] == 0.0, what="All stop")
     # joystick: push to starboard, the bow tunnels answer; the numbers are full scale

@@ -1,6 +1,7 @@
 // What every page shares: palette (day/dusk/night, IEC 62288 / OpenBridge style), the navigation links
 // that carry the session along, the connection lamp and the sim clock, and a message line.
 
+import { factor, showsFull } from './units.js';
 import { fmtTime } from './util.js';
 import { loadVessel } from './vessel.js';
 
@@ -74,7 +75,8 @@ export function bindLink(link) {
     const now = performance.now();
     if (clock && now - last > 200) {
       last = now;
-      clock.textContent = `t ${fmtTime(e.detail.t)}`;
+      clock.textContent = `t ${fmtTime(e.detail.t * factor('time'))}`;      // full-scale time: ×√λ (units.js)
+      clock.title = showsFull() ? 'full-scale time (Froude: simulated time ×√λ)' : 'simulated time';
     }
   });
 }

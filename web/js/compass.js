@@ -1,6 +1,7 @@
 // Compass rose, north up (like the position plot): heading needle with a ship symbol, heading setpoint
 // marker on the rim, rate-of-turn arc from the heading (operator screen, obc-compass conventions).
 
+import { factor, showsFull } from './units.js';
 import { DEG, fmt, fmtHeading, fmtSigned, isNum, setpoint, svg, wrapPi } from './util.js';
 
 const ROT_DEG_PER_DEGS = 6;   // arc degrees per deg/s of turn, capped at 90°
@@ -61,7 +62,7 @@ export class Compass {
     const rd = this.read;
     rd.hdg.textContent = fmtHeading(psi);
     rd.set.textContent = sp && isNum(sp[2]) ? fmtHeading(sp[2]) : '—';
-    rd.rot.textContent = fmtSigned(r * DEG, 1, '°/s');
+    rd.rot.textContent = fmtSigned(r * DEG * factor('rate'), showsFull() ? 2 : 1, '°/s');   // full scale: ×1/√λ
     rd.err.textContent = sp && isNum(sp[2]) ? fmtSigned(wrapPi(psi - sp[2]) * DEG, 1, '°') : '—';
   }
 }

@@ -33,6 +33,9 @@ export function renderHeader(root) {
     here.picker ? el('button', { id: 'pick-open', title: 'Start or join a session', text: 'Scenario…' }) : null,
     el('span', { id: 'session-label', text: 'no session' }),
     el('span', { class: 'spacer' }),
+    // model / full-scale units of a scale model's readouts (units.js; hidden for a full-scale vessel)
+    here.picker ? el('span', { id: 'units', class: 'palette', role: 'group', 'aria-label': 'units', hidden: true },
+      el('button', { 'data-units': 'model', text: 'Model' }), el('button', { 'data-units': 'full', text: 'Full scale' })) : null,
     el('span', { id: 'mode-label', class: 'muted' }),
     el('span', { id: 'clock', text: 't —' }),
     here.alarms ? el('span', { id: 'alarm-badge', title: 'unacknowledged alarms', text: '0' }) : null,

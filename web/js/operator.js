@@ -14,6 +14,7 @@ import { SensorPanel, tabs } from './sensors.js';
 import { ThrusterPanel } from './thrusters.js';
 import { onVessel } from './vessel.js';
 import { Trend } from './trends.js';
+import { bindUnitsSwitch, factor, onUnits, setVesselScale, showsFull } from './units.js';
 import { DEG, el, estimate, fmt, fmtSigned, fmtTime, isNum, parseNumber, setpoint, tauCmd, wrapPi, wrap360 } from './util.js';
 
 const $ = (id) => document.getElementById(id);
@@ -71,27 +72,48 @@ alarms.addEventListener('ack', (e) => {
 });
 
 // A full-scale vessel gets full-scale plot ranges and position limits (the page's defaults are the model's).
+let VESSEL = null;
 onVessel((v) => {
+  VESSEL = v;
   const full = v.scale === 1;
   FULL_SCALE = full;
   if (full) {      // half the summed thrust in surge, a third in sway, that at a quarter length in yaw
     const t = v.actuators.reduce((s, a) => s + a.thrust_max, 0);
     JOY_FULL = [t / 2, t / 3, t / 3 * v.hull.length / 4];
   }
+  setVesselScale(v.scale);          // before the trends: a model's units switch (units.js) may apply at once
   const names = v.actuators.map((a) => a.name);
   if (names.join() !== TREND_UNITS.join()) {       // another layout: one trace per thruster, its own units
     TREND_UNITS = names;
-    const short = (n) => ({ starboard: 'stbd' })[n] || n.replace(/_/g, ' ');
-    const [f, p] = full ? ['kN', 'kW'] : ['N', 'W'];
-    trends[1].setSeries(names.map((n, i) => ({ label: `${short(n)} ${f}`, colour: `--s${(i % 6) + 1}` })),
-      { y: `thrust ${f}` }, { y: full ? 5 : 0.5 });
-    trends[2].setSeries([...names.map((n, i) => ({ label: `${short(n)} ${p}`, colour: `--s${(i % 6) + 1}` })),
-      { label: `total ${p}`, colour: '--fg2' }], { y: `power ${p}` }, { y: full ? 5 : 0.5 });
+    setTrendUnits();
   }
+});
+onUnits(() => {
+  setTrendUnits();
+  drawn = null;
+  spDirty = false;                         // the setpoint fields refill in the units now shown
+});
+bindUnitsSwitch($('units'));
+
+// Forces and power in kN and kW at full scale (a full-scale vessel, or a model shown at full scale).
+function kilo() { return FULL_SCALE || showsFull(); }
+function setTrendUnits() {
+  const names = TREND_UNITS;
+  const short = (n) => ({ starboard: 'stbd' })[n] || n.replace(/_/g, ' ');
+  const [f, p] = kilo() ? ['kN', 'kW'] : ['N', 'W'];
+  trends[1].setSeries(names.map((n, i) => ({ label: `${short(n)} ${f}`, colour: `--s${(i % 6) + 1}` })),
+    { y: `thrust ${f}` }, { y: kilo() ? 5 : 0.5 });
+  trends[2].setSeries([...names.map((n, i) => ({ label: `${short(n)} ${p}`, colour: `--s${(i % 6) + 1}` })),
+    { label: `total ${p}`, colour: '--fg2' }], { y: `power ${p}` }, { y: kilo() ? 5 : 0.5 });
+  trends[0].setSeries([{ label: 'N err m', colour: '--s1' }, { label: 'E err m', colour: '--s2' }, { label: 'ψ err °', colour: '--s3', scale: 'y2' }],
+    { y: 'm', y2: 'deg' }, { y: 0.05 * factor('length'), y2: 2 });
   for (const [ax, unit] of [['x', 'X'], ['y', 'Y'], ['n', 'N']]) {
     const label = $(`tau-${ax}`).previousSibling;
-    if (label) label.textContent = `${unit} ${full ? 'kN' : 'N'}${ax === 'n' ? '·m' : ''}`;
+    if (label) label.textContent = `${unit} ${kilo() ? 'kN' : 'N'}${ax === 'n' ? '·m' : ''}`;
   }
+}
+onVessel((v) => {
+  const full = v.scale === 1;
   const sel = $('plot-range');
   const opts = full ? [5, 10, 20, 50, 100] : [0.5, 1, 2, 5, 10];
   const pick = full ? 20 : 2;
@@ -121,11 +143,13 @@ link.addEventListener('state', (e) => {
   const sp = setpoint(s);
   const est = estimate(s) || s.eta;
   const err = sp ? [est[0] - sp[0], est[1] - sp[1], wrapPi(est[2] - sp[2]) * DEG] : [NaN, NaN, NaN];
-  trends[0].push(s.t, err);
+  const t = s.t * factor('time');               // full-scale seconds when a model is shown at full scale
+  trends[0].push(t, [err[0] * factor('length'), err[1] * factor('length'), err[2]]);
   const a = s.actuators || {};
-  const k = FULL_SCALE ? 1e-3 : 1;       // kN and kW on a full-scale vessel
-  trends[1].push(s.t, TREND_UNITS.map((n) => signedThrust(a[n]) * k));
-  trends[2].push(s.t, [...TREND_UNITS.map((n) => (a[n]?.power ?? NaN) * k), s.power_total * k]);
+  const kf = factor('force') * (kilo() ? 1e-3 : 1);        // kN and kW at full scale
+  const kp = factor('power') * (kilo() ? 1e-3 : 1);
+  trends[1].push(t, TREND_UNITS.map((n) => signedThrust(a[n]) * kf));
+  trends[2].push(t, [...TREND_UNITS.map((n) => (a[n]?.power ?? NaN) * kp), s.power_total * kp]);
 });
 
 function signedThrust(a) {
@@ -196,14 +220,17 @@ function renderReadout(s, lim) {
   const sp = setpoint(s);
   const est = estimate(s);
   const pos = est || s.eta;
-  const lines = [`N ${fmt(pos[0], 3, 'm')} · E ${fmt(pos[1], 3, 'm')}`];
+  const kl = factor('length');                   // the readouts at full scale when the units switch says so
+  const dl = showsFull() ? 2 : 3;
+  const lines = [`N ${fmt(pos[0] * kl, dl, 'm')} · E ${fmt(pos[1] * kl, dl, 'm')}`];
   if (sp) {
     const dev = Math.hypot(pos[0] - sp[0], pos[1] - sp[1]);
     const cls = dev > lim.alarm ? 'util-alarm' : dev > lim.warn ? 'util-warn' : '';
-    lines.push(`<span class="${cls}">deviation ${fmt(dev, 3, 'm')}</span>`);
+    lines.push(`<span class="${cls}">deviation ${fmt(dev * kl, dl, 'm')}</span>`);
   }
   const u = Math.hypot(s.nu[0], s.nu[1]);
-  lines.push(`speed ${fmt(u, 3, 'm/s')}`);
+  lines.push(`speed ${fmt(u * factor('speed'), 3, 'm/s')}`);
+  if (showsFull()) lines.push('<span class="muted">full scale (Froude)</span>');
   $('plot-read').innerHTML = lines.join('<br>');
   const env = s.environment || {};
   const cur = env.current || {};
@@ -213,9 +240,9 @@ function renderReadout(s, lim) {
     '<i style="background:var(--vessel)"></i>vessel (true, to scale)',
     '<i style="background:var(--estimate)"></i>estimate + &nbsp;<i style="background:var(--measured)"></i>measured ×',
     '<i style="background:var(--setpoint)"></i>setpoint &nbsp;<i style="background:var(--trail)"></i>trail 60 s',
-    `<i style="background:var(--thrust)"></i>thrust ${FULL_SCALE ? fmt(Math.hypot(t[0], t[1]) / 1e3, 0, 'kN') : fmt(Math.hypot(t[0], t[1]), 2, 'N')}`,
-    `<i style="background:var(--wind)"></i>wind to ${fmt(wrap360((wind.direction ?? NaN) * DEG), 0, '°')} ${fmt(wind.speed, 1, 'm/s')}`,
-    `<i style="background:var(--current)"></i>current to ${fmt(wrap360((cur.direction ?? NaN) * DEG), 0, '°')} ${fmt(cur.speed, 3, 'm/s')}`,
+    `<i style="background:var(--thrust)"></i>thrust ${kilo() ? fmt(Math.hypot(t[0], t[1]) * factor('force') / 1e3, 0, 'kN') : fmt(Math.hypot(t[0], t[1]), 2, 'N')}`,
+    `<i style="background:var(--wind)"></i>wind to ${fmt(wrap360((wind.direction ?? NaN) * DEG), 0, '°')} ${fmt(wind.speed * factor('speed'), 1, 'm/s')}`,
+    `<i style="background:var(--current)"></i>current to ${fmt(wrap360((cur.direction ?? NaN) * DEG), 0, '°')} ${fmt(cur.speed * factor('speed'), 3, 'm/s')}`,
   ].join('<br>');
 }
 
@@ -282,14 +309,16 @@ function renderJoyBars(s) {
     const bar = $(`bar-${ax}`);
     place(bar.querySelector('.cmd'), cmd[i] / JOY_FULL[i]);
     place(bar.querySelector('.ach'), ach[i] / JOY_FULL[i]);
-    $(`tau-${ax}`).textContent = FULL_SCALE ? `${fmt(cmd[i] / 1e3, 0)}/${fmt(ach[i] / 1e3, 0)}`
+    const kq = factor(i === 2 ? 'moment' : 'force');
+    $(`tau-${ax}`).textContent = kilo() ? `${fmt(cmd[i] * kq / 1e3, 0)}/${fmt(ach[i] * kq / 1e3, 0)}`
       : `${fmt(cmd[i], 2)}/${fmt(ach[i], 2)}`;
   });
   // rate of turn: what the joystick (rate mode) or the reference model asks for, and the vessel's
   const rot = s.gnc && s.gnc.rot;
   const r = s.nu ? s.nu[2] * 180 / Math.PI : NaN;
   const raw = rot && rot.mode === 'moment' && s.gnc.mode === 'joystick';
-  $('rot').textContent = `${raw ? 'moment' : fmt(rot ? rot.command_deg_s : NaN, 1)}/${fmt(r, 1)}`;
+  const kr = factor('rate');
+  $('rot').textContent = `${raw ? 'moment' : fmt(rot ? rot.command_deg_s * kr : NaN, showsFull() ? 2 : 1)}/${fmt(r * kr, showsFull() ? 2 : 1)}`;
   $('rot').title = rot ? `yaw axis: ${rot.mode === 'rate' ? `rate of turn, ±${rot.limit_deg_s}°/s at full deflection` : 'raw moment'}` : '';
 }
 function place(span, f) {
@@ -308,13 +337,13 @@ function prefillSetpoint(s) {
   if (spDirty || ['sp-n', 'sp-e', 'sp-h'].includes(document.activeElement?.id)) return;
   const sp = setpoint(s);
   if (!sp) return;
-  $('sp-n').value = sp[0].toFixed(2);
-  $('sp-e').value = sp[1].toFixed(2);
+  $('sp-n').value = (sp[0] * factor('length')).toFixed(2);     // the setpoint in the units shown (units.js)
+  $('sp-e').value = (sp[1] * factor('length')).toFixed(2);
   $('sp-h').value = wrap360(sp[2] * DEG).toFixed(1);
 }
 function pickSetpoint([n, e]) {
-  $('sp-n').value = n.toFixed(2);
-  $('sp-e').value = e.toFixed(2);
+  $('sp-n').value = (n * factor('length')).toFixed(2);
+  $('sp-e').value = (e * factor('length')).toFixed(2);
   if (!$('sp-h').value && latest) $('sp-h').value = wrap360(latest.eta[2] * DEG).toFixed(1);
   spDirty = true;
   plot.pending = [n, e];
@@ -324,8 +353,8 @@ function pickSetpoint([n, e]) {
 $('sp-here').addEventListener('click', () => {
   if (!latest) return;
   const p = estimate(latest) || latest.eta;
-  $('sp-n').value = p[0].toFixed(2);
-  $('sp-e').value = p[1].toFixed(2);
+  $('sp-n').value = (p[0] * factor('length')).toFixed(2);
+  $('sp-e').value = (p[1] * factor('length')).toFixed(2);
   $('sp-h').value = wrap360(p[2] * DEG).toFixed(1);
   spDirty = true;
 });
@@ -340,7 +369,8 @@ async function applySetpoint() {
     return;
   }
   try {
-    await link.command('setpoint', { north: vals[0], east: vals[1], heading_deg: vals[2] });
+    const kl = factor('length');           // typed in the units shown; the simulation's are the model's
+    await link.command('setpoint', { north: vals[0] / kl, east: vals[1] / kl, heading_deg: vals[2] });
     spDirty = false;
     plot.pending = null;
     err.textContent = '';
@@ -365,8 +395,7 @@ function buildInit(v) {
     i.addEventListener('keydown', (ev) => { if (ev.key === 'Enter') applyInit(); });
     return i;
   };
-  const rows = [el('span'), el('span', { class: 'unit', text: 'shaft rev/s' }), el('span'),
-    el('span', { class: 'unit', text: 'angle' }), el('span')];
+  const rows = [];
   for (const a of units) {
     const label = (a.name.charAt(0).toUpperCase() + a.name.slice(1)).replace(/_/g, ' ');
     rows.push(el('label', { for: `in-w-${a.name}`, text: label === 'Starboard' ? 'Stbd' : label }),

@@ -4,6 +4,7 @@
 // rudder inside its ±δ_max sector with the commanded angle, a tunnel's direction of push, an azimuth's
 // thrust direction with its commanded angle and forbidden zones. Full-scale vessels read in kN and kW.
 
+import { factor, showsFull } from './units.js';
 import { onVessel } from './vessel.js';
 import { DEG, el, fmt, fmtSigned, svg } from './util.js';
 
@@ -149,9 +150,12 @@ export class ThrusterPanel {
     }
   }
 
-  force(x) { return this.full ? fmt(x / 1e3, 1, 'kN') : fmt(x, 2, 'N'); }
+  // kN and kW on a full-scale vessel and on a model shown at full scale (units.js: Froude-scaled)
+  get kilo() { return this.full || showsFull(); }
 
-  power(x) { return this.full ? fmt(x / 1e3, 0, 'kW') : fmt(x, 2, 'W'); }
+  force(x) { return this.kilo ? fmt(x * factor('force') / 1e3, 1, 'kN') : fmt(x, 2, 'N'); }
+
+  power(x) { return this.kilo ? fmt(x * factor('power') / 1e3, 0, 'kW') : fmt(x, 2, 'W'); }
 
   update(snap) {
     const acts = snap.actuators || {};
@@ -170,7 +174,8 @@ export class ThrusterPanel {
       const fc = k ? Math.max(-1, Math.min(1, a.omega_cmd * k)) : 0;
       p.cmd.setAttribute('y1', 48 - 44 * fc);
       p.cmd.setAttribute('y2', 48 - 44 * fc);
-      p.n.textContent = `${fmt(a.omega, this.full ? 2 : 1)}/${fmt(a.omega_cmd, this.full ? 2 : 1)} rev/s`;
+      const ks = factor('shaft');
+      p.n.textContent = `${fmt(a.omega * ks, this.kilo ? 2 : 1)}/${fmt(a.omega_cmd * ks, this.kilo ? 2 : 1)} rev/s`;
       p.n.title = 'actual / commanded shaft speed';
       p.T.textContent = this.force(a.thrust);
       if (p.rudder) {
@@ -216,7 +221,7 @@ export class ThrusterPanel {
       p.flag.textContent = flag;
     }
     const e = snap.energy?.total;
-    this.total.textContent = this.full ? `total ${fmt(snap.power_total / 1e3, 0, 'kW')} · ${fmt(e / 3.6e6, 1, 'kWh')}`
+    this.total.textContent = this.kilo ? `total ${this.power(snap.power_total)} · ${fmt(e * factor('energy') / 3.6e6, 1, 'kWh')}`
       : `total ${fmt(snap.power_total, 2, 'W')} · ${fmt(e, 1, 'J')}`;
   }
 }
