@@ -56,7 +56,8 @@ def _trip(sim, dp, t):
 
 
 CASES = {**{name: (name, None) for name in SCENARIOS},
-         "training+joystick": ("training", _joystick), "training+trip": ("training", _trip)}
+         "training+joystick": ("training", _joystick), "training+trip": ("training", _trip),
+         "supply-training+joystick": ("supply-training", _joystick)}   # 5 thrusters, an azimuth turning
 
 
 def run(case: str, seconds: float) -> str:

@@ -73,7 +73,7 @@ class SeawayWaves:
 
     def update(self, t: float) -> None:
         self.t = t
-        self.elevation = self._weighted(lambda w: w.loads.elevation(t))
+        self.elevation = self._weighted(lambda w: w.loads.elevation(t, None))
 
     def advance(self, dt: float) -> None:
         self.update(self.t + dt)

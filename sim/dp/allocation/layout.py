@@ -36,6 +36,7 @@ EQ, INEQ = 5, 0
 MAX_HALF_CONE = math.radians(80.0)   # an azimuth's cone stays convex and well inside a half-plane
 CIRCLE_CHORDS = 4                    # chords inscribing |F| = T_max over an azimuth's cone
 FREE_CHORDS = 12                     # and over the whole circle, in the relaxed problem
+CONE_STEPS = 64                      # the resolution a cone's edges are found at
 # When τ cannot be met, the yaw moment is kept first: a heading lost costs more than a metre (the moment row
 # is in units of force × hull length; 10⁴ keeps N to about 1 % of the relative error of X and Y).
 SLACK_PRIORITY = (1.0, 1.0, 1e4)
@@ -72,25 +73,25 @@ def _in_zone(a: float, zones) -> bool:
     return any((a - lo) % two_pi <= hi - lo for lo, hi in zones)
 
 
+def _first_in_zone(angles: np.ndarray, zones) -> int:
+    """Index of the first of `angles` inside a zone (len(angles) if none): _in_zone on all of them at once."""
+    inside = np.zeros(angles.shape, dtype=bool)
+    for lo, hi in zones:
+        inside |= np.remainder(angles - lo, 2.0 * math.pi) <= hi - lo
+    hit = np.flatnonzero(inside)
+    return int(hit[0]) if hit.size else angles.size
+
+
 def allowed_cone(alpha: float, reach: float, zones) -> tuple[float, float] | None:
     """The directions [lo, hi] (lo ≤ alpha ≤ hi, unwrapped) an azimuth at alpha can point its thrust at within
-    `reach` rad without entering a forbidden zone; None when alpha itself is in one."""
+    `reach` rad without entering a forbidden zone, in 64 steps each way; None when alpha itself is in one."""
     if _in_zone(alpha, zones):
         return None
     reach = min(reach, MAX_HALF_CONE)
-    steps = 64
-    lo = hi = alpha
-    for k in range(1, steps + 1):
-        a = alpha + reach * k / steps
-        if _in_zone(a, zones):
-            break
-        hi = a
-    for k in range(1, steps + 1):
-        a = alpha - reach * k / steps
-        if _in_zone(a, zones):
-            break
-        lo = a
-    return lo, hi
+    steps = np.arange(1, CONE_STEPS + 1)
+    up, down = alpha + reach * steps / CONE_STEPS, alpha - reach * steps / CONE_STEPS
+    i, j = _first_in_zone(up, zones), _first_in_zone(down, zones)
+    return (float(down[j - 1]) if j else alpha), (float(up[i - 1]) if i else alpha)
 
 
 def waypoint(alpha: float, goal: float, zones) -> float:
@@ -200,8 +201,18 @@ class LayoutAllocator:
         """No state is carried between calls but the azimuth angles (set_feedback)."""
 
     def _rebuild(self) -> None:
-        """The rudder units' pieces: (bounds, rows) per piece, in scaled variables."""
+        """The rudder units' pieces: (bounds, rows) per piece, in scaled variables; the azimuths' rows when free
+        to point anywhere; the QP's fixed parts."""
         ts = self.t_scale
+        self._free_rows = {}
+        for k in self.azimuths:
+            u, t = self.units[k], self.units[k].t_ahead / ts
+            self._free_rows[k] = [(*u.cols, math.cos(a0), math.sin(a0), t * math.cos(math.pi / FREE_CHORDS))
+                                  for a0 in np.linspace(0.0, 2.0 * math.pi, FREE_CHORDS, endpoint=False)]
+        self._az_rows = [None] * len(self.azimuths)
+        self._Bs = self.B.copy()
+        self._Bs[2] /= self.l_scale
+        self._H = {}
         self.pieces = []
         for i in self.rudders:
             u = self.units[i]
@@ -219,7 +230,7 @@ class LayoutAllocator:
     # -- allocation
     def _bounds_and_rows(self, combo, free: bool = False):
         """Bounds and rows of one combination; `free`: every azimuth may point anywhere (the relaxed problem
-        that says where it should turn to)."""
+        that says where it should turn to). The azimuths' rows are built once per allocation (_azimuth_rows)."""
         ts = self.t_scale
         lb, ub = np.zeros(self.n), np.zeros(self.n)
         rows = []
@@ -233,29 +244,35 @@ class LayoutAllocator:
                 cx, cy = u.cols
                 lb[cx], ub[cx], lb[cy], ub[cy] = xl, xu, yl, yu
                 rows += [(cx, cy, nx, ny, d) for nx, ny, d in unit_rows]
-            else:
+            elif on:                               # an azimuth (off: bounds stay zero, no force)
                 cx, cy = u.cols
                 t = u.t_ahead / ts
-                if not on:
-                    continue                       # bounds stay zero: no force
+                az_rows = self._free_rows[k] if free else self._az_rows[self.azimuths.index(k)]
+                if az_rows is None:                # inside a forbidden zone: no force until it is out
+                    continue
                 lb[cx], ub[cx], lb[cy], ub[cy] = -t, t, -t, t
-                if free:
-                    for a0 in np.linspace(0.0, 2.0 * math.pi, FREE_CHORDS, endpoint=False):
-                        rows.append((cx, cy, math.cos(a0), math.sin(a0), t * math.cos(math.pi / FREE_CHORDS)))
-                    continue
-                j = self.azimuths.index(k)
-                cone = self._cone(u, float(self.alpha[j]), float(self._target[j]))
-                if cone is None:
-                    lb[cx], ub[cx], lb[cy], ub[cy] = 0.0, 0.0, 0.0, 0.0
-                    continue
-                lo, hi = cone
-                rows.append((cx, cy, math.sin(lo), -math.cos(lo), 0.0))      # left of the lo edge
-                rows.append((cx, cy, -math.sin(hi), math.cos(hi), 0.0))      # right of the hi edge
-                edges = np.linspace(lo, hi, CIRCLE_CHORDS + 1)
-                for a0, a1 in zip(edges[:-1], edges[1:]):
-                    mid, half = 0.5 * (a0 + a1), 0.5 * (a1 - a0)
-                    rows.append((cx, cy, math.cos(mid), math.sin(mid), t * math.cos(half)))
+                rows += az_rows
         return lb, ub, rows
+
+    def _azimuth_rows(self) -> None:
+        """Each azimuth's rows for this allocation: its cone's two edges and chords of the circle over it."""
+        self._az_rows = []
+        for j, k in enumerate(self.azimuths):
+            u = self.units[k]
+            cone = self._cone(u, float(self.alpha[j]), float(self._target[j]))
+            if cone is None:
+                self._az_rows.append(None)
+                continue
+            cx, cy = u.cols
+            t = u.t_ahead / self.t_scale
+            lo, hi = cone
+            rows = [(cx, cy, math.sin(lo), -math.cos(lo), 0.0),      # left of the lo edge
+                    (cx, cy, -math.sin(hi), math.cos(hi), 0.0)]      # right of the hi edge
+            edges = np.linspace(lo, hi, CIRCLE_CHORDS + 1)
+            for a0, a1 in zip(edges[:-1], edges[1:]):
+                mid, half = 0.5 * (a0 + a1), 0.5 * (a1 - a0)
+                rows.append((cx, cy, math.cos(mid), math.sin(mid), t * math.cos(half)))
+            self._az_rows.append(rows)
 
     def _cone(self, u: Unit, alpha: float, target: float) -> tuple[float, float] | None:
         """Where the unit's thrust may point over the next `horizon` s: from its angle toward its target, as far as
@@ -272,14 +289,18 @@ class LayoutAllocator:
         lb, ub, rows = self._bounds_and_rows(combo, free)
         n, m = self.n, len(rows)
         G = np.zeros((m, n))
-        gd = np.empty(m)
-        for r, (cx, cy, nx, ny, d) in enumerate(rows):
-            G[r, cx], G[r, cy], gd[r] = nx, ny, d
-        Bs = self.B.copy()
-        Bs[2] /= self.l_scale
-        rho = self.params.qp_slack_weight
-        H = np.diag(np.concatenate([2.0 * self.w, 2.0 * rho * np.array(slack)]))
-        A = np.vstack([np.hstack([Bs, np.eye(3)]), np.hstack([G, np.zeros((m, 3))])])
+        if m:
+            r = np.array(rows)
+            at = np.arange(m)
+            G[at, r[:, 0].astype(int)], G[at, r[:, 1].astype(int)] = r[:, 2], r[:, 3]
+            gd = r[:, 4]
+        else:
+            gd = np.empty(0)
+        H = self._H.get(slack)
+        if H is None:
+            rho = self.params.qp_slack_weight
+            H = self._H[slack] = np.diag(np.concatenate([2.0 * self.w, 2.0 * rho * np.array(slack)]))
+        A = np.vstack([np.hstack([self._Bs, np.eye(3)]), np.hstack([G, np.zeros((m, 3))])])
         bu = np.concatenate([ub, [INF] * 3, tau_s, gd])
         bl = np.concatenate([lb, [-INF] * 3, tau_s, [-INF] * m])
         sense = np.concatenate([np.where(lb == ub, EQ, INEQ), [INEQ] * 3, [EQ] * 3, [INEQ] * m]).astype(np.int32)
@@ -310,6 +331,7 @@ class LayoutAllocator:
     def allocate_forces(self, tau: np.ndarray) -> np.ndarray:
         tau_s = np.array([tau[0], tau[1], tau[2] / self.l_scale]) / self.t_scale
         self._targets(tau_s)
+        self._azimuth_rows()
         best = self._best(tau_s, False)
         if best is None:                          # the solver found nothing: hold the last forces, never raise
             return self.last_forces.copy()

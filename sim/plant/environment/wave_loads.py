@@ -139,6 +139,9 @@ class WaveLoads:
         self._update_heading(psi)
         return (self._ds * self._dr).sum(axis=1) if self.drift_on else np.zeros(6)
 
-    def elevation(self, t: float, psi: float = 0.0) -> float:
-        self._update_heading(psi)
+    def elevation(self, t: float, psi: float | None = 0.0) -> float:
+        """Surface elevation at O; psi None: at the heading of the last load (the encounter frequencies are
+        those of the vessel's heading, so asking at ψ = 0 between two loads would re-interpolate twice a step)."""
+        if psi is not None or self._psi is None:
+            self._update_heading(0.0 if psi is None else psi)
         return float(np.sum(self.amp * np.cos(self.omega_e * t + self.phase)))
