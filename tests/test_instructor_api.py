@@ -152,8 +152,9 @@ def test_the_fault_catalogue_follows_the_sessions_vessel(http):
     assert r.status_code == 404 and r.json()["detail"].startswith("session: unknown session")
     r = http.get("/api/faults", params={"vessel": "../etc"})
     assert r.status_code == 422 and r.json()["detail"].startswith("vessel")
-    r = http.get("/api/faults", params={"vessel": "supply", "session": s["id"]})
-    assert r.status_code == 422 and r.json()["detail"].startswith("vessel: give a session or a vessel")
+    assert http.get("/api/faults", params={"vessel": "supply", "session": s["id"]}).json() == by_session
+    r = http.get("/api/faults", params={"vessel": "cybership2", "session": s["id"]})
+    assert r.status_code == 409 and r.json()["detail"].startswith("vessel: 'cybership2' is not the vessel of")
     http.delete(f"/api/sessions/{s['id']}", headers={"X-Control-Token": s["control_token"]})
 
 

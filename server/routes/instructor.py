@@ -60,7 +60,7 @@ async def whoami(_: Instructor) -> InstructorInfo:
 NAME = r"^[A-Za-z0-9_-]+$"
 
 
-@router.get("/api/faults", responses=responses(404, 422))
+@router.get("/api/faults", responses=responses(404, 409, 422))
 async def faults(svc: ServicesDep,
                  session: Annotated[str | None, Query(max_length=32, pattern=NAME,
                                                       description="a running session: its vessel's thrusters")] = None,
@@ -70,15 +70,17 @@ async def faults(svc: ServicesDep,
     """The fault catalogue: every target the simulation can fail and its modes (sim.names). The thrusters and
     rudders are those of the vessel of `session` or the vessel file `vessel`, by their layout names (a rudder
     is "<thruster>_rudder"); without either, Cybership II's."""
-    if session is not None and vessel is not None:
-        raise CommandError(422, "vessel: give a session or a vessel, not both")
     cat = catalog()
     if session is not None:
         rec = svc.engine.sessions.get(session)
         if rec is None:
             raise CommandError(404, f"session: unknown session {session!r}")
         scen = cat.scenarios.get(rec.scenario)
-        vessel = scen.vessel if scen is not None else None
+        own = scen.vessel if scen is not None else None
+        if vessel is not None and vessel != own:
+            raise CommandError(409, f"vessel: {vessel!r} is not the vessel of session {session} ({own!r}); "
+                                    "give one of them")
+        vessel = own
     units: list[tuple[str, str]] = [(t, "thruster") for t in THRUSTERS] + [(r, "rudder") for r in RUDDERS]
     if vessel is not None:
         if vessel not in cat.vessels:
