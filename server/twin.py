@@ -25,7 +25,12 @@ def new_twin(scenario: str, seed: int, twin: dict, use_dp: bool = True):
         cfg = parse_twin(twin)
     except ValueError as err:
         raise CommandError(422, str(err)) from None
-    sim = TwinSimulation(scenario, seed, cfg.a, cfg.b, dp_class=cls)
+    try:
+        sim = TwinSimulation(scenario, seed, cfg.a, cfg.b, dp_class=cls)
+    except ValueError as err:
+        if not str(err).startswith("twin:"):
+            raise
+        raise CommandError(409, str(err)) from None
     return sim, sim.dp, ""
 
 
@@ -36,4 +41,5 @@ def twin_log(session, every_s: float) -> dict:
         raise CommandError(409, f"twin: session {session.id} is not a twin session (start one with \"twin\")")
     every = max(1, int(round(every_s / (sim.dt * sim.log.stride)))) if every_s > 0 else 1
     return {"data": sim.log.array(every), "froude": sim.froude, "runs": sim.run_config(), "t": sim.t,
+            "thrusters": list(sim.thrusters), "mains": list(sim.mains),
             "scenario": sim.scenario.name, "seed": sim.seed}

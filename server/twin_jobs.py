@@ -76,12 +76,16 @@ def thesis_csv(runs, result) -> str:
 
 def twin_csv_job(args: dict, progress) -> str:
     from sim.experiments.twin import log_csv
-    return log_csv(args["data"], args["froude"])
+    from sim.plant.actuators import NAMES
+    return log_csv(args["data"], args["froude"], thrusters=args.get("thrusters") or NAMES)
 
 
 def twin_png_job(args: dict, progress) -> bytes:
     from sim.experiments.twin import log_plot_png
-    return log_plot_png(args["data"], args["froude"], args["runs"])
+    from sim.plant.actuators import NAMES
+    from sim.twin import MAINS
+    return log_plot_png(args["data"], args["froude"], args["runs"], args.get("thrusters") or NAMES,
+                        args.get("mains") or MAINS)
 
 
 OPS = {"thesis": thesis_job, "twin_csv": twin_csv_job, "twin_png": twin_png_job}

@@ -23,6 +23,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict
 
 from sim.config import F, Scenario, format_validation_error
+from sim.dp.sizing import froude_ratio
 from sim.names import AllocationMethod
 from sim.plant.actuators import NAMES
 from sim.simulation import Simulation
@@ -67,16 +68,42 @@ def _ratio(b: float, a: float) -> float | None:
     return b / a if a > 0.0 else None
 
 
-def energy_breakdown(energy_j) -> dict:
-    """{port, starboard, bow, mains, total} [J] from the per-actuator energies."""
-    e = [float(v) for v in energy_j]
-    return {"port": e[0], "starboard": e[1], "bow": e[2], "mains": e[0] + e[1], "total": e[0] + e[1] + e[2]}
+MAINS = ("port", "starboard")     # Cybership II's main propellers (the rudders sit behind them)
+
+
+def require_rudders(vessel) -> None:
+    """A twin compares allocations that differ in how they use rudders: a vessel without one is refused."""
+    if not any(t.type == "propeller" and t.rudder is not None for t in vessel.thrusters):
+        raise ValueError(f"twin: vessel {vessel.name!r} has no rudder behind a propeller; the A/B twin compares "
+                         "rudder-assisted allocation with allocation without rudders")
+
+
+def main_propellers(vessel) -> tuple[str, ...]:
+    """The names of a vessel's main propellers: the "mains" of the energy breakdown."""
+    return tuple(t.name for t in vessel.thrusters if t.type == "propeller")
+
+
+def energy_breakdown(energy_j, names=NAMES, mains=MAINS) -> dict:
+    """{each thruster, mains, total} [J] from the per-thruster energies (in the order of `names`)."""
+    e = {n: float(v) for n, v in zip(names, energy_j, strict=True)}
+    return {**e, "mains": sum(e[n] for n in mains), "total": sum(e.values())}
 
 
 # ---------------------------------------------------------------------- energy log
-LOG_RUN_COLS = ("north", "east", "heading", "sp_north", "sp_east", "sp_heading",
-                "power_port", "power_starboard", "power_bow", "energy_port", "energy_starboard", "energy_bow")
-LOG_COLS = ("t",) + tuple(f"{r}_{c}" for r in RUNS for c in LOG_RUN_COLS)
+POSE_COLS = ("north", "east", "heading", "sp_north", "sp_east", "sp_heading")
+
+
+def run_columns(names=NAMES) -> tuple[str, ...]:
+    """One run's log columns: pose, setpoint, then power [W] and energy [J] per thruster."""
+    return POSE_COLS + tuple(f"power_{n}" for n in names) + tuple(f"energy_{n}" for n in names)
+
+
+def log_columns(names=NAMES) -> tuple[str, ...]:
+    return ("t",) + tuple(f"{r}_{c}" for r in RUNS for c in run_columns(names))
+
+
+LOG_RUN_COLS = run_columns()          # Cybership II's
+LOG_COLS = log_columns()
 
 
 class EnergyLog:
@@ -87,9 +114,10 @@ class EnergyLog:
     energy columns are the simulations' own exact running integrals at every row.
     """
 
-    def __init__(self, max_rows: int = 2 ** 17):
+    def __init__(self, max_rows: int = 2 ** 17, columns: tuple[str, ...] = LOG_COLS):
         self.max_rows = int(max_rows)
-        self.data = np.empty((min(4096, self.max_rows), len(LOG_COLS)))
+        self.columns = tuple(columns)
+        self.data = np.empty((min(4096, self.max_rows), len(self.columns)))
         self.n = 0
         self.stride = 1         # physics steps between rows
         self._skip = 0
@@ -107,7 +135,7 @@ class EnergyLog:
                 self.stride *= 2
                 self._skip = self.stride - 1
             else:
-                grown = np.empty((min(2 * len(self.data), self.max_rows), len(LOG_COLS)))
+                grown = np.empty((min(2 * len(self.data), self.max_rows), len(self.columns)))
                 grown[: self.n] = self.data[: self.n]
                 self.data = grown
         self.data[self.n] = row
@@ -124,7 +152,7 @@ class EnergyLog:
         return a.copy()
 
     def column(self, name: str) -> np.ndarray:
-        return self.data[: self.n, LOG_COLS.index(name)].copy()
+        return self.data[: self.n, self.columns.index(name)].copy()
 
 
 # ---------------------------------------------------------------------- DP fan-out
@@ -227,6 +255,7 @@ class TwinSimulation:
         dps = {}
         for name in RUNS:
             sim = Simulation.from_scenario(scenario, seed)
+            require_rudders(sim.vessel)
             dp = dp_class(sim.vessel, sim.scenario)
             run = getattr(cfg, name)
             dp.set_allocator(run.allocation, run.alpha_max_deg)
@@ -244,7 +273,10 @@ class TwinSimulation:
                     dp.controller.capacity = cap.copy()
         self.dp = TwinDP(dps["a"], dps["b"])
         self.froude = froude_factors(self.a.vessel.scale)
-        self.log = EnergyLog(log_rows)
+        self.thrusters = tuple(self.a.actuators.names)
+        self.k = froude_ratio(self.a.vessel)    # length over Cybership II's: the sway step is 0.3 k m
+        self.mains = main_propellers(self.a.vessel)
+        self.log = EnergyLog(log_rows, log_columns(self.thrusters))
         self._log_row()
 
     # ------------------------------------------------------------------ what the server reads
@@ -348,7 +380,7 @@ class TwinSimulation:
     # ------------------------------------------------------------------ output
     def energies(self) -> dict:
         """{a, b: breakdown [J]} from the simulations' running integrals."""
-        return {"a": energy_breakdown(self.a.energy), "b": energy_breakdown(self.b.energy)}
+        return {r: energy_breakdown(sim.energy, self.thrusters, self.mains) for r, sim in self.runs.items()}
 
     def ratios(self) -> dict:
         """E_b / E_a per actuator, mains and total (None while run A has used no energy)."""
@@ -366,10 +398,12 @@ class TwinSimulation:
             errors[name] = {"north": sim.x[0] - sp[0], "east": sim.x[1] - sp[1],
                             "position": math.hypot(sim.x[0] - sp[0], sim.x[1] - sp[1]),
                             "heading_deg": math.degrees(d)}
-        power = {name: {**{n: float(p) for n, p in zip(NAMES, sim.power)}, "total": float(sum(sim.power))}
+        power = {name: {**{n: float(p) for n, p in zip(self.thrusters, sim.power)}, "total": float(sum(sim.power))}
                  for name, sim in zip(RUNS, (self.a, self.b))}
         return {
             "runs": self.run_config(),
+            "thrusters": list(self.thrusters),
+            "mains": list(self.mains),
             "lockstep": self.a.step_count == self.b.step_count,
             "energy_wh": wh,
             "energy_wh_full": {r: {k: v * fr["energy"] for k, v in wh[r].items()} for r in RUNS},
@@ -378,6 +412,7 @@ class TwinSimulation:
             "ratio": self.ratios(),
             "error": errors,
             "froude": {**fr, "t_full": self.t * fr["time"]},
+            "k": self.k,
             "log": {"rows": self.log.n, "stride": self.log.stride},
         }
 

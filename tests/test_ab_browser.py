@@ -82,6 +82,25 @@ def test_twin_setpoint_moves_both_and_the_page_shows_the_servers_ratio(page, srv
     assert dl.value.suggested_filename.endswith(".csv")
 
 
+def test_the_ab_view_on_the_supply_vessel_shows_its_five_thrusters_at_full_scale(page, srv):
+    page.goto(f"{srv.url}/ab.html?scenario=supply-calm&seed=1&a=pinv&b=rudder&b_alpha=32&start=1")
+    page.wait_for_function("window.dpLink && dpLink.connected && dpLink.state && dpLink.state.twin", timeout=20000)
+    sid = page.evaluate("dpLink.id")
+    auto_position(page)
+    wait_until(lambda: page.inner_text("#sway-step") == "Sway step +19.8 m", what="the Froude-scaled step")
+    before = srv.state(sid)["gnc"]["setpoint"][1]
+    page.click("#sway-step")
+    wait_until(lambda: abs(srv.state(sid)["gnc"]["setpoint"][1] - before - 19.8) < 0.01,
+               what=f"the setpoint 19.8 m east of {before}")
+    names = ["port_main", "stbd_main", "bow_1", "bow_2", "azimuth"]
+    assert page.eval_on_selector_all("#ab-bars .ab-bar", "bs => bs.map(b => b.id)") == [f"bar-{n}" for n in names]
+    wait_until(lambda: "Wh" in page.inner_text("#e-a") and "mWh" not in page.inner_text("#e-a"), what="energy")
+    assert page.is_hidden("#ef-a") and page.inner_text("#e-label") == "energy"     # no model scale to convert
+    assert page.inner_text("#froude").startswith("full-scale vessel")
+    assert page.inner_text("[data-ratio=azimuth]") not in ("", "—")
+    assert "\u2009m ·" in page.inner_text("#ab-err [data-run=a]")            # metres, not millimetres
+
+
 def test_allocation_page_button_starts_a_twin_in_one_action(page, srv):
     page.goto(f"{srv.url}/allocation.html?scenario=calm&seed=7")
     page.wait_for_function("window.dpLink && dpLink.connected && dpLink.state", timeout=20000)

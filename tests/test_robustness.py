@@ -10,13 +10,14 @@ from hypothesis import strategies as st
 from sim.config import load_vessel
 from sim.dp.modes import DPSystem
 from sim.dp.observer import ObserverGains, build_observer, frozen_rate_matrix, position_only_gains, vessel_matrices
-from sim.experiments.operator_stress import run_script
+from sim.experiments.operator_stress import Scale, make_script, run_script, script_rng
 from sim.plant.vessel import VesselModel
 from sim.simulation import Simulation
 
 RATES = np.radians([0, 20, 40, 60, 90, 120, 180])
 SHORT_RUN = [(scn, 1, i) for scn in ("calm", "current", "training") for i in range(6)]
 NAMED = [("training", 1, 60), ("current", 1, 192), ("training", 1, 162), ("training", 1, 140), ("current", 1, 59)]
+SUPPLY = ("supply-training", 1, 37, False, 300.0)   # Froude-scaled, the final hold cut to 300 s of its 975 s
 
 
 def _run(job):
@@ -28,7 +29,7 @@ def scripts():
     """Every operator-stress script this file judges, run once on both cores (each is deterministic and
     independent of the others; results keyed by (scenario, seed, index))."""
     from concurrent.futures import ProcessPoolExecutor
-    jobs = SHORT_RUN + NAMED
+    jobs = [SUPPLY] + SHORT_RUN + NAMED     # the longest first: the two workers end together
     with ProcessPoolExecutor(2) as ex:
         return dict(zip(jobs, ex.map(_run, jobs)))
 
@@ -202,6 +203,30 @@ def test_operator_stress_short_run(scripts):
     for r in results:
         assert math.isfinite(r["worst_estimate_m"])
     assert all(r["pass"] for r in judged), [r["replay"] for r in judged if not r["pass"]]
+
+
+def test_scripts_scale_by_froude_to_a_larger_vessel():
+    """The same draws make the same trainee on every vessel: times ×√k, setpoint jumps ×k, stick unchanged."""
+    k = 64.0
+    small, big = (make_script(script_rng(1, "training", 7), Scale(s)) for s in (1.0, k))
+    assert [a.kind for a in small] == [a.kind for a in big]
+    for a, b in zip(small, big):
+        assert b.t == pytest.approx(8.0 * a.t, rel=1e-12)
+        if a.kind == "setpoint":
+            assert (b.args["dn"], b.args["de"]) == pytest.approx((k * a.args["dn"], k * a.args["de"]))
+            assert b.args["heading_deg"] == a.args["heading_deg"]
+        elif a.kind == "joystick":
+            assert b.args == a.args
+    assert Scale(k).hold["rate_deg_s"] == pytest.approx(1.0 / 8.0) and Scale(k).est_limit_m == 32.0
+
+
+def test_operator_stress_passes_on_the_supply_vessel(scripts):
+    """An 82.8 m vessel (k = 66) in Hs 1.5 m through a Froude-scaled script: estimate within 0.5 k m, then held
+    within 0.3 k m and 5° with the 42 s mean rate under 1°/√k per s (docs/experiments.md)."""
+    r = scripts[SUPPLY]
+    assert r["k"] == pytest.approx(82.8 / 1.255) and not r["exceeds"]
+    assert r["pass"] and r["resets"] == 0, r
+    assert r["final_position_m"] < 3.0 and r["final_heading_deg"] < 2.0, r     # a DP operator's own bar
 
 
 @pytest.mark.parametrize("scenario,index", [("training", 60), ("current", 192)])

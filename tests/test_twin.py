@@ -215,3 +215,41 @@ def test_twin_on_the_thesis_scenario_gives_the_ch7_experiments_energy_ratios():
     assert got["mains"] == pytest.approx(ref["energy_main"], rel=1e-12)
     assert got["bow"] == pytest.approx(ref["energy_bow"], rel=1e-12)
     assert twin.dp.mode == "auto_position" and twin.snapshot()["twin"]["error"]["b"]["position"] < 0.3
+
+
+def test_energy_breakdown_follows_the_layout():
+    from sim.twin import energy_breakdown
+    e = energy_breakdown([1.0, 2.0, 4.0, 8.0, 16.0], ("pm", "sm", "b1", "b2", "az"), ("pm", "sm"))
+    assert e == {"pm": 1.0, "sm": 2.0, "b1": 4.0, "b2": 8.0, "az": 16.0, "mains": 3.0, "total": 31.0}
+    with pytest.raises(ValueError):
+        energy_breakdown([1.0, 2.0], ("pm", "sm", "b1"))           # one energy per thruster
+
+
+def test_sway_step_on_the_supply_vessel_saves_energy_with_its_rudders():
+    """The A/B sway step Froude-scaled to the 82.8 m vessel (0.3 k = 19.8 m), shortened to 60 s after the step
+    (the full one: docs/experiments.md, `python -m sim.experiments.twin --scenario supply-calm`)."""
+    twin = TwinSimulation("supply-calm", seed=1, a=PINV, b=RUDDER32)
+    assert twin.thrusters == ("port_main", "stbd_main", "bow_1", "bow_2", "azimuth")
+    assert twin.mains == ("port_main", "stbd_main") and twin.froude["energy"] == 1.0
+    until_dp(twin)
+    twin.dp.set_setpoint(0.0, 19.8, 0.0)
+    twin.run(60.0)
+    snap = twin.snapshot()["twin"]
+    e = twin.energies()
+    for r in ("a", "b"):
+        assert e[r]["total"] == pytest.approx(sum(e[r][n] for n in twin.thrusters), rel=1e-12)
+        assert snap["energy_wh"][r]["total"] == pytest.approx(e[r]["total"] / 3600.0, rel=1e-12)
+    assert twin.ratios()["total"] < 0.6 and twin.ratios()["mains"] < 0.6          # 0.14 and 0.15 after 487 s
+    assert abs(twin.a.x[1] - twin.b.x[1]) < 1.0                                   # the same manoeuvre
+    head = log_csv(twin.log.array(50), twin.froude, thrusters=twin.thrusters).split("\n")[0].split(",")
+    assert "b_power_azimuth_W" in head and "a_energy_bow_2_J" in head
+
+
+def test_a_vessel_without_rudders_is_refused_with_its_name():
+    from sim.config import load_vessel, with_thruster
+    from sim.twin import require_rudders
+    v = load_vessel("supply")
+    require_rudders(v)
+    bare = with_thruster(with_thruster(v, "port_main", rudder=None), "stbd_main", rudder=None)
+    with pytest.raises(ValueError, match="twin: vessel .* has no rudder"):
+        require_rudders(bare)

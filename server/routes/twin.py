@@ -61,7 +61,8 @@ def _stem(out: dict, sid: str) -> str:
 async def twin_csv(rec: SessionDep, svc: ServicesDep, every: Every = 0.1):
     """The twin's comparison as CSV (409 for a single-run session)."""
     out = await _log(svc, rec, every)
-    text = await svc.helper.call("twin_csv", {"data": out["data"], "froude": out["froude"]})
+    text = await svc.helper.call("twin_csv", {"data": out["data"], "froude": out["froude"],
+                                              "thrusters": out["thrusters"]})
     return _download(text, "text/csv; charset=utf-8", _stem(out, rec.id) + ".csv")
 
 
@@ -69,7 +70,8 @@ async def twin_csv(rec: SessionDep, svc: ServicesDep, every: Every = 0.1):
 async def twin_png(rec: SessionDep, svc: ServicesDep):
     """The twin's comparison plotted."""
     out = await _log(svc, rec, 0.1)
-    png = await svc.helper.call("twin_png", {"data": out["data"], "froude": out["froude"], "runs": out["runs"]})
+    png = await svc.helper.call("twin_png", {"data": out["data"], "froude": out["froude"], "runs": out["runs"],
+                                             "thrusters": out["thrusters"], "mains": out["mains"]})
     return _download(png, "image/png", _stem(out, rec.id) + ".png")
 
 

@@ -18,6 +18,10 @@ apart, with the reason: the vessel is then swept away, or holds only by giving u
 DP system does. A sway load beside a yaw moment can lie outside the attainable set although each is
 well inside its own axis' capacity.
 `--only N` replays script N of each scenario and prints its timeline.
+
+A larger vessel (k = L/1.255 m, sim.dp.sizing) gets the same scripts and criteria Froude-scaled: times and
+the rate limit by √k and 1/√k, lengths by k, current speeds by √k; the wind speeds are drawn from a
+full-scale range instead (a Froude-scaled basin fan would blow a gale; docs/experiments.md).
 """
 from __future__ import annotations
 
@@ -34,6 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from sim.dp.modes import MODES, DPSystem
+from sim.dp.sizing import froude_ratio
 from sim.simulation import Simulation
 
 FINAL_S = 120.0
@@ -51,9 +56,55 @@ class Action:
     args: dict = field(default_factory=dict)
 
 
-def make_script(rng: np.random.Generator) -> list[Action]:
-    """The random part of a script: 30-120 s of operator actions after a 2 s start."""
-    t, end, acts = 2.0, 2.0 + rng.uniform(30.0, 120.0), []
+@dataclass(frozen=True)
+class Scale:
+    """Froude scaling of the scripts and criteria to a vessel k times the model's length (k = 1: as written).
+    `rate_window_s`: the rate of turn is judged on its centred mean over this window, for a plant whose own
+    state carries the first-order wave motion (the 6-DOF seaway hull; the model's wave motion is kinematic,
+    outside its state)."""
+    k: float = 1.0
+    rate_window_s: float = 0.0
+
+    @property
+    def time(self) -> float:
+        return math.sqrt(self.k)
+
+    def wind(self, wild: bool) -> float:
+        """Largest wind speed drawn: the basin fan's 4 m/s on the model; at full scale a DP-operable
+        20 m/s (Beaufort 8); wild: the schema's 30 m/s."""
+        return 30.0 if wild else (4.0 if self.k == 1.0 else 20.0)
+
+    def current(self, wild: bool) -> float:
+        return 5.0 if wild else min(0.08 * math.sqrt(self.k), 5.0)
+
+    @property
+    def final_s(self) -> float:
+        return FINAL_S * self.time
+
+    @property
+    def est_limit_m(self) -> float:
+        return EST_LIMIT_M * self.k
+
+    @property
+    def hold(self) -> dict:
+        return {"position_m": HOLD["position_m"] * self.k, "heading_deg": HOLD["heading_deg"],
+                "rate_deg_s": HOLD["rate_deg_s"] / self.time, "window_s": HOLD["window_s"] * self.time}
+
+
+RATE_WINDOW_TP = 6.0   # peak periods: a centred mean over them takes the wave-frequency yaw out of r
+
+
+def vessel_scale(sim: Simulation) -> Scale:
+    waves = sim.scenario.environment.waves
+    window = RATE_WINDOW_TP * waves.tp if sim.seaway and waves.hs > 0.0 else 0.0
+    return Scale(froude_ratio(sim.vessel), window)
+
+
+def make_script(rng: np.random.Generator, scale: Scale = Scale()) -> list[Action]:
+    """The random part of a script: 30-120 s of operator actions after a 2 s start (×√k at scale k).
+    The random draws are the same at every scale, so script N is the same trainee on every vessel."""
+    ts, lk = scale.time, scale.k
+    t, end, acts = 2.0 * ts, (2.0 + rng.uniform(30.0, 120.0)) * ts, []
     dropout_until = 0.0
     if rng.random() < 0.3:
         # the raw-moment joystick: full yaw spins the vessel up to ~120°/s
@@ -61,7 +112,7 @@ def make_script(rng: np.random.Generator) -> list[Action]:
     while t < end:
         k = rng.choice(["joystick", "mode", "setpoint", "environment", "dropout"], p=[0.35, 0.2, 0.15, 0.15, 0.15])
         if k == "joystick":
-            hold = rng.uniform(1.0, 20.0)
+            hold = rng.uniform(1.0, 20.0) * ts
             acts.append(Action(t, "mode", {"mode": str(rng.choice(["joystick", "joystick_heading"]))}))
             acts.append(Action(t, "joystick", {"axes": rng.uniform(-1.0, 1.0, 3).round(3).tolist()}))
             acts.append(Action(t + hold, "joystick", {"axes": [0.0, 0.0, 0.0]}))
@@ -69,26 +120,26 @@ def make_script(rng: np.random.Generator) -> list[Action]:
         elif k == "mode":
             acts.append(Action(t, "mode", {"mode": str(rng.choice(MODES))}))
         elif k == "setpoint":
-            d, b = rng.uniform(0.0, 30.0), rng.uniform(-math.pi, math.pi)
+            d, b = rng.uniform(0.0, 30.0) * lk, rng.uniform(-math.pi, math.pi)
             acts.append(Action(t, "setpoint", {"dn": d * math.cos(b), "de": d * math.sin(b),
                                                "heading_deg": float(rng.uniform(-180.0, 180.0))}))
         elif k == "environment":
             # mostly what a basin can make, sometimes anything the schema allows
             wild = rng.random() < 0.2
-            env = {"current": {"speed": float(rng.uniform(0, 5.0 if wild else 0.08)),
+            env = {"current": {"speed": float(rng.uniform(0, scale.current(wild))),
                                "direction_deg": float(rng.uniform(-180, 180))},
-                   "wind": {"speed": float(rng.uniform(0, 30.0 if wild else 4.0)),
+                   "wind": {"speed": float(rng.uniform(0, scale.wind(wild))),
                             "direction_deg": float(rng.uniform(-180, 180))}}
             acts.append(Action(t, "environment", env))
         elif t >= dropout_until:
-            dur = rng.uniform(0.5, 10.0)
+            dur = rng.uniform(0.5, 10.0) * ts
             acts.append(Action(t, "dropout", {"duration": dur}))
             acts.append(Action(t + dur, "restore"))
             dropout_until = t + dur
-        t += rng.uniform(0.5, 8.0)
+        t += rng.uniform(0.5, 8.0) * ts
     # the trainee takes the stick, lets go and presses Auto position (so the final setpoint is where
     # the vessel stops, not a 30 m jump still being travelled at the reference model's speed)
-    t_final = max(t, dropout_until) + 0.5
+    t_final = max(t, dropout_until) + 0.5 * ts
     acts.append(Action(t_final, "mode", {"mode": "joystick"}))
     acts.append(Action(t_final, "joystick", {"axes": [0.0, 0.0, 0.0]}))
     acts.append(Action(t_final, "auto"))
@@ -118,9 +169,14 @@ def _apply(sim: Simulation, dp: DPSystem, a: Action) -> None:
         sim.set_fault("position", "none")
 
 
-def run_script(scenario: str, seed: int, index: int, trace: bool = False) -> dict:
-    acts = make_script(script_rng(seed, scenario, index))
+def run_script(scenario: str, seed: int, index: int, trace: bool = False, final_s: float | None = None) -> dict:
+    """One script; `final_s`: the time after the last Auto position request (default FINAL_S at the vessel's
+    scale; a shorter one is stricter: the hold must start earlier)."""
     sim = Simulation.from_scenario(scenario, seed=seed * 1000 + index)
+    sc = vessel_scale(sim)
+    acts = make_script(script_rng(seed, scenario, index), sc)
+    final_s = sc.final_s if final_s is None else final_s
+    every_s = max(1, round(1.0 / sim.dt))
     dp = DPSystem(sim.vessel, sim.scenario)
     sim.gnc = dp
     t_auto, worst_est, worst_t, alarms, log = None, 0.0, 0.0, set(), []
@@ -135,15 +191,15 @@ def run_script(scenario: str, seed: int, index: int, trace: bool = False) -> dic
             i += 1
             if a.kind == "auto":
                 ok, _ = dp.request_mode("auto_position")
-                t_auto, t_end = sim.t, sim.t + FINAL_S
+                t_auto, t_end = sim.t, sim.t + final_s
             else:
                 _apply(sim, dp, a)
             if trace:
                 log.append(f"{sim.t:7.2f} s  {a.kind} {a.args or ''}  -> mode {dp.mode}")
-        if t_auto is not None and dp.mode != "auto_position" and sim.step_count % 50 == 0:
+        if t_auto is not None and dp.mode != "auto_position" and sim.step_count % every_s == 0:
             ok, _ = dp.request_mode("auto_position")       # retried once a second while refused
             if ok:
-                t_auto, t_end = sim.t, sim.t + FINAL_S
+                t_auto, t_end = sim.t, sim.t + final_s
         sim.step()
         if sim.step_count % sim.control_every:
             continue
@@ -158,10 +214,10 @@ def run_script(scenario: str, seed: int, index: int, trace: bool = False) -> dic
         env_sum += load
         env_signed += signed
         over_t = over_t + sim.control_period if np.any(load > dp.capacity) else 0.0
-        if over_t >= OVERLOAD_S - 1e-9 and overload is None:
+        if over_t >= OVERLOAD_S * sc.time - 1e-9 and overload is None:
             overload = (load / dp.capacity, load, sim.t)
         env_n += 1
-        if env_n * sim.control_period >= 10.0:
+        if env_n * sim.control_period >= 10.0 * sc.time:
             share = env_sum / env_n / dp.capacity
             mean = env_signed / env_n
             combined = direction_share(dp.allocator, -mean, dp.capacity)   # the thrust must give −load
@@ -172,13 +228,14 @@ def run_script(scenario: str, seed: int, index: int, trace: bool = False) -> dic
             sp = dp.reference.setpoint
             final.append((sim.t, math.hypot(sim.x[0] - sp[0], sim.x[1] - sp[1]),
                           abs(math.degrees(math.remainder(sim.x[2] - sp[2], 2 * math.pi))),
-                          abs(math.degrees(sim.x[5]))))
-    res = {"scenario": scenario, "index": index, "seed": seed, "actions": len(acts),
+                          math.degrees(sim.x[5])))
+    res = {"scenario": scenario, "index": index, "seed": seed, "actions": len(acts), "k": sc.k,
+           "estimate_limit_m": sc.est_limit_m,
            "worst_estimate_m": worst_est, "worst_estimate_t": worst_t,
            "resets": int(sum(dp.observer.resets.values())) if hasattr(dp.observer, "resets") else 0,
            "alarms": sorted({re.sub(r"-?\d+(\.\d+)?", "#", a) for a in alarms})}
-    res.update(_final_verdict(final, t_auto, worst_env, dp.capacity, overload))
-    res["pass"] = (res["recovered"] and worst_est < EST_LIMIT_M and res["resets"] <= 1) and not res["exceeds"]
+    res.update(_final_verdict(final, t_auto, worst_env, dp.capacity, overload, sc))
+    res["pass"] = (res["recovered"] and worst_est < sc.est_limit_m and res["resets"] <= 1) and not res["exceeds"]
     res["replay"] = (f"python -m sim.experiments.operator_stress --scenarios {scenario} --seed {seed} "
                      f"--only {index}")
     if trace:
@@ -235,12 +292,13 @@ def _needed(share: np.ndarray, load: np.ndarray, capacity: np.ndarray, when: str
             f"({abs(load[j]):.2f} of {capacity[j]:.2f}) {when}")
 
 
-def _final_verdict(final: list[tuple], t_auto, worst_env, capacity: np.ndarray, overload=None) -> dict:
+def _final_verdict(final: list[tuple], t_auto, worst_env, capacity: np.ndarray, overload=None,
+                   scale: Scale = Scale()) -> dict:
     out = {"t_auto": t_auto, "final_position_m": None, "final_heading_deg": None, "final_rate_deg_s": None,
            "recover_s": None, "recovered": False, "exceeds": None}
     if overload is not None:
         share, load, t = overload
-        out["exceeds"] = _needed(share, load, capacity, f"for {OVERLOAD_S:g} s up to t = {t:.1f} s")
+        out["exceeds"] = _needed(share, load, capacity, f"for {OVERLOAD_S * scale.time:g} s up to t = {t:.1f} s")
     if worst_env is not None and (worst_env[0].max() > CAPACITY_SHARE or worst_env[3] > DIRECTION_SHARE):
         share, mean, t, combined = worst_env
         out["exceeds"] = _needed(share, mean, capacity, f"in the 10 s before t = {t:.0f} s", combined)
@@ -248,12 +306,17 @@ def _final_verdict(final: list[tuple], t_auto, worst_env, capacity: np.ndarray, 
         return out
     arr = np.array(final)
     t, ep, eh, er = arr.T
+    n = int(round(scale.rate_window_s / (t[1] - t[0]))) if t.size > 1 and scale.rate_window_s else 0
+    if n > 1:                                  # centred mean; the ends over the samples there are
+        er = np.convolve(er, np.ones(n), "same") / np.convolve(np.ones_like(er), np.ones(n), "same")
+    er = np.abs(er)
     out.update(final_position_m=float(ep[-1]), final_heading_deg=float(eh[-1]), final_rate_deg_s=float(er[-1]))
-    inside = (ep < HOLD["position_m"]) & (eh < HOLD["heading_deg"]) & (er < HOLD["rate_deg_s"])
+    hold = scale.hold
+    inside = (ep < hold["position_m"]) & (eh < hold["heading_deg"]) & (er < hold["rate_deg_s"])
     outside = np.flatnonzero(~inside)
     t_in = t[0] if outside.size == 0 else (t[outside[-1] + 1] if outside[-1] + 1 < t.size else math.inf)
     out["recover_s"] = float(t_in - t_auto) if math.isfinite(t_in) else None
-    out["recovered"] = bool(math.isfinite(t_in) and t[-1] - t_in >= HOLD["window_s"] - 1e-6)
+    out["recovered"] = bool(math.isfinite(t_in) and t[-1] - t_in >= hold["window_s"] - 1e-6)
     return out
 
 
@@ -304,6 +367,7 @@ def summarise(results: list[dict]) -> dict:
     return {"scripts": len(results), "passed": len(judged) - len(failed), "failed": len(failed),
             "apart": len(apart), "per_scenario": per,
             "worst_estimate_m": max((r["worst_estimate_m"] for r in judged), default=0.0),
+            "estimate_limits_m": sorted({r["estimate_limit_m"] for r in results}),
             "max_recover_s": max((r["recover_s"] or 0.0 for r in judged), default=0.0),
             "resets": sum(r["resets"] for r in judged),
             "worst": [{k: r[k] for k in ("scenario", "index", "pass", "worst_estimate_m", "resets",
@@ -317,7 +381,8 @@ def report(s: dict) -> str:
              f"{s['apart']} counted apart (environment beyond the thrust capacity)"]
     for scn, p in s["per_scenario"].items():
         lines.append(f"  {scn:10s} {p['passed']:4d} passed of {p['scripts'] - p['apart']:4d}  ({p['apart']} apart)")
-    lines.append(f"  worst estimate error {s['worst_estimate_m']:.3f} m (limit {EST_LIMIT_M}), longest recovery "
+    limits = " and ".join(f"{x:.3g}" for x in s["estimate_limits_m"])
+    lines.append(f"  worst estimate error {s['worst_estimate_m']:.3f} m (limit {limits} m), longest recovery "
                  f"{s['max_recover_s']:.1f} s, {s['resets']} estimate resets in all")
     lines.append("worst cases:")
     for w in s["worst"]:

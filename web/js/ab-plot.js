@@ -6,6 +6,15 @@ import { vessel } from './vessel.js';
 import { cssVar, fitCanvas, isNum } from './util.js';
 
 const TRAIL_S = 90;
+// Lengths scale with the hull: k = L / 1.255 m (1 for Cybership II), Froude-style, so a supply vessel's
+// 20 m sway step fills the view as Cybership II's 0.3 m does.
+const k = () => (vessel()?.hull?.length ?? 1.255) / 1.255;
+// Grid spacing near range/6 from 1-2-5 steps; every 5th line bold and labelled.
+function gridStep(range) {
+  const raw = range / 6;
+  const p = 10 ** Math.floor(Math.log10(raw));
+  return [1, 2, 5, 10].map((m) => m * p).find((v) => v >= raw);
+}
 
 export class TwinPlot {
   constructor(canvas) {
@@ -35,7 +44,7 @@ export class TwinPlot {
   clear() {
     this.trails = { a: [], b: [] };
     this.centre = null;
-    this.range = 0.6;
+    this.range = 0.6 * k();
   }
 
   update(frame) {
@@ -61,12 +70,12 @@ export class TwinPlot {
     const ns = pts.map((p) => p[0]);
     const es = pts.map((p) => p[1]);
     const mid = [(Math.min(...ns) + Math.max(...ns)) / 2, (Math.min(...es) + Math.max(...es)) / 2];
-    const need = Math.max(Math.max(...ns) - Math.min(...ns), Math.max(...es) - Math.min(...es)) / 2 + 0.8;
+    const need = Math.max(Math.max(...ns) - Math.min(...ns), Math.max(...es) - Math.min(...es)) / 2 + 0.8 * k();
     if (!this.centre) this.centre = mid;
     const off = Math.max(Math.abs(mid[0] - this.centre[0]), Math.abs(mid[1] - this.centre[1]));
     if (need > this.range || off + need > 1.25 * this.range || need < 0.5 * this.range) {
       this.centre = mid;
-      this.range = Math.max(0.6, need * 1.15);
+      this.range = Math.max(0.6 * k(), need * 1.15);
     }
   }
 
@@ -86,8 +95,10 @@ export class TwinPlot {
     if (!this.frame || !this.centre) return;
     const c = this.c;
     const [, , s] = this.toXY(0, 0);
-    // grid: 0.1 m lines, 0.5 m bold, labelled in metres
-    const step = this.range > 2 ? 0.5 : 0.1;
+    // grid lines, every 5th bold; labelled in metres (every line once they are metres apart)
+    const step = gridStep(this.range);
+    const bold = 5 * step;
+    const digits = Math.max(0, -Math.floor(Math.log10(bold) + 1e-9));
     const span = Math.max(w, h) / s / 2 + step;
     ctx.lineWidth = 1;
     ctx.font = '10px sans-serif';
@@ -95,16 +106,18 @@ export class TwinPlot {
     for (let k = Math.floor((this.centre[1] - span) / step); k <= Math.ceil((this.centre[1] + span) / step); k++) {
       const e = k * step;
       const [x] = this.toXY(0, e);
-      ctx.strokeStyle = Math.abs(e / 0.5 - Math.round(e / 0.5)) < 1e-6 ? c.line : c.grid;
+      const major = k % 5 === 0;
+      ctx.strokeStyle = major ? c.line : c.grid;
       ctx.beginPath(); ctx.moveTo(x, 0); ctx.lineTo(x, h); ctx.stroke();
-      if (Math.abs(e / 0.5 - Math.round(e / 0.5)) < 1e-6) ctx.fillText(`E ${e.toFixed(1)}`, x + 2, h - 4);
+      if (major || step >= 1) ctx.fillText(`E ${e.toFixed(digits)}`, x + 2, h - 4);
     }
     for (let k = Math.floor((this.centre[0] - span) / step); k <= Math.ceil((this.centre[0] + span) / step); k++) {
       const n = k * step;
       const [, y] = this.toXY(n, 0);
-      ctx.strokeStyle = Math.abs(n / 0.5 - Math.round(n / 0.5)) < 1e-6 ? c.line : c.grid;
+      const major = k % 5 === 0;
+      ctx.strokeStyle = major ? c.line : c.grid;
       ctx.beginPath(); ctx.moveTo(0, y); ctx.lineTo(w, y); ctx.stroke();
-      if (Math.abs(n / 0.5 - Math.round(n / 0.5)) < 1e-6) ctx.fillText(`N ${n.toFixed(1)}`, 2, y - 2);
+      if (major || step >= 1) ctx.fillText(`N ${n.toFixed(digits)}`, 2, y - 2);
     }
     // setpoint
     const f = this.frame;

@@ -17,7 +17,6 @@ import { Trend } from './trends.js';
 import { DEG, el, fmt, fmtSigned, isNum, parseNumber } from './util.js';
 
 const $ = (id) => document.getElementById(id);
-const ACT = [['port', 'Port'], ['starboard', 'Stbd'], ['bow', 'Bow']];
 const MODE_NAMES = { standby: 'Init', joystick: 'Joystick', joystick_heading: 'Joystick + auto heading',
   auto_heading: 'Auto heading', auto_position: 'Auto position' };
 
@@ -135,7 +134,8 @@ for (const id of ['sp-n', 'sp-e', 'sp-h']) $(id).addEventListener('keydown', (ev
 $('sway-step').addEventListener('click', () => {
   const s = link.state;
   const sp = s?.mode === 'auto_position' && Array.isArray(s.gnc?.setpoint) ? s.gnc.setpoint : (s?.eta || [0, 0, 0]);
-  const v = [sp[0], sp[1] + 0.3, sp[2] * DEG];
+  const k = s?.twin?.k ?? 1;            // Froude: 0.3 m on Cybership II, 0.3 k m on a vessel k times longer
+  const v = [sp[0], sp[1] + 0.3 * k, sp[2] * DEG];
   $('sp-n').value = v[0].toFixed(2);
   $('sp-e').value = v[1].toFixed(2);
   $('sp-h').value = v[2].toFixed(1);
@@ -168,11 +168,27 @@ joy.addEventListener('change', (e) => {
 link.addEventListener('session', () => { lastSent = null; });
 
 // ------------------------------------------------------------------ rendering
-const energyTrend = new Trend($('trend-energy'), {
-  series: [{ label: 'A mWh', colour: '--ab-a' }, { label: 'B mWh', colour: '--ab-b' }, { label: 'B/A', colour: '--fg2', scale: 'y2', dash: [4, 3] }],
-  axes: { y: 'mWh', y2: 'B/A' }, window: 180, every: 0.25, span: { y: 0.01, y2: 0.2 },
-});
+// A model's energy in mWh over 3 min; a full-scale vessel's in kWh over 20 min (its manoeuvres take √k longer).
+const TREND = {
+  model: { unit: 'mWh', perWh: 1e3, window: 180, span: 0.01, title: 'model scale, mWh' },
+  full: { unit: 'kWh', perWh: 1e-3, window: 1200, span: 1, title: 'kWh' },
+};
+let trendKind = null;
+let energyTrend = null;
+function trendFor(kind) {
+  if (kind === trendKind) return;
+  const c = TREND[kind];
+  trendKind = kind;
+  $('trend-energy').replaceChildren();
+  energyTrend = new Trend($('trend-energy'), {
+    series: [{ label: `A ${c.unit}`, colour: '--ab-a' }, { label: `B ${c.unit}`, colour: '--ab-b' }, { label: 'B/A', colour: '--fg2', scale: 'y2', dash: [4, 3] }],
+    axes: { y: c.unit, y2: 'B/A' }, window: c.window, every: 0.25, span: { y: c.span, y2: 0.2 },
+  });
+  $('energy-unit').textContent = c.title;
+}
+trendFor('model');
 setInterval(() => energyTrend.redraw(), 500);
+const isFull = (tw) => tw?.froude?.scale === 1;
 
 // Energy with a unit that keeps 3-4 significant digits: mWh, Wh, kWh, MWh.
 function fmtWh(wh) {
@@ -197,19 +213,31 @@ function fmtW(w) {
   return fmt(w / 1e6, 2, 'MW');
 }
 
-const bars = {};
-for (const [key, title] of ACT) {
-  const row = {};
-  const cells = [el('span', { class: 'lbl', text: title })];
-  for (const r of ['a', 'b']) {
-    const fill = el('span', { class: `run-${r}` });
-    const val = el('span', { class: 'val num-out', text: '—' });
-    row[r] = { fill, val };
-    cells.push(el('span', { class: 'tag', text: r.toUpperCase() }), el('div', { class: 'hbar' }, fill), val);
+// One bar pair per thruster of the session's vessel (the twin's frames name them, in the layout's order).
+const SHORT = { starboard: 'Stbd' };
+let bars = {};
+let barsFor = '';
+function buildBars(names) {
+  const key = names.join(',');
+  if (key === barsFor) return;
+  barsFor = key;
+  bars = {};
+  $('ab-bars').replaceChildren();
+  for (const name of names) {
+    const row = {};
+    const title = SHORT[name] || name.replace('_', ' ').replace(/^./, (c) => c.toUpperCase());
+    const cells = [el('span', { class: 'lbl', text: title })];
+    for (const r of ['a', 'b']) {
+      const fill = el('span', { class: `run-${r}` });
+      const val = el('span', { class: 'val num-out', text: '—' });
+      row[r] = { fill, val };
+      cells.push(el('span', { class: 'tag', text: r.toUpperCase() }), el('div', { class: 'hbar' }, fill), val);
+    }
+    bars[name] = row;
+    $('ab-bars').append(el('div', { class: 'ab-bar', id: `bar-${name}` }, ...cells));
   }
-  bars[key] = row;
-  $('ab-bars').append(el('div', { class: 'ab-bar', id: `bar-${key}` }, ...cells));
 }
+buildBars(['port', 'starboard', 'bow']);
 
 let latest = null;
 let drawn = null;
@@ -221,7 +249,9 @@ link.addEventListener('state', (e) => {
   if (!s.twin) return;
   plot.update(s);
   const w = s.twin.energy_wh;
-  energyTrend.push(s.t, [w.a.total * 1e3, w.b.total * 1e3, s.twin.ratio.total ?? NaN]);
+  trendFor(isFull(s.twin) ? 'full' : 'model');
+  const c = TREND[trendKind];
+  energyTrend.push(s.t, [w.a.total * c.perWh, w.b.total * c.perWh, s.twin.ratio.total ?? NaN]);
   requestAnimationFrame(render);
 });
 
@@ -256,21 +286,32 @@ function render() {
     $('export-csv').href = `/api/sessions/${encodeURIComponent(link.id)}/twin.csv`;
     $('export-png').href = `/api/sessions/${encodeURIComponent(link.id)}/twin.png`;
   }
-  $('ratio-parts').replaceChildren(...[['mains', 'mains'], ['bow', 'bow'], ['port', 'port'], ['starboard', 'stbd']].map(([k, lab]) =>
-    el('span', {}, `${lab} `, el('b', { 'data-ratio': k, text: isNum(r[k]) ? fmt(r[k], 3) : '—' }))));
+  const names = tw.thrusters || ['port', 'starboard', 'bow'];
+  buildBars(names);
+  const parts = ['mains', ...names.filter((n) => !(tw.mains || []).includes(n)), ...(tw.mains || [])];
+  $('ratio-parts').replaceChildren(...parts.map((k) =>
+    el('span', {}, `${SHORT[k]?.toLowerCase() || k.replace('_', ' ')} `, el('b', { 'data-ratio': k, text: isNum(r[k]) ? fmt(r[k], 3) : '—' }))));
   const f = tw.froude;
+  const full = isFull(tw);
+  for (const row of document.querySelectorAll('.model-only')) row.hidden = full;
+  $('e-label').textContent = full ? 'energy' : 'energy, model';
+  $('p-label').textContent = full ? 'power now' : 'power now, model';
+  $('power-scale').textContent = full ? '' : 'model scale';
+  const stepM = 0.3 * (tw.k ?? 1);
+  $('sway-step').textContent = `Sway step +${stepM < 1 ? stepM.toFixed(2) : stepM.toFixed(1)} m`;
   for (const k of ['a', 'b']) {
     $(`e-${k}`).textContent = fmtWh(tw.energy_wh[k].total);
     $(`ef-${k}`).textContent = fmtWh(tw.energy_wh_full[k].total);
     $(`p-${k}`).textContent = fmtW(tw.power_w[k].total);
     $(`pf-${k}`).textContent = fmtW(tw.power_w_full[k].total);
   }
-  $('froude').replaceChildren(`Froude scaling, λ = ${f.scale}: energy ×λ⁴ = ${f.energy.toExponential(4).replace('e+', '·10^')}, `
+  $('froude').replaceChildren(full ? `full-scale vessel; t = ${fmt(s.t / 60, 1, 'min')}`
+    : `Froude scaling, λ = ${f.scale}: energy ×λ⁴ = ${f.energy.toExponential(4).replace('e+', '·10^')}, `
     + `power ×λ^3.5 = ${f.power.toExponential(3).replace('e+', '·10^')}, time ×√λ = ${f.time.toFixed(3)}; `
     + `t = ${fmt(s.t, 1, 's')} model = ${fmt(f.t_full / 60, 1, 'min')} full scale`);
   const pw = tw.power_w;
-  const top = Math.max(0.05, ...ACT.flatMap(([k]) => [pw.a[k], pw.b[k]]));
-  for (const [k] of ACT) {
+  const top = Math.max(0.05, ...names.flatMap((k) => [pw.a[k], pw.b[k]]));
+  for (const k of names) {
     for (const run of ['a', 'b']) {
       bars[k][run].fill.style.width = `${Math.min(100, (100 * pw[run][k]) / top)}%`;
       bars[k][run].val.textContent = fmtW(pw[run][k]);
@@ -278,9 +319,10 @@ function render() {
   }
   const err = tw.error;
   const apart = s.b?.eta ? Math.hypot(s.eta[0] - s.b.eta[0], s.eta[1] - s.b.eta[1]) : NaN;
+  const dist = (m) => (full ? fmt(m, 2, 'm') : fmt(m * 1e3, 1, 'mm'));
   $('ab-err').replaceChildren(el('div', { class: 'muted', text: 'error from the setpoint' }), ...['a', 'b'].map((k) => el('div', { class: `run-${k}`, 'data-run': k },
-    `${k.toUpperCase()}: ${fmt(err[k].position * 1e3, 1, 'mm')} · ψ ${fmtSigned(err[k].heading_deg, 2, '°')}`)),
-  el('div', { class: 'muted', text: `A to B: ${fmt(apart * 1e3, 1, 'mm')}` }));
+    `${k.toUpperCase()}: ${dist(err[k].position)} · ψ ${fmtSigned(err[k].heading_deg, 2, '°')}`)),
+  el('div', { class: 'muted', text: `A to B: ${dist(apart)}` }));
 }
 
 document.addEventListener('palette', () => { drawn = null; render(); });
