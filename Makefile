@@ -75,6 +75,8 @@ experiments: install
 	$(PY) -m sim.experiments.operator_stress --scenarios calm current training --scripts 200 --seed 1 --json out/operator_stress.json
 	$(PY) -m sim.experiments.unified_model --vessel s175 --duration 1800 --seed 1
 	$(PY) -m sim.experiments.station_keeping --scenario supply-north-sea --minutes 30 --seeds 1 2 3 --json out/station_keeping.json
+	$(PY) -m sim.experiments.operator_stress --scenarios supply-training --scripts 24 --seed 1 --json out/operator_stress_supply.json
+	$(PY) -m sim.experiments.twin --scenario supply-calm --seed 1 --a pinv --b rudder:32 --json out/twin_supply.json
 
 bench: install-test
 	$(PY) bench/step.py

@@ -223,6 +223,29 @@ def test_anti_windup_keeps_the_integral_bounded_when_thrust_saturates():
     assert without <= 0.5 * 6.7 + 1e-9                      # clamp to 50 % of capacity
 
 
+def test_the_integral_clamp_holds_with_a_coupled_ki_and_a_wound_up_integral_unwinds():
+    """On a hull with sway-yaw coupling K_i is not diagonal (the supply vessel's: K_i,23 = -3.9e3, K_i,32 =
+    -1.6e3 beside K_i,33 = 3.9e5). Setting the integral force must give exactly that force (the clamp's limit),
+    and a wound-up yaw integral against a heading error must then shrink (it was pinned at the limit)."""
+    from sim.dp.sizing import froude_ratio
+    v = load_vessel("supply")
+    Ms, Ds = vessel_matrices(v)
+    cap = np.array([5.6e5, 4.3e5, 1.29e7])
+    c = Controller(Ms, Ds, preset("default"), capacity=cap)
+    Ki = c.K.Ki
+    assert Ki[1, 2] != 0.0 and Ki[2, 1] != 0.0 and froude_ratio(v) > 60
+    lim = 0.5 * cap
+    want = np.array([0.3, 1.4, -1.2]) * lim          # beyond the limit on sway and yaw
+    c.set_integral_force(want, psi=0.4)
+    np.testing.assert_allclose(c.integral_force(0.4), np.clip(want, -lim, lim), rtol=1e-12)
+    # a heading error of -0.17 rad (ψ̂ below ψ_d): ξ̇_ψ = e_ψ < 0, so the yaw integral force -K_i ξ must rise
+    f0 = c.integral_force(0.4)[2]
+    for _ in range(100):
+        c.compute(np.array([0.0, 0.0, 0.4 - 0.17]), Z3, Z3, np.array([0.0, 0.0, 0.4]), Z3, Z3)
+        c.advance(None)
+    assert c.integral_force(0.4 - 0.17)[2] > f0 + 0.01 * lim[2]
+
+
 def test_ki_change_is_bumpless_and_gain_errors_name_the_field():
     c = Controller(M, D, preset("default"), capacity=np.array([6.7, 1.5, 1.2]))
     c.set_integral_force(np.array([0.4, -0.2, 0.05]), psi=0.7)

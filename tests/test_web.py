@@ -347,9 +347,9 @@ def test_every_page_shows_the_shared_header_and_its_links_carry_the_session(page
 def test_full_yaw_spin_then_auto_position_holds(page, srv):
     """A trainee's first minute: the yaw key held 20 s on the raw-moment joystick (the vessel spins up
     to ~120°/s at model scale), then Auto position. Within 120 s the deviation shown is under 0.3 m.
-    Session time runs at 5× to keep the test short; the console reads the rate of turn."""
+    Session time runs at 10× to keep the test short; the console reads the rate of turn."""
     sid = open_session(page, srv, "calm")
-    page.evaluate("dpLink.send('speed', {factor: 5})")
+    page.evaluate("dpLink.send('speed', {factor: 10})")
     page.evaluate("dpLink.send('gains', {group: 'joystick', values: {yaw_mode: 'moment'}})")
     page.click("[data-mode=joystick]")
     page.wait_for_selector("[data-mode=joystick][aria-pressed=true]")
@@ -364,8 +364,8 @@ def test_full_yaw_spin_then_auto_position_holds(page, srv):
     page.click("[data-mode=auto_position]")
     page.wait_for_selector("[data-mode=auto_position][aria-pressed=true]")
     t1 = page_time(page)
-    # 24 s of wall time at 5x; the guard is generous because a loaded 2-core machine can fall behind the
-    # 5x (the session then runs slower, not differently)
+    # 12 s of wall time at 10x; the guard is generous because a loaded 2-core machine can fall behind the
+    # 10x (the session then runs slower, not differently)
     wait_until(lambda: page_time(page) > t1 + 120.0, timeout=150, what="120 s of Auto position")
     m = re.search(r"deviation ([\d.]+)", page.inner_text("#plot-read"))
     assert m and float(m.group(1)) < 0.3, page.inner_text("#plot-read")

@@ -164,9 +164,21 @@ class Controller:
         f = np.clip(np.asarray(f, float), -lim, lim)
         R = rot(psi)
         xb = R.T @ self.state.xi
-        ki = np.diag(self.K.Ki)
-        for j in range(3):
-            if dofs[j] and ki[j] > 0:
+        Ki = self.K.Ki
+        ki = np.diag(Ki)
+        free = [j for j in range(3) if dofs[j] and ki[j] > 0]
+        if free and np.count_nonzero(Ki - np.diag(ki)):
+            # A coupled K_i (a hull with sway-yaw coupling in M or D): solve the free DOFs of ξ so that their
+            # forces are exactly f, the others held. Inverting the diagonal alone would leave a clamped force
+            # beyond its limit, and the next clamp would pin ξ there, so a wound-up integral never unwound.
+            fixed = [j for j in range(3) if j not in free]
+            rhs = -f[free] - Ki[np.ix_(free, fixed)] @ xb[fixed]
+            try:
+                xb[free] = np.linalg.solve(Ki[np.ix_(free, free)], rhs)
+            except np.linalg.LinAlgError:
+                xb[free] = rhs / ki[free]
+        else:
+            for j in free:
                 xb[j] = -f[j] / ki[j]
         self.state.xi = R @ xb
         return np.asarray(f) - self.integral_force(psi)
