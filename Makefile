@@ -52,8 +52,11 @@ kill-test: install-test
 run: install
 	$(PY) -m server --host $(HOST) --port $(PORT)
 
+# The simulation tests and three loosely timed server tests on both cores (a file per worker), then the other
+# server and browser tests one at a time (tests/conftest.py PARALLEL_FILES). `$(PY) -m pytest` runs all serially.
 test: install-test lint
-	$(PY) -m pytest
+	$(PY) -m pytest -m parallel -n 2 --dist loadfile
+	$(PY) -m pytest -m "not parallel"
 
 # schemathesis at length: 200 cases per operation (~50 000 in all), a random seed, the thesis run included.
 fuzz: install-test

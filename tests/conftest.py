@@ -17,6 +17,26 @@ from browser import VIEW, launch
 from server.testing import ServerProcess
 
 DEFAULT_SERVER_ARGS = ["--workers", "1", "--no-viser"]
+# Files whose tests hold no browser and time nothing tightly against the wall clock: the simulation alone, and
+# three server tests whose bounds are generous (schemathesis' 20 s answers, a 2 s mean seek, SIGKILL durability).
+# `make test` runs them on both cores (pytest-xdist, a file per worker) and everything else after them, one at a
+# time, so the latency and frame-gap tests and the browser never share the machine with a second test.
+PARALLEL_FILES = {
+    "test_schemathesis.py", "test_recording.py", "test_recording_kill.py",
+    "test_accel_feedback.py", "test_actuators.py", "test_allocation_inverse.py", "test_allocation_layout.py",
+    "test_allocation_methods.py", "test_allocation_rudder.py", "test_control.py", "test_environment.py",
+    "test_feedforward.py", "test_layout.py", "test_modes.py", "test_observer.py", "test_ramps_timeline.py",
+    "test_reference.py", "test_references.py", "test_robustness.py", "test_rudder_step.py", "test_seaway.py",
+    "test_self_contained.py", "test_sensors.py", "test_simulation.py", "test_supply_dp.py",
+    "test_thruster_layout.py", "test_thrusters.py", "test_twin.py", "test_unified_kinematics.py",
+    "test_unified_memory.py", "test_unified_plant.py", "test_unified_waves.py", "test_vessel.py",
+}
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if item.path.name in PARALLEL_FILES:
+            item.add_marker(pytest.mark.parallel)
 # The recording database of an app made in this process goes to a temporary directory, never ./data
 # (a server subprocess gets one of its own: server/testing.py).
 os.environ.setdefault("DP_DATA_DIR", tempfile.mkdtemp(prefix="dp-test-data-"))
