@@ -102,8 +102,7 @@ def log_columns(names=NAMES) -> tuple[str, ...]:
     return ("t",) + tuple(f"{r}_{c}" for r in RUNS for c in run_columns(names))
 
 
-LOG_RUN_COLS = run_columns()          # Cybership II's
-LOG_COLS = log_columns()
+LOG_COLS = log_columns()              # Cybership II's
 
 
 class EnergyLog:

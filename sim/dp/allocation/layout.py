@@ -328,8 +328,12 @@ class LayoutAllocator:
                 continue                                   # not needed: it stays where it is
             self._target[j] = waypoint(float(self.alpha[j]), math.atan2(fy, fx), u.zones)
 
+    def _scaled(self, tau) -> np.ndarray:
+        """τ in the QP's variables: forces over the largest thrust, the moment over it times the hull length."""
+        return np.array([tau[0], tau[1], tau[2] / self.l_scale]) / self.t_scale
+
     def allocate_forces(self, tau: np.ndarray) -> np.ndarray:
-        tau_s = np.array([tau[0], tau[1], tau[2] / self.l_scale]) / self.t_scale
+        tau_s = self._scaled(tau)
         self._targets(tau_s)
         self._azimuth_rows()
         best = self._best(tau_s, False)
@@ -353,8 +357,7 @@ class LayoutAllocator:
             for sgn in (1.0, -1.0):
                 tau = np.zeros(3)
                 tau[j] = sgn * big * (self.l_scale if j == 2 else 1.0)
-                tau_s = np.array([tau[0], tau[1], tau[2] / self.l_scale]) / self.t_scale
-                sol = self._best(tau_s, True, tuple(1.0 if i == j else 1e6 for i in range(3)))
+                sol = self._best(self._scaled(tau), True, tuple(1.0 if i == j else 1e6 for i in range(3)))
                 f = sol[1][:self.n] * self.t_scale if sol is not None else np.zeros(self.n)
                 vals.append(abs(float((self.B @ f)[j])))
             cap[j] = max(min(vals), 1e-6)
